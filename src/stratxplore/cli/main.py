@@ -1,0 +1,167 @@
+"""The ``stratxplore`` command: argument parsing only, the work is done by the layers below."""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..data.check import check_data
+from ..data.errors import DataError
+from ..data.r2r import R2R_SPLITS
+from ..data.source import DATA_ROOT_ENV, DataSource
+from ..env.graph import GraphStore
+from ..env.tasks import DATASETS, load_task
+
+AGENTS = ("random", "shortest")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args) or 0
+    except (DataError, KeyError, ValueError) as err:
+        print(f"stratxplore: error: {err}", file=sys.stderr)
+        return 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="stratxplore", description="StratXplore: error-recovering VLN on R2R/R4R.")
+    parser.add_argument("--version", action="version", version=_version())
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--data-root", help=f"folder with the data layout of shared/data (default: ${DATA_ROOT_ENV}, "
+                                            "else the copy bundled in the package)")
+    common.add_argument("--quiet", action="store_true", help="no progress bars")
+    sub = parser.add_subparsers(metavar="COMMAND")
+
+    data = sub.add_parser("data", help="check the data, generate R4R")
+    data_sub = data.add_subparsers(metavar="ACTION")
+    p = data_sub.add_parser("check", parents=[common], help="verify checksums and schemas of every data file")
+    p.set_defaults(func=_data_check)
+    p = data_sub.add_parser("r4r", parents=[common], help="generate R4R from an R2R split")
+    p.add_argument("--split", required=True, choices=[s for s in R2R_SPLITS if s != "test"])
+    p.add_argument("--out", type=Path, help="write the R4R records (JSON) here")
+    p.add_argument("--stats", action="store_true", help='print one JSON line {"paths": N, "instructions": M, ...}')
+    p.set_defaults(func=_data_r4r)
+    data.set_defaults(func=lambda a: data.print_help() or 2)
+
+    p = sub.add_parser("run", parents=[common], help="run an agent on a split and write leaderboard trajectories")
+    p.add_argument("--agent", required=True, choices=AGENTS)
+    _task_args(p)
+    p.add_argument("--out", type=Path, required=True, help="predictions file (leaderboard JSON)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent")
+    p.add_argument("--max-steps", type=int, default=30, help="actions before an episode is stopped")
+    p.set_defaults(func=_run)
+
+    p = sub.add_parser("evaluate", parents=[common], help="score leaderboard trajectories")
+    _task_args(p)
+    p.add_argument("predictions", type=Path, help="leaderboard JSON: [{instr_id, trajectory}, ...]")
+    p.add_argument("--json", action="store_true", help="print one JSON line instead of a table")
+    p.add_argument("--require-all", action="store_true", help="fail if an episode of the split has no prediction")
+    p.add_argument("--allow-jumps", action="store_true", help="accept moves between non-adjacent viewpoints")
+    p.set_defaults(func=_evaluate)
+
+    p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
+    _task_args(p, default_split="val_unseen")
+    p.add_argument("--agents", nargs="+", choices=AGENTS, default=list(AGENTS))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, help="also write the table as JSON here")
+    p.set_defaults(func=_compare)
+    return parser
+
+
+def _task_args(p, default_split=None):
+    p.add_argument("--dataset", choices=DATASETS, default="r2r")
+    p.add_argument("--split", choices=R2R_SPLITS, default=default_split, required=default_split is None)
+
+
+def _context(args):
+    source = DataSource.resolve(args.data_root)
+    return source, GraphStore(source)
+
+
+def _data_check(args) -> int:
+    source = DataSource.resolve(args.data_root)
+    problems = check_data(source, not args.quiet)
+    for line in problems:
+        print(line)
+    print(f"{source}: " + ("all files match their checksums and schemas" if not problems
+                           else f"{len(problems)} problem(s)"))
+    return 1 if problems else 0
+
+
+def _data_r4r(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..data.r2r import load_r2r
+    from ..data.r4r import generate_r4r, r4r_stats
+
+    source, graphs = _context(args)
+    records = generate_r4r(load_r2r(source, args.split), graphs)
+    if args.out:
+        write_json_atomic(args.out, records)
+    if args.stats or not args.out:
+        print(json.dumps(r4r_stats(records)))
+    return 0
+
+
+def _agent(name: str, graphs, seed: int):
+    from ..agents import RandomWalkAgent, RandomWalkConfig, ShortestPathAgent
+
+    if name == "random":
+        return RandomWalkAgent(RandomWalkConfig(seed=seed))
+    return ShortestPathAgent(graphs)
+
+
+def _run(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..eval.runner import run_agent
+
+    source, graphs = _context(args)
+    episodes = load_task(args.dataset, args.split, source, graphs)
+    trajectories = run_agent(_agent(args.agent, graphs, args.seed), episodes, graphs, max_steps=args.max_steps,
+                             progress=not args.quiet)
+    write_json_atomic(args.out, trajectories)
+    print(f"wrote {len(trajectories)} trajectories to {args.out}")
+    return 0
+
+
+def _evaluate(args) -> int:
+    from ..eval.evaluate import evaluate, load_predictions
+    from ..experiments.tables import markdown_table
+
+    source, graphs = _context(args)
+    episodes = load_task(args.dataset, args.split, source, graphs)
+    report = evaluate(load_predictions(args.predictions), episodes, graphs, where=str(args.predictions),
+                      require_all=args.require_all, allow_jumps=args.allow_jumps)
+    if report.missing:
+        print(f"note: {len(report.missing)} of {len(episodes)} episodes have no prediction "
+              f"(first: {report.missing[0]}); metrics are over the {report.summary['episodes']} predicted",
+              file=sys.stderr)
+    if args.json:
+        print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in report.summary.items()}))
+    else:
+        print(markdown_table({args.predictions.name: report.summary}, f"{args.dataset.upper()} {args.split}"))
+    return 0
+
+
+def _compare(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..experiments.tables import compare_agents, markdown_table
+
+    source, graphs = _context(args)
+    episodes = load_task(args.dataset, args.split, source, graphs)
+    agents = [_agent(name, graphs, args.seed) for name in args.agents]
+    rows = compare_agents(agents, episodes, graphs, progress=not args.quiet)
+    print(markdown_table(rows, f"{args.dataset.upper()} {args.split}"))
+    if args.json:
+        write_json_atomic(args.json, rows, indent=2)
+    return 0
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__

@@ -1,0 +1,42 @@
+import numpy as np
+import pytest
+
+from stratxplore.data.connectivity import Connectivity
+from stratxplore.data.source import DataSource
+from stratxplore.env.graph import GraphStore, NavGraph
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_cache(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("STRATXPLORE_CACHE", str(tmp_path_factory.mktemp("cache")))
+    mp.delenv("STRATXPLORE_DATA_ROOT", raising=False)
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="session")
+def source():
+    return DataSource.resolve()
+
+
+@pytest.fixture(scope="session")
+def graphs(source):
+    return GraphStore(source)
+
+
+def make_graph(points, edges, scan="toy") -> NavGraph:
+    """A NavGraph from explicit positions and undirected edges (node i is named 'v{i}')."""
+    n = len(points)
+    nav = np.zeros((n, n), dtype=bool)
+    for a, b in edges:
+        nav[a, b] = nav[b, a] = True
+    conn = Connectivity(scan, tuple(f"v{i}" for i in range(n)), np.asarray(points, dtype=float),
+                        np.full(n, 1.5), nav)
+    return NavGraph.from_connectivity(conn)
+
+
+@pytest.fixture
+def line_graph():
+    """v0 - v1 - v2 - v3 one metre apart on the x axis, and v4 seven metres past v3."""
+    return make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
