@@ -40,3 +40,10 @@ def make_graph(points, edges, scan="toy") -> NavGraph:
 def line_graph():
     """v0 - v1 - v2 - v3 one metre apart on the x axis, and v4 seven metres past v3."""
     return make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
+
+
+@pytest.fixture(scope="session")
+def minilm(tmp_path_factory):
+    from stratxplore.features.embeddings import CachedEmbedder, MiniLMEmbedder
+
+    return CachedEmbedder(MiniLMEmbedder(), tmp_path_factory.mktemp("embeddings"))

@@ -52,3 +52,32 @@ def test_evaluate_reports_missing_episodes_and_errors(tmp_path, capsys):
 def test_data_check_command(capsys):
     assert main(["data", "check", "--quiet"]) == 0
     assert "all files match" in capsys.readouterr().out
+
+
+def test_data_encode(tmp_path, capsys):
+    out = tmp_path / "R2R_val_seen_enc.json"
+    assert main(["data", "encode", "--split", "val_seen", "--out", str(out), "--max-length", "80"]) == 0
+    records = json.loads(out.read_text())
+    assert len(records) == 340 and all(len(e) <= 80 and e[0] == 101 for r in records for e in r["instr_encodings"])
+    assert "wrote 1021 encoded instructions" in capsys.readouterr().out
+
+
+def test_features_objects_report(capsys):
+    assert main(["features", "objects", "--scans", "17DRP5sb8fy"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["scans"] == 1 and report["placed"] == 100 and report["residual_median_m"] < 0.05
+
+
+def test_features_build_and_bev_png(tmp_path, capsys):
+    from stratxplore.features.store import FeatureStore
+
+    out = tmp_path / "views_glove.h5"
+    assert main(["features", "build", "--embedding", "glove", "--out", str(out), "--quiet"]) == 0
+    stats = json.loads(capsys.readouterr().out)
+    assert stats["viewpoints"] == stats["written"] == 10567 and stats["dim"] == 51
+    store = FeatureStore(out)
+    assert len(store) == 10567 and store.shape == (36, 51)
+    png = tmp_path / "bev.png"
+    assert main(["features", "bev", "--scan", "17DRP5sb8fy", "--viewpoint", "10c252c90fa24ef3b698c6f54d984c5c",
+                 "--heading", "4.71", "--embedding", "glove", "--png", str(png)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -11,6 +11,7 @@ from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
 from ..env.tasks import DATASETS, load_task
+from ..features.embeddings import EMBEDDINGS
 
 AGENTS = ("random", "shortest")
 
@@ -46,7 +47,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, help="write the R4R records (JSON) here")
     p.add_argument("--stats", action="store_true", help='print one JSON line {"paths": N, "instructions": M, ...}')
     p.set_defaults(func=_data_r4r)
+    p = data_sub.add_parser("encode", parents=[common], help="WordPiece-encode a split (DUET's R2R_<split>_enc.json)")
+    p.add_argument("--split", required=True, choices=R2R_SPLITS)
+    p.add_argument("--out", type=Path, help="default: R2R_<split>_enc.json in the current folder")
+    p.add_argument("--max-length", type=int, help="truncate encodings to this many ids (ending in [SEP])")
+    p.set_defaults(func=_data_encode)
     data.set_defaults(func=lambda a: data.print_help() or 2)
+
+    features = sub.add_parser("features", help="observations built from the object annotations")
+    feat_sub = features.add_subparsers(metavar="ACTION")
+    p = feat_sub.add_parser("build", parents=[common], help="view features of every viewpoint into an HDF5 store")
+    p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
+    p.add_argument("--out", type=Path, help="default: $STRATXPLORE_CACHE/features/views_<embedding>.h5")
+    p.set_defaults(func=_features_build)
+    p = feat_sub.add_parser("objects", parents=[common], help="place objects in 3-D; report residuals as JSON")
+    p.add_argument("--scans", nargs="*", help="default: all")
+    p.set_defaults(func=_features_objects)
+    p = feat_sub.add_parser("bev", parents=[common], help="draw the ego-centric map input at a pose (PNG)")
+    p.add_argument("--scan", required=True)
+    p.add_argument("--viewpoint", required=True)
+    p.add_argument("--heading", type=float, default=0.0, help="radians, clockwise from +y")
+    p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
+    p.add_argument("--png", type=Path, required=True)
+    p.set_defaults(func=_features_bev)
+    features.set_defaults(func=lambda a: features.print_help() or 2)
 
     p = sub.add_parser("run", parents=[common], help="run an agent on a split and write leaderboard trajectories")
     p.add_argument("--agent", required=True, choices=AGENTS)
@@ -104,6 +128,54 @@ def _data_r4r(args) -> int:
         write_json_atomic(args.out, records)
     if args.stats or not args.out:
         print(json.dumps(r4r_stats(records)))
+    return 0
+
+
+def _data_encode(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..data.r2r import load_r2r, r2r_file
+    from ..data.tokenizer import WordPieceTokenizer, encode_split
+
+    source = DataSource.resolve(args.data_root)
+    load_r2r(source, args.split)  # validates every record before any is written
+    records = source.read_json(r2r_file(args.split))
+    out = args.out or Path(f"R2R_{args.split}_enc.json")
+    write_json_atomic(out, encode_split(records, WordPieceTokenizer(), args.max_length))
+    print(f"wrote {sum(len(r['instructions']) for r in records)} encoded instructions to {out}")
+    return 0
+
+
+def _features_build(args) -> int:
+    from ..features.build import build_view_features, default_store_path
+    from ..features.embeddings import make_embedder
+
+    source = DataSource.resolve(args.data_root)
+    out = args.out or default_store_path(args.embedding)
+    stats = build_view_features(source, make_embedder(args.embedding), out, progress=not args.quiet)
+    print(json.dumps(stats))
+    return 0
+
+
+def _features_objects(args) -> int:
+    from ..features.objects3d import placement_report
+    from ..features.scene import SceneObjects
+
+    source, graphs = _context(args)
+    scenes = SceneObjects(source, graphs)
+    print(json.dumps(placement_report([scenes[s] for s in (args.scans or list(graphs))])))
+    return 0
+
+
+def _features_bev(args) -> int:
+    from ..features.embeddings import make_embedder
+    from ..features.plot import draw_bev
+    from ..features.scene import SceneObjects
+
+    source, graphs = _context(args)
+    graph = graphs[args.scan]
+    builder = SceneObjects(source, graphs).bev_builder(args.scan, make_embedder(args.embedding))
+    draw_bev(builder, graph.node(args.viewpoint), args.heading, args.png)
+    print(f"wrote {args.png}")
     return 0
 
 

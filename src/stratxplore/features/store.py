@@ -1,0 +1,167 @@
+"""Feature stores in the field's HDF5 layouts, so real image features drop in unchanged.
+
+- View features (DUET/HAMT): one dataset per viewpoint, key ``f"{scan}_{viewpoint}"``, shape (36, D).
+- Patch features with depth (BEVBert): the same keys, (12, P, D) patch features in one file and (12, h, w) depth
+  in another.
+
+Reads are memory-mapped where the datasets allow it (contiguous, uncompressed: what ``write_view_features``
+writes), which makes a read a slice of the page cache; other files fall back to h5py reads.
+"""
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from ..data.errors import DataError
+
+
+def _open(path: Path):
+    import h5py
+
+    try:
+        return h5py.File(path, "r")
+    except FileNotFoundError:
+        raise DataError(str(path), None, "file not found") from None
+    except OSError as err:
+        raise DataError(str(path), None, f"not a readable HDF5 file ({err}); truncated or corrupt?") from None
+
+
+class FeatureStore:
+    """``store[f"{scan}_{viewpoint}"]`` or ``store.get(scan, viewpoint)``: a (36, D) float array."""
+
+    def __init__(self, path: str | os.PathLike, views: int = 36):
+        self.path = Path(path)
+        self._file = _open(self.path)
+        self.keys = sorted(self._file.keys())
+        if not self.keys:
+            raise DataError(str(self.path), None, "the store holds no viewpoint")
+        first = self._file[self.keys[0]]
+        if first.ndim != 2 or first.shape[0] != views:
+            raise DataError(str(self.path), f"key {self.keys[0]}", f"shape {first.shape}, expected ({views}, D)")
+        self.shape, self.dtype = first.shape, first.dtype
+        self.dim = self.shape[1]
+        self._views = self._memory_map()
+        self._checked: set[str] = set()
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._file
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def get(self, scan: str, viewpoint: str) -> np.ndarray:
+        return self[f"{scan}_{viewpoint}"]
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        if self._views is not None:
+            arr = self._views.get(key)
+        else:
+            arr = self._file[key][()] if key in self._file else None
+        if arr is None:
+            raise KeyError(f"{self.path}: no features for {key!r}")
+        if key not in self._checked:
+            if arr.shape != self.shape or not np.isfinite(arr).all():
+                raise DataError(str(self.path), f"key {key}", f"shape {arr.shape} (expected {self.shape}) "
+                                "or non-finite values")
+            self._checked.add(key)
+        return arr
+
+    def get_many(self, keys: Iterable[str]) -> np.ndarray:
+        return np.stack([self[k] for k in keys])
+
+    def _memory_map(self) -> dict[str, np.ndarray] | None:
+        size = self.path.stat().st_size
+        offsets = {}
+        for key in self.keys:
+            ds = self._file[key]
+            offset = ds.id.get_offset()
+            if ds.chunks is not None or ds.compression is not None or offset is None or ds.dtype != self.dtype:
+                return None
+            if offset + ds.size * ds.dtype.itemsize > size:
+                raise DataError(str(self.path), f"key {key}", "dataset runs past the end of the file (truncated?)")
+            offsets[key] = (offset, ds.shape)
+        mm = np.memmap(self.path, mode="r", dtype=np.uint8)
+        nbytes = int(np.prod(self.shape)) * self.dtype.itemsize
+        return {k: mm[o:o + nbytes].view(self.dtype).reshape(shape) for k, (o, shape) in offsets.items()}
+
+    def close(self) -> None:
+        self._views = None
+        self._file.close()
+
+
+class PatchFeatureStore:
+    """BEVBert-style inputs: ``store[key] -> (patches (12, P, D), depth (12, h, w))``."""
+
+    def __init__(self, features: str | os.PathLike, depth: str | os.PathLike):
+        self.features_path, self.depth_path = Path(features), Path(depth)
+        self._features, self._depth = _open(self.features_path), _open(self.depth_path)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._features and key in self._depth
+
+    def __getitem__(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        for f, path in ((self._features, self.features_path), (self._depth, self.depth_path)):
+            if key not in f:
+                raise KeyError(f"{path}: no entry for {key!r}")
+        patches, depth = self._features[key][()], self._depth[key][()]
+        if patches.ndim != 3 or depth.ndim != 3 or patches.shape[0] != depth.shape[0]:
+            raise DataError(str(self.features_path), f"key {key}",
+                            f"patch features {patches.shape} and depth {depth.shape} must be (V, P, D) and (V, h, w)")
+        if patches.shape[1] != depth.shape[1] * depth.shape[2]:
+            raise DataError(str(self.features_path), f"key {key}",
+                            f"{patches.shape[1]} patches but a {depth.shape[1]}x{depth.shape[2]} depth grid")
+        if not (np.isfinite(patches).all() and np.isfinite(depth).all()):
+            raise DataError(str(self.features_path), f"key {key}", "non-finite values")
+        return patches, depth
+
+
+def partial_path(path: str | os.PathLike) -> Path:
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+def write_view_features(path: str | os.PathLike, items: Iterable[tuple[str, np.ndarray]], *,
+                        attrs: dict | None = None, resume: bool = True, flush_every: int = 500) -> int:
+    """Write (key, (36, D)) items into ``path``, atomically: the work goes to ``path + '.partial'``, renamed when
+    complete. With ``resume`` an existing partial file is continued: keys already in it are skipped (see
+    ``partial_keys`` to avoid computing them), and its ``attrs`` must match. Returns how many items were written."""
+    import h5py
+
+    path, partial = Path(path), partial_path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        f = h5py.File(partial, "a" if resume else "w")
+    except OSError:
+        f = h5py.File(partial, "w")  # a partial file killed mid-write can be unreadable: start it again
+    written = 0
+    with f:
+        for k, v in (attrs or {}).items():
+            if k in f.attrs and f.attrs[k] != v:
+                raise DataError(str(partial), None, f"resuming a build with {k}={f.attrs[k]!r}, asked for {v!r}; "
+                                "remove the partial file or pass the same settings")
+            f.attrs[k] = v
+        for key, arr in items:
+            if key in f:
+                continue
+            f.create_dataset(key, data=arr)
+            written += 1
+            if written % flush_every == 0:
+                f.flush()
+    os.replace(partial, path)
+    return written
+
+
+def partial_keys(path: str | os.PathLike) -> set[str]:
+    """Keys already written by an interrupted ``write_view_features`` into ``path``."""
+    import h5py
+
+    partial = partial_path(path)
+    if not partial.is_file():
+        return set()
+    try:
+        with h5py.File(partial, "r") as f:
+            return set(f.keys())
+    except OSError:
+        return set()

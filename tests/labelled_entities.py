@@ -1,0 +1,78 @@
+"""Landmark entities of 45 real R2R val_seen instructions, labelled by hand (every third episode from the start
+of the file, the first instruction of each path).
+
+Policy: an entity is a mention of an object, a room or region, or a structure one steers by (door, wall, window,
+stairs, landing, pillar, gate). Singular, adjectives dropped ("round table" -> "table"), a compound kept only when
+it names one thing ("exit sign", "kitchen table", "laundry room"), otherwise split ("bedroom door" -> "bedroom",
+"door"). Not entities: "room" alone, area, floor, corner, side, end, top, bottom, house.
+"""
+
+LABELS = {
+    "5593_0": ["bedroom", "room divider"],
+    "711_0": ["bedroom", "bedroom", "door", "laundry room", "door"],
+    "6757_0": ["hallway", "exit sign", "hallway", "door", "table"],
+    "6488_0": ["dining room", "table", "front door", "stairs", "step"],
+    "1990_0": ["mirror", "patio", "patio"],
+    "3923_0": ["bathroom", "stairs"],
+    "2274_0": ["stairs", "tv", "wall", "table", "tv", "door", "bathroom"],
+    "1242_0": ["doorway", "doorway", "mirror", "carpet"],
+    "6995_0": ["bedroom", "hallway", "doorway"],
+    "139_0": ["bed", "door", "bedroom", "hallway", "hall", "bedroom", "blanket"],
+    "3437_0": ["stairs", "kitchen", "kitchen table"],
+    "4020_0": ["pillar"],
+    "5815_0": ["seat", "pillar", "divider"],
+    "4426_0": ["stairs", "unicycle"],
+    "5614_0": ["bathroom", "bedroom", "patio", "stairs", "stair"],
+    "5647_0": ["couch", "window", "window", "wall"],
+    "3938_0": ["office"],
+    "793_0": ["door", "hallway", "door", "bedroom"],
+    "510_0": ["stairs", "square"],
+    "6261_0": ["bed", "fireplace", "door", "door", "tub"],
+    "6854_0": ["wall", "table", "chair"],
+    "5241_0": ["couch", "door", "chest", "door", "crucifix", "doormat"],
+    "2470_0": ["screening room", "globe"],
+    "2685_0": ["garage", "door", "stairs", "landing", "chair", "step"],
+    "2242_0": ["washing machine", "dryer", "doorway", "bathroom", "hallway"],
+    "5057_0": ["bedroom", "door", "hall"],
+    "1366_0": ["living room", "hallway", "door", "kitchen", "refrigerator"],
+    "4599_0": ["door", "column", "chair"],
+    "356_0": ["pool room", "door", "sitting area", "sitting area", "door", "hallway", "hallway", "locker room",
+              "locker room"],
+    "1140_0": ["stairs", "art piece", "laundry room", "bathroom", "door"],
+    "2603_0": ["office room"],
+    "6525_0": ["entry", "kitchen table", "deck"],
+    "519_0": ["door", "table", "kitchen bar", "chair", "hallway", "bedroom"],
+    "5104_0": ["door", "painting"],
+    "3980_0": ["bookshelf", "desk", "stairs"],
+    "5354_0": ["rug", "staircase", "toilet"],
+    "5969_0": ["stairs", "stairs", "stairway", "stairs", "landing"],
+    "5051_0": ["mirror", "doorway", "doorway"],
+    "5384_0": ["patio", "chair"],
+    "2722_0": ["bathroom", "stairs", "gate"],
+    "4481_0": ["desk", "window", "rug"],
+    "4554_0": ["kitchen", "balcony", "couch", "cushion"],
+    "4619_0": ["furniture", "table"],
+    "5550_0": ["staircase", "corridor", "window", "bedroom", "corridor", "bed"],
+    "2616_0": ["pool", "pool", "massage room"],
+}
+
+# Labelled after the extractor's rules were frozen, from R2R val_unseen (every 150th episode), same policy:
+# a check that the rules were not fitted to the sample above.
+HELD_OUT = {
+    "4332_0": ["lobby", "exit"],
+    "2371_0": ["counter", "pool", "doorway"],
+    "6396_0": ["spa room", "pool", "bar", "step", "doorway"],
+    "2977_0": ["stairs", "doorway"],
+    "6842_0": ["couch", "sitting area"],
+    "1627_0": ["doorway", "doorway", "entrance", "dining room"],
+    "1239_0": ["dining room", "tv room", "door", "archway"],
+    "6919_0": ["stairs", "display case", "kitchen", "entryway"],
+    "1070_0": ["stairs", "hallway", "chandelier"],
+    "3914_0": ["kitchen", "hallway", "dining room"],
+    "7215_0": ["sink"],
+    "3552_0": ["hallway", "stairs", "step"],
+    "1195_0": ["stairs", "recliner", "fireplace"],
+    "3332_0": ["bathroom", "railing", "stairs", "step"],
+    "2290_0": ["bathroom", "stairs", "landing"],
+    "909_0": ["bedroom", "hall", "hall", "bedroom"],
+}
