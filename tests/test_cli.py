@@ -81,3 +81,19 @@ def test_features_build_and_bev_png(tmp_path, capsys):
     assert main(["features", "bev", "--scan", "17DRP5sb8fy", "--viewpoint", "10c252c90fa24ef3b698c6f54d984c5c",
                  "--heading", "4.71", "--embedding", "glove", "--png", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
+    out = tmp_path / "pred.json"
+    assert main(["run", "--agent", "heuristic", "--recovery", "--embedding", "glove", "--split", "val_seen",
+                 "--out", str(out), "--max-steps", "15", "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "wrote 1021 trajectories" in printed and "recovery: the switch fired" in printed
+    assert main(["evaluate", "--split", "val_seen", str(out), "--json", "--require-all"]) == 0
+    assert json.loads(capsys.readouterr().out)["episodes"] == 1021
+    study = tmp_path / "study"
+    assert main(["study", "recovery", "--splits", "val_seen", "--embedding", "glove", "--out", str(study),
+                 "--quiet"]) == 0
+    results = json.loads(study.with_suffix(".json").read_text())["results"]["val_seen"]
+    assert set(results) == {"without_recovery", "with_recovery", "switch"}
+    assert "| val_seen | yes |" in study.with_suffix(".md").read_text()

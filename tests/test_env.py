@@ -92,3 +92,16 @@ def test_batch_env_bad_actions(graphs):
         env.step(["nope"])
     with pytest.raises(ValueError, match="actions for 1 episodes"):
         env.step([None, None])
+
+
+def test_batch_env_follows_a_route_and_rejects_jumps(graphs):
+    g = graphs[SCAN]
+    env = BatchEnv(graphs)
+    env.reset([_episode(graphs, EAST)])
+    route = [EAST, START, WEST]
+    obs = env.step([route])[0]
+    assert obs.viewpoint == WEST and obs.step == 1
+    assert [t[0] for t in env.trajectories()[0]["trajectory"]] == [START] + route
+    far = next(v for v in g.ids if g.node(v) not in g.adjacent[g.node(WEST)] and v != WEST)
+    with pytest.raises(ValueError, match="route jumps from"):
+        env.step([[far]])

@@ -13,7 +13,7 @@ from ..env.graph import GraphStore
 from ..env.tasks import DATASETS, load_task
 from ..features.embeddings import EMBEDDINGS
 
-AGENTS = ("random", "shortest")
+AGENTS = ("random", "shortest", "heuristic")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,8 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agent", required=True, choices=AGENTS)
     _task_args(p)
     p.add_argument("--out", type=Path, required=True, help="predictions file (leaderboard JSON)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random agent")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and of calibration sampling")
     p.add_argument("--max-steps", type=int, default=30, help="actions before an episode is stopped")
+    p.add_argument("--recovery", action="store_true", help="wrap the agent's policy with the recovery module")
+    p.add_argument("--released-variant", action="store_true",
+                   help="recovery with every difference of the authors' released code (docs/recovery.md)")
+    p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="object/landmark embedding")
     p.set_defaults(func=_run)
 
     p = sub.add_parser("evaluate", parents=[common], help="score leaderboard trajectories")
@@ -87,6 +91,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--require-all", action="store_true", help="fail if an episode of the split has no prediction")
     p.add_argument("--allow-jumps", action="store_true", help="accept moves between non-adjacent viewpoints")
     p.set_defaults(func=_evaluate)
+
+    study = sub.add_parser("study", help="studies that write a table (Markdown and JSON)")
+    study_sub = study.add_subparsers(metavar="STUDY")
+    p = study_sub.add_parser("recovery", parents=[common],
+                             help="the heuristic policy with and without recovery: metrics, switch rate, helped/hurt")
+    p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
+    p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
+    p.add_argument("--released-variant", action="store_true")
+    p.add_argument("--max-steps", type=int, default=15)
+    p.add_argument("--out", type=Path, default=Path("results/recovery_study"),
+                   help="writes OUT.md and OUT.json")
+    p.set_defaults(func=_study_recovery)
+    study.set_defaults(func=lambda a: study.print_help() or 2)
 
     p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
     _task_args(p, default_split="val_unseen")
@@ -179,12 +196,39 @@ def _features_bev(args) -> int:
     return 0
 
 
-def _agent(name: str, graphs, seed: int):
+def _agent(name: str, graphs, seed: int, args=None, source=None):
     from ..agents import RandomWalkAgent, RandomWalkConfig, ShortestPathAgent
 
     if name == "random":
         return RandomWalkAgent(RandomWalkConfig(seed=seed))
-    return ShortestPathAgent(graphs)
+    if name == "shortest":
+        return ShortestPathAgent(graphs)
+    from ..agents.heuristic import LandmarkPolicy
+    from ..agents.policy import PolicyAgent
+    from ..agents.recovery_agent import RecoveryAgent
+
+    observations, heuristic = _heuristic(source, graphs, args)
+    policy = LandmarkPolicy(observations, heuristic)
+    if getattr(args, "recovery", False):
+        return RecoveryAgent(policy, observations, _recovery_config(args))
+    return PolicyAgent(policy)
+
+
+def _heuristic(source, graphs, args):
+    """The landmark policy's observations, and its confidence calibrated on R2R train."""
+    from ..agents.heuristic import calibrate
+    from ..features.embeddings import make_embedder
+    from ..features.provider import ObjectObservations
+
+    observations = ObjectObservations(source, make_embedder(args.embedding))
+    heuristic = calibrate(observations, load_task("r2r", "train", source, graphs), graphs, seed=args.seed)
+    return observations, heuristic
+
+
+def _recovery_config(args):
+    from ..recovery import RecoveryConfig
+
+    return RecoveryConfig.released() if args.released_variant else RecoveryConfig()
 
 
 def _run(args) -> int:
@@ -193,10 +237,32 @@ def _run(args) -> int:
 
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
-    trajectories = run_agent(_agent(args.agent, graphs, args.seed), episodes, graphs, max_steps=args.max_steps,
-                             progress=not args.quiet)
+    agent = _agent(args.agent, graphs, args.seed, args, source)
+    trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)
     print(f"wrote {len(trajectories)} trajectories to {args.out}")
+    logs = getattr(agent, "logs", None)
+    if logs is not None:
+        fired = sum(1 for log in logs.values() if log.explorations)
+        print(f"recovery: the switch fired {sum(log.explorations for log in logs.values())} times, "
+              f"in {fired} of {len(logs)} episodes")
+    return 0
+
+
+def _study_recovery(args) -> int:
+    args.seed = 0
+    from ..data.io import atomic_write, write_json_atomic
+    from ..experiments.recovery_study import recovery_study, study_markdown
+
+    source, graphs = _context(args)
+    observations, heuristic = _heuristic(source, graphs, args)
+    results = {split: recovery_study(load_task("r2r", split, source, graphs), graphs, observations, heuristic,
+                                     _recovery_config(args), args.max_steps, progress=not args.quiet)
+               for split in args.splits}
+    table = study_markdown(results)
+    print(table)
+    write_json_atomic(args.out.with_suffix(".json"), {"heuristic": heuristic.__dict__, "results": results}, indent=2)
+    atomic_write(args.out.with_suffix(".md"), lambda f: f.write(table + "\n"))
     return 0
 
 

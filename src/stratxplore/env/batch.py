@@ -2,7 +2,8 @@
 
 An action is a viewpoint id: a navigable neighbour (one move), any other node of the scan (the agent walks
 the shortest path there and every node passed is recorded, as a frontier jump by the recovery module must
-be), or ``None`` to stop. A move turns the agent toward the view of its target first, as panoramic agents do,
+be), a route (a list of viewpoint ids, each a neighbour of the one before: the agent walks exactly that, e.g.
+a path through the part of the graph it knows), or ``None`` to stop. Each is one step. A move turns the agent toward the view of its target first, as panoramic agents do,
 so the recorded heading and elevation are that view's centre. ``trajectories()`` gives the leaderboard format.
 """
 
@@ -60,7 +61,7 @@ class BatchEnv:
         self._agents = [_Agent(ep, self._graph(ep)) for ep in episodes]
         return self.observations()
 
-    def step(self, actions: Sequence[str | None]) -> list[Observation]:
+    def step(self, actions: Sequence[str | Sequence[str] | None]) -> list[Observation]:
         if len(actions) != len(self._agents):
             raise ValueError(f"got {len(actions)} actions for {len(self._agents)} episodes")
         for agent, action in zip(self._agents, actions):
@@ -98,17 +99,32 @@ class BatchEnv:
             raise KeyError(f"episode {episode.instr_id}: start {episode.start!r} is not in scan {episode.scan}")
         return graph
 
-    def _walk(self, agent: _Agent, target: str) -> None:
+    def _walk(self, agent: _Agent, target: str | Sequence[str]) -> None:
         graph = agent.graph
-        goal = graph.index.get(target)
-        if goal is None:
-            raise KeyError(f"episode {agent.episode.instr_id}: {target!r} is not a viewpoint of scan {graph.scan}")
-        for nxt in graph.path_nodes(agent.node, goal)[1:]:
+        if isinstance(target, str):
+            goal = self._node(agent, target)
+            route = graph.path_nodes(agent.node, goal)[1:]
+        else:
+            route = [self._node(agent, v) for v in target]
+            for a, b in zip([agent.node] + route[:-1], route):
+                if a != b and b not in graph.adjacent[a]:
+                    raise ValueError(f"episode {agent.episode.instr_id}: route jumps from {graph.ids[a]} to "
+                                     f"non-adjacent {graph.ids[b]}")
+            route = [b for a, b in zip([agent.node] + route[:-1], route) if a != b]
+        for nxt in route:
             hop = next(h for h in graph.hops[agent.node] if h.target == nxt)
             agent.heading = (hop.view % HEADING_COUNT) * VIEW_ANGLE
             agent.elevation = (hop.view // HEADING_COUNT - 1) * VIEW_ANGLE
             agent.node = nxt
             agent.trajectory.append([graph.ids[nxt], agent.heading, agent.elevation])
+
+    @staticmethod
+    def _node(agent: _Agent, viewpoint: str) -> int:
+        node = agent.graph.index.get(viewpoint)
+        if node is None:
+            raise KeyError(f"episode {agent.episode.instr_id}: {viewpoint!r} is not a viewpoint of scan "
+                           f"{agent.graph.scan}")
+        return node
 
     def _observe(self, agent: _Agent) -> Observation:
         graph, node, heading, elevation = agent.graph, agent.node, agent.heading, agent.elevation

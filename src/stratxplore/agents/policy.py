@@ -1,0 +1,41 @@
+"""The planner interface of the recovery module: per step, action scores over the candidates, a recovery
+confidence per candidate, and whether to stop. ``PolicyAgent`` acts on a policy greedily (exploit only)."""
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from ..env.batch import Observation
+
+
+@dataclass(frozen=True)
+class PolicyOutput:
+    action_scores: np.ndarray  # (n_candidates,) non-negative, summing to 1
+    confidences: np.ndarray  # (n_candidates,) S_conf in [0, 1]
+    stop: bool
+
+
+class Policy(Protocol):
+    name: str
+
+    def reset(self, observations: Sequence[Observation]) -> None: ...
+
+    def evaluate(self, observations: Sequence[Observation]) -> list[PolicyOutput]: ...
+
+
+class PolicyAgent:
+    """Takes the policy's best candidate, or stops when it says so."""
+
+    def __init__(self, policy: Policy):
+        self.policy, self.name = policy, policy.name
+
+    def reset(self, observations: Sequence[Observation]) -> None:
+        self.policy.reset(observations)
+
+    def act(self, observations: Sequence[Observation]) -> list[str | None]:
+        outputs = self.policy.evaluate(observations)
+        return [None if o.done or out.stop or not o.candidates
+                else o.candidates[int(np.argmax(out.action_scores))].viewpoint_id
+                for o, out in zip(observations, outputs)]

@@ -1,0 +1,60 @@
+"""The recovery module around a training-free policy: the same episodes with and without recovery, how often the
+switch fired, and the episodes where recovery helped (failure became success) or hurt (the reverse)."""
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..agents.heuristic import HeuristicConfig, LandmarkPolicy
+from ..agents.policy import PolicyAgent
+from ..agents.recovery_agent import RecoveryAgent
+from ..data.r2r import Episode
+from ..env.graph import NavGraph
+from ..eval.evaluate import evaluate
+from ..eval.runner import run_agent
+from ..features.provider import ObjectObservations
+from ..recovery import RecoveryConfig
+
+
+def recovery_study(episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], observations: ObjectObservations,
+                   heuristic: HeuristicConfig, recovery: RecoveryConfig = RecoveryConfig(), max_steps: int = 15,
+                   progress: bool = True) -> dict:
+    base_agent = PolicyAgent(LandmarkPolicy(observations, heuristic))
+    rec_agent = RecoveryAgent(LandmarkPolicy(observations, heuristic), observations, recovery)
+    base = evaluate(run_agent(base_agent, episodes, graphs, max_steps=max_steps, progress=progress), episodes, graphs)
+    rec = evaluate(run_agent(rec_agent, episodes, graphs, max_steps=max_steps, progress=progress), episodes, graphs)
+    sr_base = dict(zip(base.instr_ids, base.metrics["sr"]))
+    sr_rec = dict(zip(rec.instr_ids, rec.metrics["sr"]))
+    fired = [iid for iid, log in rec_agent.logs.items() if log.explorations > 0]
+    helped = [iid for iid in fired if sr_rec[iid] > sr_base[iid]]
+    hurt = [iid for iid in fired if sr_rec[iid] < sr_base[iid]]
+    n = len(episodes)
+    return {
+        "without_recovery": base.summary,
+        "with_recovery": rec.summary,
+        "switch": {
+            "explorations": int(sum(log.explorations for log in rec_agent.logs.values())),
+            "episodes_where_it_fired": len(fired),
+            "episodes_where_it_fired_pct": round(100 * len(fired) / max(n, 1), 2),
+            "mean_explorations_per_episode": round(float(np.mean([log.explorations for log in
+                                                                   rec_agent.logs.values()])), 3),
+            "helped": len(helped), "hurt": len(hurt),
+            "sr_where_fired_without": round(100 * float(np.mean([sr_base[i] for i in fired])), 2) if fired else None,
+            "sr_where_fired_with": round(100 * float(np.mean([sr_rec[i] for i in fired])), 2) if fired else None,
+            "examples_helped": helped[:5], "examples_hurt": hurt[:5],
+        },
+    }
+
+
+def study_markdown(results: Mapping[str, dict]) -> str:
+    lines = ["| split | recovery | TL | NE | SR | SPL | nDTW | switch fired (episodes) | helped | hurt |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for split, r in results.items():
+        sw = r["switch"]
+        for label, key in (("no", "without_recovery"), ("yes", "with_recovery")):
+            m = r[key]
+            extra = (f"{sw['episodes_where_it_fired']} ({sw['episodes_where_it_fired_pct']}%) | {sw['helped']} | "
+                     f"{sw['hurt']}" if label == "yes" else "- | - | -")
+            lines.append(f"| {split} | {label} | {m['tl']:.2f} | {m['ne']:.2f} | {m['sr']:.2f} | {m['spl']:.2f} | "
+                         f"{m['ndtw']:.2f} | {extra} |")
+    return "\n".join(lines)

@@ -1,0 +1,106 @@
+"""Frontier selection: rank the frontiers of the action memory and pick where to explore.
+
+1. candidates: frontiers with ``t_obs < t`` (not the neighbours just offered to the planner);
+2. ``S_act``: the summed action scores on a frontier's incoming edges;
+3. ``S_recency = exp(gamma (t_obs - t))``;
+4. ``S_novel``: the frontier's knowledge against the scene-object memory;
+5. ``S_align = exp(-DTW(K_path, K_entities) / (|K_path| |K_entities|))`` along the shortest known path from the start
+   to the frontier, only for frontiers with ``S_act > 0.5`` (others get 0);
+6. ``S = S_act * S_recency * (S_novel + S_align)``, normalised; the best frontier is the target.
+
+Ties go to the larger ``S_act * S_recency``, then the more recent, then the earlier discovered frontier.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .action_memory import ActionMemory
+from .config import RecoveryConfig
+from .scene_memory import SceneObjectMemory
+from .scores import (alignment_score, dtw_next_row, euclidean_costs, frontier_score, l2_novelty_score, normalise,
+                     novelty_scores, recency_score)
+
+
+@dataclass(frozen=True)
+class FrontierScore:
+    node: str
+    t_obs: int
+    action: float  # S_act
+    recency: float  # S_recency
+    novelty: float  # S_novel
+    alignment: float  # S_align (0 when not aligned)
+    score: float  # S
+    probability: float  # S normalised over the candidates
+
+
+@dataclass(frozen=True)
+class FrontierSelection:
+    ranked: list[FrontierScore]  # best first
+    target: str | None  # None when there is no frontier to explore
+    path: list[str]  # the known route from the current node to the target, both included ([] without a target)
+
+
+def select_frontier(memory: ActionMemory, scene: SceneObjectMemory, entities: np.ndarray, t: int, start: str,
+                    current: str, config: RecoveryConfig = RecoveryConfig()) -> FrontierSelection:
+    """``entities``: (m, D) embeddings of the instruction's landmarks, in order (m may be 0)."""
+    nodes = memory.nodes
+    candidates = [f for f in memory.frontiers() if nodes[f].t_obs < t]
+    if not candidates:
+        return FrontierSelection([], None, [])
+    action = np.array([memory.action_score(f) for f in candidates])
+    recency = np.array([recency_score(nodes[f].t_obs, t, config.gamma) for f in candidates])
+    knowledge = np.array([memory.knowledge(f) for f in candidates]).reshape(len(candidates), -1)
+    if config.novelty_measure == "l2":
+        novelty = np.array([l2_novelty_score(k, scene.total) for k in knowledge])
+    else:
+        novelty = novelty_scores(knowledge, scene.total, scene.novelty_cap)
+    decayed = normalise(action * recency)
+    if config.alignment_gate == "decayed_action":
+        aligned = decayed > config.decayed_action_min
+    else:
+        aligned = action > config.alignment_min_action
+    alignment = _alignments(memory, entities, start, candidates, knowledge, aligned, config)
+    base = decayed if config.recency_in_action else action * recency
+    score = np.array([frontier_score(b, 1.0, n, a) for b, n, a in zip(base, novelty, alignment)])
+    prob = normalise(score)
+    order = sorted(range(len(candidates)), key=lambda i: (-score[i], -action[i] * recency[i],
+                                                          -nodes[candidates[i]].t_obs, nodes[candidates[i]].order))
+    ranked = [FrontierScore(candidates[i], nodes[candidates[i]].t_obs, float(action[i]), float(recency[i]),
+                            float(novelty[i]), float(alignment[i]), float(score[i]), float(prob[i])) for i in order]
+    target = ranked[0].node
+    path = memory.path(current, target)
+    return FrontierSelection(ranked, target, path)
+
+
+def _alignments(memory, entities, start, candidates, knowledge, aligned, config) -> np.ndarray:
+    """S_align of each candidate. The DTW rows of a shared path prefix are computed once: the known shortest
+    paths from the start form a tree, and a frontier's table is its parent's rows plus its own last row."""
+    out = np.zeros(len(candidates))
+    if len(entities) == 0 or not aligned.any():
+        return out
+    dist, parent = memory.shortest_paths(start)
+    targets = [i for i in range(len(candidates)) if aligned[i] and (candidates[i] == start or candidates[i] in parent)]
+    # Every visited node on the paths to the aligned frontiers, parents first (nearer the start), then one batch
+    # of Euclidean costs against the entities.
+    needed = set()
+    for i in targets:
+        v = candidates[i]
+        while v != start and parent[v] not in needed:
+            v = parent[v]
+            needed.add(v)
+    prefix = sorted(needed, key=dist.__getitem__)
+    index = {v: k for k, v in enumerate(prefix)}
+    vectors = [memory.knowledge(v) for v in prefix] + [knowledge[i] for i in targets]
+    costs = euclidean_costs(np.array(vectors).reshape(len(vectors), -1), entities)
+    rows: dict[str, tuple[np.ndarray, int]] = {}  # visited node -> (last DTW row, path length)
+    for v in prefix:  # parents come before their children
+        above = (None, 0) if v == start else rows[parent[v]]
+        rows[v] = (dtw_next_row(above[0], costs[index[v]]), above[1] + 1)
+    plus_one = config.dtw_denominator == "product_plus_one"
+    for k, i in enumerate(targets):
+        f = candidates[i]
+        above = (None, 0) if f == start else rows[parent[f]]
+        last = dtw_next_row(above[0], costs[len(prefix) + k])
+        out[i] = alignment_score(float(last[-1]), above[1] + 1, len(entities), plus_one)
+    return out
