@@ -97,3 +97,13 @@ def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
     results = json.loads(study.with_suffix(".json").read_text())["results"]["val_seen"]
     assert set(results) == {"without_recovery", "with_recovery", "switch"}
     assert "| val_seen | yes |" in study.with_suffix(".md").read_text()
+
+
+def test_compare_is_the_quick_start_job(tmp_path, capsys):
+    table = tmp_path / "table.json"
+    assert main(["compare", "--split", "val_seen", "--embedding", "glove", "--quiet", "--json", str(table)]) == 0
+    out = capsys.readouterr().out
+    for name in ("random", "shortest", "heuristic", "heuristic+recovery"):
+        assert f"| {name} |" in out
+    rows = json.loads(table.read_text())
+    assert rows["shortest"]["sr"] == 100 and rows["random"]["episodes"] == 1021

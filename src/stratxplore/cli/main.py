@@ -14,6 +14,7 @@ from ..env.tasks import DATASETS, load_task
 from ..features.embeddings import EMBEDDINGS
 
 AGENTS = ("random", "shortest", "heuristic")
+COMPARED = AGENTS + ("heuristic+recovery",)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -107,8 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
     _task_args(p, default_split="val_unseen")
-    p.add_argument("--agents", nargs="+", choices=AGENTS, default=list(AGENTS))
+    p.add_argument("--agents", nargs="+", choices=COMPARED, default=list(COMPARED))
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
+    p.add_argument("--max-steps", type=int, default=15, help="actions before an episode is stopped")
     p.add_argument("--json", type=Path, help="also write the table as JSON here")
     p.set_defaults(func=_compare)
     return parser
@@ -196,7 +199,7 @@ def _features_bev(args) -> int:
     return 0
 
 
-def _agent(name: str, graphs, seed: int, args=None, source=None):
+def _agent(name: str, graphs, seed: int, args, source):
     from ..agents import RandomWalkAgent, RandomWalkConfig, ShortestPathAgent
 
     if name == "random":
@@ -209,26 +212,32 @@ def _agent(name: str, graphs, seed: int, args=None, source=None):
 
     observations, heuristic = _heuristic(source, graphs, args)
     policy = LandmarkPolicy(observations, heuristic)
-    if getattr(args, "recovery", False):
+    if name == "heuristic+recovery" or getattr(args, "recovery", False):
         return RecoveryAgent(policy, observations, _recovery_config(args))
     return PolicyAgent(policy)
 
 
+_HEURISTIC_CACHE: dict = {}
+
+
 def _heuristic(source, graphs, args):
-    """The landmark policy's observations, and its confidence calibrated on R2R train."""
+    """The landmark policy's observations, and its confidence calibrated on R2R train (once per command)."""
     from ..agents.heuristic import calibrate
     from ..features.embeddings import make_embedder
     from ..features.provider import ObjectObservations
 
-    observations = ObjectObservations(source, make_embedder(args.embedding))
-    heuristic = calibrate(observations, load_task("r2r", "train", source, graphs), graphs, seed=args.seed)
-    return observations, heuristic
+    key = (str(source.root), args.embedding, args.seed)
+    if key not in _HEURISTIC_CACHE:
+        observations = ObjectObservations(source, make_embedder(args.embedding))
+        heuristic = calibrate(observations, load_task("r2r", "train", source, graphs), graphs, seed=args.seed)
+        _HEURISTIC_CACHE[key] = observations, heuristic
+    return _HEURISTIC_CACHE[key]
 
 
 def _recovery_config(args):
     from ..recovery import RecoveryConfig
 
-    return RecoveryConfig.released() if args.released_variant else RecoveryConfig()
+    return RecoveryConfig.released() if getattr(args, "released_variant", False) else RecoveryConfig()
 
 
 def _run(args) -> int:
@@ -291,8 +300,8 @@ def _compare(args) -> int:
 
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
-    agents = [_agent(name, graphs, args.seed) for name in args.agents]
-    rows = compare_agents(agents, episodes, graphs, progress=not args.quiet)
+    agents = [_agent(name, graphs, args.seed, args, source) for name in args.agents]
+    rows = compare_agents(agents, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     print(markdown_table(rows, f"{args.dataset.upper()} {args.split}"))
     if args.json:
         write_json_atomic(args.json, rows, indent=2)

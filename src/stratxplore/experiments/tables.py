@@ -13,11 +13,11 @@ COLUMNS = (("tl", "TL"), ("ne", "NE"), ("sr", "SR"), ("osr", "OSR"), ("spl", "SP
 
 
 def compare_agents(agents: Sequence[Agent], episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
-                   progress: bool = True) -> dict[str, dict[str, float]]:
+                   max_steps: int = 30, progress: bool = True) -> dict[str, dict[str, float]]:
     """``{agent name: metrics summary}`` on the same episodes."""
     rows = {}
     for agent in agents:
-        trajectories = run_agent(agent, episodes, graphs, progress=progress)
+        trajectories = run_agent(agent, episodes, graphs, max_steps=max_steps, progress=progress)
         rows[agent.name] = evaluate(trajectories, episodes, graphs, where=f"{agent.name} trajectories").summary
     return rows
 
