@@ -27,7 +27,7 @@ def nx_graph(source, scan: str) -> nx.Graph:
     """The scan's graph the way the R2R evaluation scripts build it: networkx, Euclidean edge weights."""
     records = json.loads(source.read_bytes(f"connectivity/{scan}_connectivity.json"))
     graph = nx.Graph()
-    for i, rec in enumerate(records):
+    for rec in records:
         if not rec["included"]:
             continue
         p = np.array([rec["pose"][3], rec["pose"][7], rec["pose"][11]])

@@ -10,7 +10,7 @@ import math
 import random
 import time
 
-from _common import nx_graph, pin_one_core, report
+from _common import nx_graph, pin_one_core
 from stratxplore.data.source import DataSource
 from stratxplore.env import BatchEnv, GraphStore
 from stratxplore.env.tasks import load_task

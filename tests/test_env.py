@@ -7,7 +7,9 @@ from stratxplore.env import BatchEnv, Simulator
 
 DEG = math.pi / 180
 SCAN, START = "17DRP5sb8fy", "10c252c90fa24ef3b698c6f54d984c5c"
-WEST, NORTHWEST_DOWN, EAST = "0f37bd0737e349de9d536263a4bdd60d", "6800f98e9e67463e9928a4253253bc2f", "77a1a11978b04e9cbf74914c98578ab8"
+WEST = "0f37bd0737e349de9d536263a4bdd60d"
+NORTHWEST_DOWN = "6800f98e9e67463e9928a4253253bc2f"
+EAST = "77a1a11978b04e9cbf74914c98578ab8"
 
 
 def test_simulator_state_fields_and_field_of_view(graphs):

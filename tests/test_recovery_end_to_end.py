@@ -51,7 +51,8 @@ def observations(source, minilm):
 def test_a_wrong_turn_is_recovered(source, graphs, observations):
     episodes = load_task("r2r", "val_seen", source, graphs)
     # An episode whose start has a neighbour off the reference path, and a path long enough to matter.
-    ep = next(e for e in episodes if len(e.path) >= 5 and len(graphs[e.scan].neighbours[graphs[e.scan].node(e.start)]) >= 3)
+    ep = next(e for e in episodes
+              if len(e.path) >= 5 and len(graphs[e.scan].neighbours[graphs[e.scan].node(e.start)]) >= 3)
     g = graphs[ep.scan]
     off = [g.ids[j] for j in g.neighbours[g.node(ep.start)] if g.ids[j] not in ep.path]
     wrong = max(off, key=lambda v: g.distance(v, ep.goal))

@@ -30,7 +30,8 @@ def check_data(source: DataSource, progress: bool = True) -> list[str]:
             if rel not in sums:
                 problems.append(f"{source.path(rel)}: no checksum listed in SHA256SUMS")
             elif digest != sums[rel]:
-                problems.append(f"{source.path(rel)}: sha256 {digest[:12]}... does not match SHA256SUMS {sums[rel][:12]}...")
+                problems.append(f"{source.path(rel)}: sha256 {digest[:12]}... does not match SHA256SUMS "
+                                f"{sums[rel][:12]}...")
             load()
         except DataError as err:
             problems.append(str(err))

@@ -46,7 +46,8 @@ def generate_r4r(paths: list[NavPath], graphs: Mapping[str, Geodesics], max_gap:
                     "path": list(first.path[:-1]) + bridge + list(second.path[1:]),
                     "heading": first.heading,
                     "distance": first.distance + gap + second.distance,
-                    "instructions": [a.strip() + " " + b.strip() for a in first.instructions for b in second.instructions],
+                    "instructions": [a.strip() + " " + b.strip()
+                                     for a in first.instructions for b in second.instructions],
                     "shortest_path": graph.path(first.path[0], second.path[-1]),
                     "shortest_path_distance": graph.distance(first.path[0], second.path[-1]),
                     "first_path_id": first.path_id,

@@ -3,7 +3,8 @@
 An action is a viewpoint id: a navigable neighbour (one move), any other node of the scan (the agent walks
 the shortest path there and every node passed is recorded, as a frontier jump by the recovery module must
 be), a route (a list of viewpoint ids, each a neighbour of the one before: the agent walks exactly that, e.g.
-a path through the part of the graph it knows), or ``None`` to stop. Each is one step. A move turns the agent toward the view of its target first, as panoramic agents do,
+a path through the part of the graph it knows), or ``None`` to stop. Each is one step.
+A move turns the agent toward the view of its target first, as panoramic agents do,
 so the recorded heading and elevation are that view's centre. ``trajectories()`` gives the leaderboard format.
 """
 

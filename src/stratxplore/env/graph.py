@@ -50,8 +50,9 @@ class NavGraph:
 
     def __post_init__(self):
         object.__setattr__(self, "index", {v: i for i, v in enumerate(self.ids)})
-        rows, cols = np.nonzero(self.navigable)
-        object.__setattr__(self, "neighbours", tuple(np.split(cols, np.searchsorted(rows, np.arange(1, len(self.ids))))))
+        rows, cols = np.nonzero(self.navigable)  # row-major: each node's neighbours are one sorted run
+        runs = np.split(cols, np.searchsorted(rows, np.arange(1, len(self.ids))))
+        object.__setattr__(self, "neighbours", tuple(runs))
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -165,7 +166,8 @@ class GraphStore(Mapping[str, NavGraph]):
         try:
             path = self.source.path(connectivity_file(scan))
         except DataError:
-            raise DataError(str(self.source.root / connectivity_file(scan)), None, f"no connectivity for scan {scan!r}") from None
+            where = str(self.source.root / connectivity_file(scan))
+            raise DataError(where, None, f"no connectivity for scan {scan!r}") from None
         st = path.stat()
         key = f"{_CACHE_VERSION}|{path}|{st.st_size}|{st.st_mtime_ns}"
         return hashlib.sha256(key.encode()).hexdigest()[:16]

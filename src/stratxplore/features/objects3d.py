@@ -5,7 +5,8 @@ Camera model of the 36 views (pinhole, no distortion): 640x480 pixels, principal
 degrees from the viewpoint's camera position.
 
 An object seen from two or more viewpoints is placed at the least-squares intersection of the rays through its
-box centres, one per sighting (in the view where the box is most central): the point p minimising ``sum_i |(I - d_i d_i^T)(p - o_i)|^2``; its residual is the RMS distance from p
+box centres, one per sighting (in the view where the box is most central): the point p minimising
+``sum_i |(I - d_i d_i^T)(p - o_i)|^2``; its residual is the RMS distance from p
 to those rays. An object seen from one viewpoint is placed where the ray through the bottom centre of its box meets
 the floor (``height`` below the camera); so is one whose rays are near parallel or meet behind a camera. Objects
 that cannot be placed (an intersection behind a camera, a floor ray
