@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import pytest
 
@@ -107,3 +108,28 @@ def test_compare_is_the_quick_start_job(tmp_path, capsys):
         assert f"| {name} |" in out
     rows = json.loads(table.read_text())
     assert rows["shortest"]["sr"] == 100 and rows["random"]["episodes"] == 1021
+
+
+def test_train_run_and_resume_commands(tmp_path, capsys):
+    out = tmp_path / "run"
+    tiny = str(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
+    base = ["--config", tiny, "--out", str(out), "--quiet"]
+    assert main(["train", *base, "--set", "train_episodes=8"]) == 0
+    history = json.loads(capsys.readouterr().out)["history"]
+    assert len(history) == 1 and "val_unseen_sr" in history[0]
+    assert (out / "best.weights.pt").is_file() and (out / "config.yaml").is_file()
+    # Resuming a finished run with more epochs continues it; another learning rate is refused.
+    assert main(["train", *base, "--set", "train_episodes=8", "epochs=2", "--resume"]) == 0
+    assert json.loads(capsys.readouterr().out)["epochs"] == 2
+    assert main(["train", *base, "--set", "train_episodes=8", "lr=0.5", "--resume"]) == 1
+    assert "another configuration: lr" in capsys.readouterr().err
+    pred = tmp_path / "pred.json"
+    for agent in ("neural", "stratxplore"):
+        assert main(["run", "--agent", agent, "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",
+                     "--out", str(pred), "--max-steps", "5", "--quiet"]) == 0
+        assert "wrote 1021 trajectories" in capsys.readouterr().out
+    assert main(["run", "--agent", "neural", "--split", "val_seen", "--out", str(pred)]) == 1
+    assert "needs --checkpoint" in capsys.readouterr().err
+    assert main(["pretrain", "--config", tiny, "--out", str(tmp_path / "pt"), "--quiet",
+                 "--set", "pretrain_steps=4", "pretrain_tasks={sap: 1.0, dp: 1.0}"]) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] == 4

@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "stratxplore"
-ORDER = ["data", "env", "features", "recovery", "model", "agents", "train", "eval", "experiments", "cli"]
+# train and eval share a level in DESIGN.md; training validates with the evaluator, never the reverse.
+ORDER = ["data", "env", "features", "recovery", "model", "agents", "eval", "train", "experiments", "cli"]
 # recovery sits beside features: neither imports the other.
 PEERS = {("recovery", "features"), ("features", "recovery")}
 

@@ -15,6 +15,16 @@ class PolicyOutput:
     action_scores: np.ndarray  # (n_candidates,) non-negative, summing to 1
     confidences: np.ndarray  # (n_candidates,) S_conf in [0, 1]
     stop: bool
+    choice: str | list[str] | None = None  # the policy's own move when it is not its best candidate
+    # (a planner over the whole graph may pick a frontier further away: a route to walk)
+
+    def action(self, observation: Observation):
+        """What the policy wants done: None to stop, else a viewpoint or a route."""
+        if self.stop or not observation.candidates:
+            return None
+        if self.choice is not None:
+            return self.choice
+        return observation.candidates[int(np.argmax(self.action_scores))].viewpoint_id
 
 
 class Policy(Protocol):
@@ -36,6 +46,4 @@ class PolicyAgent:
 
     def act(self, observations: Sequence[Observation]) -> list[str | None]:
         outputs = self.policy.evaluate(observations)
-        return [None if o.done or out.stop or not o.candidates
-                else o.candidates[int(np.argmax(out.action_scores))].viewpoint_id
-                for o, out in zip(observations, outputs)]
+        return [None if o.done else out.action(o) for o, out in zip(observations, outputs)]

@@ -4,8 +4,6 @@ the best frontier when none is."""
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -53,5 +51,5 @@ class RecoveryAgent:
                 log.decisions.append(decision)
                 actions.append(decision.route)
             else:
-                actions.append(o.candidates[int(np.argmax(out.action_scores))].viewpoint_id)
+                actions.append(out.action(o))
         return actions

@@ -13,7 +13,7 @@ from ..env.graph import GraphStore
 from ..env.tasks import DATASETS, load_task
 from ..features.embeddings import EMBEDDINGS
 
-AGENTS = ("random", "shortest", "heuristic")
+AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
 COMPARED = AGENTS + ("heuristic+recovery",)
 
 
@@ -83,7 +83,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--released-variant", action="store_true",
                    help="recovery with every difference of the authors' released code (docs/recovery.md)")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="object/landmark embedding")
+    p.add_argument("--checkpoint", type=Path, help="trained planner for --agent neural|stratxplore")
     p.set_defaults(func=_run)
+
+    for name, helptext in (("train", "imitation learning on R2R train (resumable, TensorBoard logs in OUT/tb)"),
+                           ("pretrain", "pre-training on expert paths: MLM, SAP, MRC, DP (resumable)")):
+        p = sub.add_parser(name, parents=[common], help=helptext)
+        p.add_argument("--config", type=Path, default=Path("configs/default.yaml"), help="a preset from configs/")
+        p.add_argument("--out", type=Path, required=True, help="run folder: checkpoints, config.yaml, tb/")
+        p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt exactly")
+        p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                       help="override config fields, e.g. epochs=2 model.hidden=128")
+        p.add_argument("--init", type=Path, help="start from this checkpoint's weights (e.g. pre-training's)")
+        p.set_defaults(func=_train if name == "train" else _pretrain)
 
     p = sub.add_parser("evaluate", parents=[common], help="score leaderboard trajectories")
     _task_args(p)
@@ -206,6 +218,8 @@ def _agent(name: str, graphs, seed: int, args, source):
         return RandomWalkAgent(RandomWalkConfig(seed=seed))
     if name == "shortest":
         return ShortestPathAgent(graphs)
+    if name in ("neural", "stratxplore"):
+        return _neural_agent(name, graphs, args, source)
     from ..agents.heuristic import LandmarkPolicy
     from ..agents.policy import PolicyAgent
     from ..agents.recovery_agent import RecoveryAgent
@@ -215,6 +229,69 @@ def _agent(name: str, graphs, seed: int, args, source):
     if name == "heuristic+recovery" or getattr(args, "recovery", False):
         return RecoveryAgent(policy, observations, _recovery_config(args))
     return PolicyAgent(policy)
+
+
+def _neural_agent(name, graphs, args, source):
+    from ..agents.neural import NeuralPolicy
+    from ..agents.policy import PolicyAgent
+    from ..agents.recovery_agent import RecoveryAgent
+    from ..model import StratXplorePlanner
+    from ..train.checkpoint import load_checkpoint, load_weights
+    from ..train.trainer import make_views
+
+    if not getattr(args, "checkpoint", None):
+        raise ValueError(f"--agent {name} needs --checkpoint")
+    state = load_checkpoint(args.checkpoint)
+    model = StratXplorePlanner(state["config"].model)
+    load_weights(model, state)
+    observations = make_views(state["config"], source)
+    policy = NeuralPolicy(model, observations.views, graphs)
+    if name == "stratxplore":
+        return RecoveryAgent(policy, observations, _recovery_config(args))
+    return PolicyAgent(policy)
+
+
+def _train_config(args):
+    from ..train.config import from_dict, load_config, to_dict
+
+    config = load_config(args.config)
+    raw = to_dict(config)
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
+        target = raw
+        *parents, leaf = key.split(".")
+        for p in parents:
+            target = target[p]
+        if leaf not in target:
+            raise ValueError(f"--set: unknown config field {key!r}")
+        import yaml
+
+        target[leaf] = yaml.safe_load(value)
+    return from_dict(raw, str(args.config))
+
+
+def _train(args) -> int:
+    from ..train.trainer import Trainer
+
+    config = _train_config(args)
+    source = DataSource.resolve(args.data_root)
+    trainer = Trainer(config, args.out, source, resume=args.resume, progress=not args.quiet, init=args.init)
+    state = trainer.train()
+    if trainer.rank == 0:
+        print(json.dumps({"epochs": state["epoch"], "steps": state["step"], "history": state["history"]}))
+    return 0
+
+
+def _pretrain(args) -> int:
+    from ..train.pretrain import Pretrainer
+
+    config = _train_config(args)
+    source = DataSource.resolve(args.data_root)
+    trainer = Pretrainer(config, args.out, source, resume=args.resume, progress=not args.quiet, init=args.init)
+    print(json.dumps(trainer.train()))
+    return 0
 
 
 _HEURISTIC_CACHE: dict = {}

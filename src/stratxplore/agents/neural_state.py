@@ -1,0 +1,174 @@
+"""What the neural agent knows in an episode (its topological map), and the tensors the planner reads.
+
+``TopoMap`` grows by one observation per step: the current node becomes visited (with its pooled view feature and
+the step), each candidate becomes a frontier if it is new (its feature: the mean of the views pointing to it from
+the visited nodes that saw it), and the edges seen are kept with their lengths. ``collate`` turns a batch of maps
+and observations into padded tensors (node 0 is the stop token, candidate slot 0 the local stop token).
+"""
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+
+from ..env.batch import Observation
+from ..env.geometry import VIEW_ELEVATIONS, VIEW_HEADINGS, wrap_angle
+from ..features.view_features import node_feature
+
+STOP, VISITED, FRONTIER = 0, 1, 2  # node kinds; local kinds: stop 0, candidate 1, context 2
+
+
+class TopoMap:
+    def __init__(self):
+        self.nodes: list[str] = []
+        self.index: dict[str, int] = {}
+        self.visited_at: dict[str, int] = {}
+        self.feature: dict[str, np.ndarray] = {}  # visited: pooled view feature
+        self.seen: dict[str, tuple[np.ndarray, int]] = {}  # frontier: (sum of view features toward it, count)
+        self.position: dict[str, tuple[float, float, float]] = {}
+        self.edges: list[tuple[int, int, float]] = []
+        self._edge_set: set[tuple[int, int]] = set()
+
+    def _add(self, v: str) -> int:
+        if v not in self.index:
+            self.index[v] = len(self.nodes)
+            self.nodes.append(v)
+        return self.index[v]
+
+    def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
+        """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
+        here = self._add(o.viewpoint)
+        self.visited_at.setdefault(o.viewpoint, o.step)
+        # The pooled object embedding, then the mean coverage: the same layout as a view feature.
+        self.feature[o.viewpoint] = np.append(node_feature(views), views[:, -1].mean())
+        self.position[o.viewpoint] = position
+        self.seen.pop(o.viewpoint, None)
+        for c in o.candidates:
+            j = self._add(c.viewpoint_id)
+            self.position.setdefault(c.viewpoint_id, c.point)
+            if (here, j) not in self._edge_set:
+                self._edge_set |= {(here, j), (j, here)}
+                self.edges.append((here, j, c.rel_distance))
+            if c.viewpoint_id not in self.visited_at:
+                total, n = self.seen.get(c.viewpoint_id, (0.0, 0))
+                self.seen[c.viewpoint_id] = (total + views[c.view_index], n + 1)
+
+    def node_features(self, dim: int) -> np.ndarray:
+        out = np.zeros((len(self.nodes), dim), np.float32)
+        for i, v in enumerate(self.nodes):
+            if v in self.feature:
+                out[i] = self.feature[v]
+            elif v in self.seen:
+                total, n = self.seen[v]
+                out[i] = total / n
+        return out
+
+    def shortest(self, source: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All-pairs known-graph distances (N, N), and the distances and predecessors from ``source``."""
+        n = len(self.nodes)
+        rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
+            if self.edges else ((), (), ())
+        graph = csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
+        dist, pred = shortest_path(graph, method="D", directed=True, return_predecessors=True)
+        return dist, dist[source], pred[source]
+
+    def route(self, source: str, target: str) -> list[str]:
+        """The known shortest path source -> target, source excluded."""
+        _, _, pred = self.shortest(self.index[source])
+        out, j = [], self.index[target]
+        while j != self.index[source]:
+            out.append(self.nodes[j])
+            j = int(pred[j])
+            if j < 0:
+                raise ValueError(f"{target} is not reachable from {source} in the agent's map")
+        return out[::-1]
+
+
+def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_feats: Sequence[np.ndarray],
+            text_ids: Sequence[Sequence[int]], feature_dim: int, max_steps: int,
+            local_context: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> dict:
+    """Padded planner inputs for one step of a batch (maps already updated with ``observations``).
+
+    ``local_context``: per agent (features (K, F), 4-d positions (K, 4)) to use instead of the 36 views (the BEV
+    cells); by default the views and their angles relative to the agent.
+    """
+    b = len(maps)
+    n_max = 1 + max(len(m.nodes) for m in maps)
+    c_max = max(1, max(len(o.candidates) for o in observations))
+    ctx = [(v, _view_angles(o)) for v, o in zip(view_feats, observations)] if local_context is None else local_context
+    t_max = 1 + c_max + max(len(f) for f, _ in ctx)
+    l_max = max(len(ids) for ids in text_ids)
+    out = {
+        "text_ids": torch.zeros(b, l_max, dtype=torch.long), "text_mask": torch.zeros(b, l_max, dtype=torch.bool),
+        "node_feats": torch.zeros(b, n_max, feature_dim), "node_pose": torch.zeros(b, n_max, 5),
+        "node_step": torch.zeros(b, n_max, dtype=torch.long), "node_kind": torch.zeros(b, n_max, dtype=torch.long),
+        "node_mask": torch.zeros(b, n_max, dtype=torch.bool), "node_dist": torch.zeros(b, n_max, n_max),
+        "node_allowed": torch.zeros(b, n_max, dtype=torch.bool), "first_hop": torch.zeros(b, n_max, dtype=torch.long),
+        "local_feats": torch.zeros(b, t_max, feature_dim), "local_angle": torch.zeros(b, t_max, 4),
+        "local_kind": torch.zeros(b, t_max, dtype=torch.long), "local_mask": torch.zeros(b, t_max, dtype=torch.bool),
+        "cand_token": torch.zeros(b, c_max, dtype=torch.long), "cand_mask": torch.zeros(b, c_max, dtype=torch.bool),
+        "cand_node": torch.zeros(b, c_max, dtype=torch.long),
+    }
+    for i, (m, o, views, ids) in enumerate(zip(maps, observations, view_feats, text_ids)):
+        out["text_ids"][i, :len(ids)] = torch.as_tensor(ids)
+        out["text_mask"][i, :len(ids)] = True
+        n = len(m.nodes)
+        here = m.index[o.viewpoint]
+        all_dist, dist_here, pred = m.shortest(here)
+        out["node_feats"][i, 1:n + 1] = torch.from_numpy(m.node_features(feature_dim))
+        out["node_pose"][i, 1:n + 1] = torch.from_numpy(_poses(m, o))
+        for k, v in enumerate(m.nodes, 1):
+            visited = v in m.visited_at
+            out["node_step"][i, k] = m.visited_at[v] + 1 if visited else 0
+            out["node_kind"][i, k] = VISITED if visited else FRONTIER
+            out["node_allowed"][i, k] = not visited
+        out["node_mask"][i, :n + 1] = True
+        out["node_allowed"][i, 0] = True
+        finite = np.where(np.isfinite(all_dist), all_dist, 100.0)
+        out["node_dist"][i, 1:n + 1, 1:n + 1] = torch.from_numpy(finite)
+        # Candidate slots, and each node's first hop on its known route from here.
+        slot = {}
+        for k, c in enumerate(o.candidates):
+            j = m.index[c.viewpoint_id]
+            slot[j] = k + 1
+            out["cand_node"][i, k] = j + 1
+            out["cand_token"][i, k] = k + 1
+            out["cand_mask"][i, k] = True
+        for j in range(n):
+            hop = j
+            while hop >= 0 and int(pred[hop]) != here and hop != here:
+                hop = int(pred[hop])
+            out["first_hop"][i, j + 1] = slot.get(hop, 0)
+        # Local tokens: stop, candidates, context.
+        feats, pos = ctx[i]
+        nc = len(o.candidates)
+        out["local_kind"][i, 1:1 + nc] = 1
+        out["local_kind"][i, 1 + nc:1 + nc + len(feats)] = 2
+        if nc:
+            out["local_feats"][i, 1:1 + nc] = torch.from_numpy(views[[c.view_index for c in o.candidates]])
+            out["local_angle"][i, 1:1 + nc] = torch.tensor(
+                [[math.cos(c.rel_heading), math.sin(c.rel_heading), math.cos(c.rel_elevation),
+                  math.sin(c.rel_elevation)] for c in o.candidates], dtype=torch.float32)
+        out["local_feats"][i, 1 + nc:1 + nc + len(feats)] = torch.from_numpy(np.asarray(feats, np.float32))
+        out["local_angle"][i, 1 + nc:1 + nc + len(feats)] = torch.from_numpy(np.asarray(pos, np.float32))
+        out["local_mask"][i, :1 + nc + len(feats)] = True
+    return out
+
+
+def _view_angles(o: Observation) -> np.ndarray:
+    h = wrap_angle(VIEW_HEADINGS - o.heading)
+    e = VIEW_ELEVATIONS - o.elevation
+    return np.stack([np.cos(h), np.sin(h), np.cos(e), np.sin(e)], 1).astype(np.float32)
+
+
+def _poses(m: TopoMap, o: Observation) -> np.ndarray:
+    """(N, 5) [cos h, sin h, cos e, sin e, distance / 10] of every node relative to the agent's pose."""
+    here = np.asarray(m.position[o.viewpoint])
+    pts = np.array([m.position[v] for v in m.nodes]) - here
+    horiz = np.hypot(pts[:, 0], pts[:, 1])
+    h = wrap_angle(np.arctan2(pts[:, 0], pts[:, 1]) - o.heading)
+    e = np.arctan2(pts[:, 2], horiz) - o.elevation
+    return np.stack([np.cos(h), np.sin(h), np.cos(e), np.sin(e), np.linalg.norm(pts, axis=1) / 10], 1)

@@ -1,0 +1,65 @@
+"""The StratXplore planner (exploitation half): text encoder, global and local branches, fusion and heads.
+
+Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); outputs:
+- ``logits`` (B, N): fused scores over the agent's graph nodes, index 0 = stop, -inf where not allowed;
+- ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate;
+- ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes);
+- ``global``, ``local`` hidden states for the pre-training heads.
+"""
+
+import torch
+from torch import nn
+
+from .config import ModelConfig
+from .global_planner import GlobalPlanner
+from .heads import DynamicFusion, ffn
+from .local_planner import LocalPlanner
+from .text_encoder import TextEncoder
+
+
+class StratXplorePlanner(nn.Module):
+    def __init__(self, config: ModelConfig):
+        super().__init__()
+        self.config = config
+        h = config.hidden
+        self.text = TextEncoder(config)
+        self.global_planner = GlobalPlanner(config)
+        self.local_planner = LocalPlanner(config)
+        self.global_score = ffn(h, 1, config.dropout)
+        self.local_score = ffn(h, 1, config.dropout)
+        self.fusion = DynamicFusion(h)
+        self.confidence = ffn(h, 1, config.dropout)
+        self.deviation = ffn(h, 3, config.dropout)
+        # Pre-training heads.
+        # MLM decodes with the text encoder's word embeddings (tied, as in BERT): no 30522 x 384 matrix of its own.
+        self.mlm = nn.Sequential(nn.Linear(config.text_dim, config.text_dim), nn.GELU(), nn.LayerNorm(config.text_dim))
+        self.mlm_bias = nn.Parameter(torch.zeros(config.vocab_size))
+        self.mlm_fuse = nn.MultiheadAttention(config.text_dim, 4, batch_first=True, kdim=h, vdim=h)
+        self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
+
+    def forward(self, batch: dict, text: torch.Tensor | None = None) -> dict:
+        if text is None:
+            text = self.text(batch["text_ids"], batch["text_mask"], batch.get("text_keys"))
+        tmask = batch["text_mask"]
+        g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
+                                batch["node_mask"], batch["node_dist"], text, tmask)  # (B, N, H)
+        loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
+                                 batch["local_mask"], text, tmask)  # (B, T, H)
+        cand = torch.gather(loc, 1, batch["cand_token"].unsqueeze(-1).expand(-1, -1, loc.shape[-1]))  # (B, C, H)
+        global_logits = self.global_score(g).squeeze(-1)  # (B, N)
+        local_logits = torch.cat([self.local_score(loc[:, :1]), self.local_score(cand)], 1).squeeze(-1)  # (B, 1+C)
+        local_logits = local_logits.masked_fill(~torch.cat([torch.ones_like(batch["cand_mask"][:, :1]),
+                                                            batch["cand_mask"]], 1), float("-inf"))
+        fused, sigma = self.fusion(g[:, 0], loc[:, 0], global_logits, local_logits, batch["first_hop"])
+        fused = fused.masked_fill(~batch["node_allowed"], float("-inf"))
+        return {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
+                "confidence": torch.sigmoid(self.confidence(cand).squeeze(-1)),
+                "deviation": self.deviation(g), "global": g, "local": loc, "text": text}
+
+    def mlm_logits(self, ids, mask, graph, graph_mask) -> torch.Tensor:
+        """Masked-language-model scores: the text encoder's outputs attend to the graph tokens, then a vocabulary
+        head. (B, L) -> (B, L, vocab)."""
+        tokens = self.text.encode_tokens(ids, mask)
+        fused = self.mlm_fuse(tokens, graph, graph, key_padding_mask=~graph_mask, need_weights=False)[0]
+        words = self.text.bert.embeddings.word_embeddings.weight  # (vocab, text_dim)
+        return self.mlm(tokens + fused) @ words.T + self.mlm_bias

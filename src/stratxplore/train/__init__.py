@@ -1,0 +1,1 @@
+"""Training: typed configs, imitation learning, pre-training, checkpoints that resume exactly, DDP."""

@@ -1,0 +1,92 @@
+"""Typed training configuration, saved as YAML beside every checkpoint."""
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import yaml
+
+from ..data.errors import DataError
+from ..model.config import ModelConfig
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    embedding: Literal["minilm", "glove"] = "minilm"
+    batch_size: int = 8
+    lr: float = 2e-4
+    weight_decay: float = 0.01
+    warmup_steps: int = 200
+    epochs: int = 1
+    max_steps: int = 15  # actions per episode
+    loss_lambda: float = 0.4  # L = lambda * CE(action) + (1 - lambda) * MSE(S_conf, 1 - d_c / d_max)
+    d_max: float = 3.0
+    teacher_prob: tuple[float, float] = (1.0, 0.5)  # teacher forcing probability, first to last epoch
+    seed: int = 0
+    train_split: str = "train"
+    train_episodes: int | None = None  # a prefix of the shuffled split (tests, quick runs)
+    val_splits: tuple[str, ...] = ("val_seen", "val_unseen")
+    val_episodes: int | None = None  # None: the whole split
+    checkpoint_every: int = 200  # batches
+    log_every: int = 20
+    bf16: bool = False  # autocast for training on hardware where it helps
+    # Pre-training task mix: relative weights of MLM, SAP, MRC, DP (OG needs REVERIE: see pretrain.py).
+    pretrain_tasks: dict[str, float] = field(default_factory=lambda: {"mlm": 1.0, "sap": 1.0, "mrc": 1.0, "dp": 1.0})
+    pretrain_steps: int = 1000
+
+    def __post_init__(self):
+        dim = {"minilm": 385, "glove": 51}[self.embedding]
+        if self.model.feature_dim != dim:
+            raise ValueError(f"embedding {self.embedding!r} gives {dim}-d view features, but model.feature_dim is "
+                             f"{self.model.feature_dim}")
+
+
+def to_dict(config) -> dict:
+    return dataclasses.asdict(config)
+
+
+def from_dict(raw: dict, where: str = "config") -> TrainConfig:
+    try:
+        model = ModelConfig(**raw.get("model", {}))
+        rest = {k: v for k, v in raw.items() if k != "model"}
+        for key in ("teacher_prob", "val_splits"):
+            if key in rest:
+                rest[key] = tuple(rest[key])
+        return TrainConfig(model=model, **rest)
+    except TypeError as err:
+        raise DataError(where, None, f"not a training configuration ({err})") from None
+
+
+def load_config(path: str | Path) -> TrainConfig:
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise DataError(str(path), None, f"cannot read the configuration ({err})") from None
+    return from_dict(raw, str(path))
+
+
+def dump_config(config: TrainConfig) -> str:
+    return yaml.safe_dump(to_dict(config), sort_keys=False)
+
+
+# Fields that may change when a run resumes: they do not change what the weights mean.
+RESUMABLE = {"epochs", "checkpoint_every", "log_every", "val_episodes", "val_splits"}
+
+
+def config_differences(saved: TrainConfig, current: TrainConfig) -> list[str]:
+    a, b = _flat(to_dict(saved)), _flat(to_dict(current))
+    return [f"{k}: checkpoint has {a.get(k)!r}, asked for {b.get(k)!r}" for k in sorted(set(a) | set(b))
+            if a.get(k) != b.get(k) and k.split(".")[0] not in RESUMABLE]
+
+
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict) and k != "pretrain_tasks":
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = list(v) if isinstance(v, tuple) else v
+    return out

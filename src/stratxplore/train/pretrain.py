@@ -1,0 +1,172 @@
+"""Pre-training on offline expert paths (R2R train) with a configurable mix of tasks.
+
+- SAP, single-step action prediction: follow the reference path for a random number of moves; predict the next
+  reference node (or stop at the end) from the fused scores.
+- MLM, masked language modelling: 15% of the instruction's tokens masked (80% [MASK], 10% random, 10% kept); the
+  text encoder's outputs attend to the graph, and a head tied to the word embeddings predicts them.
+- MRC, masked region classification: up to 3 panorama views with objects are hidden from the local branch; predict
+  the distribution of object classes (area-weighted) each showed.
+- DP, deviation prediction: walk a perturbed reference path (``perturb.py``); label every visited node on track,
+  deviated or recovering.
+- OG (object grounding on REVERIE) is not built: REVERIE's instructions are not bundled (see the closing note).
+Each batch draws one task with probability proportional to ``pretrain_tasks``.
+"""
+
+import random
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from ..data.tokenizer import MASK_ID
+from ..env.batch import BatchEnv
+from .perturb import kind_distribution, perturb_path
+from .trainer import Trainer, average_gradients
+
+
+class Pretrainer(Trainer):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        vocab = self.observations.vocab
+        if self.model.config.mrc_classes not in (0, len(vocab.names)) and self.config.pretrain_tasks.get("mrc"):
+            raise ValueError(f"model.mrc_classes is {self.model.config.mrc_classes}, the object vocabulary has "
+                             f"{len(vocab.names)} names")
+        self.task_rng = random.Random(self.config.seed + 17 * (self.rank + 1))
+        self.kinds: list = []
+
+    def train(self, max_batches: int | None = None) -> dict:
+        cfg = self.config
+        tasks = [t for t, w in cfg.pretrain_tasks.items() if w > 0 and (t != "mrc" or self.model.mrc is not None)]
+        weights = [cfg.pretrain_tasks[t] for t in tasks]
+        self.state.setdefault("losses", {t: [] for t in tasks})
+        bar = tqdm(total=cfg.pretrain_steps, initial=self.state["step"], desc="pretrain", unit="batch",
+                   disable=not self.progress or self.rank != 0)
+        done = 0
+        order = self.epoch_order(0)
+        while self.state["step"] < cfg.pretrain_steps and (max_batches is None or done < max_batches):
+            step = self.state["step"]
+            task = self.task_rng.choices(tasks, weights)[0]
+            start = (step * cfg.batch_size * self.world) % max(1, len(order) - cfg.batch_size * self.world)
+            shard = order[start:start + cfg.batch_size * self.world][self.rank::self.world]
+            self.model.train()
+            loss = getattr(self, f"_{task}")(shard)
+            self.optimizer.zero_grad()
+            loss.backward()
+            average_gradients(self.model, self.world)
+            torch.nn.utils.clip_grad_norm_(self.model.parameters(), 5.0)
+            self.optimizer.step()
+            self.scheduler.step()
+            self.state["losses"][task].append(loss.item())
+            self.state["step"] += 1
+            done += 1
+            bar.update(1)
+            bar.set_postfix(task=task, loss=f"{loss.item():.3f}")
+            if self.rank == 0 and self.writer is not None:
+                self.writer.add_scalar(f"pretrain/{task}", loss.item(), self.state["step"])
+            if self.state["step"] % cfg.checkpoint_every == 0:
+                self.save("last.pt")
+        bar.close()
+        self.save("last.pt")
+        return {"steps": self.state["step"], "perturbations": kind_distribution(self.kinds),
+                "mean_loss_first_last": {t: (float(np.mean(v[:10])), float(np.mean(v[-10:]))) if v else None
+                                         for t, v in self.state["losses"].items()}}
+
+    # --- batches ---------------------------------------------------------------------------------------------
+
+    def _walk(self, episodes, routes):
+        """Walk each episode along its route (node indices, start first); the maps follow. Returns the last
+        observations and the planner's inputs there."""
+        env = BatchEnv(self.graphs)
+        obs = env.reset(episodes)
+        self.policy.reset(obs)
+        for k in range(1, max(len(r) for r in routes)):
+            self.policy.observe([o for o in obs if not o.done])
+            actions = []
+            for o, r, ep in zip(obs, routes, episodes):
+                actions.append(self.graphs[ep.scan].ids[r[k]] if k < len(r) and not o.done else None)
+            obs = env.step(actions)
+        return obs, self.policy.inputs(obs)
+
+    def _prefixes(self, episodes):
+        routes, nexts = [], []
+        for ep in episodes:
+            g = self.graphs[ep.scan]
+            path = [g.node(v) for v in ep.path]
+            k = self.task_rng.randrange(len(path))
+            routes.append(path[:k + 1])
+            nexts.append(path[k + 1] if k + 1 < len(path) else None)
+        return routes, nexts
+
+    def _sap(self, episodes):
+        routes, nexts = self._prefixes(episodes)
+        obs, batch = self._walk(episodes, routes)
+        out = self.model(batch)
+        index = [self.policy.maps[o.instr_id].index for o in obs]
+        target = torch.tensor([0 if nxt is None else index[i][self.graphs[o.scan].ids[nxt]] + 1
+                               for i, (o, nxt) in enumerate(zip(obs, nexts))])
+        return F.cross_entropy(out["logits"], target)
+
+    def _mlm(self, episodes):
+        routes, _ = self._prefixes(episodes)
+        obs, batch = self._walk(episodes, routes)
+        out = self.model(batch)
+        ids, mask = batch["text_ids"], batch["text_mask"]
+        special = (ids == 101) | (ids == 102) | ~mask
+        chosen = (torch.rand(ids.shape, generator=self._gen()) < 0.15) & ~special
+        chosen[0, 1] |= not chosen.any()  # at least one token
+        masked = ids.clone()
+        roll = torch.rand(ids.shape, generator=self._gen())
+        masked[chosen & (roll < 0.8)] = MASK_ID
+        swap = chosen & (roll >= 0.8) & (roll < 0.9)
+        masked[swap] = torch.randint(1000, self.model.config.vocab_size, (int(swap.sum()),), generator=self._gen())
+        logits = self.model.mlm_logits(masked, mask, out["global"], batch["node_mask"])
+        return F.cross_entropy(logits[chosen], ids[chosen])
+
+    def _mrc(self, episodes):
+        routes, _ = self._prefixes(episodes)
+        obs, batch = self._walk(episodes, routes)
+        vocab, objects = self.observations.vocab, self.observations.objects
+        tokens, targets = [], []
+        for i, o in enumerate(obs):
+            hist = np.zeros((36, len(vocab.names)))
+            for ob in objects.get((o.scan, o.viewpoint), []):
+                np.add.at(hist, (ob.views, vocab.rows[ob.name]), ob.boxes[:, 2] * ob.boxes[:, 3])
+            seen = np.flatnonzero(hist.sum(1) > 0)
+            for v in self.task_rng.sample(list(seen), min(3, len(seen))):
+                t = 1 + len(o.candidates) + v
+                batch["local_feats"][i, t] = 0.0
+                tokens.append((i, t))
+                targets.append(hist[v] / hist[v].sum())
+        if not tokens:
+            return self._sap(episodes)
+        out = self.model(batch)
+        idx = torch.tensor(tokens)
+        logits = self.model.mrc(out["local"][idx[:, 0], idx[:, 1]])
+        target = torch.from_numpy(np.array(targets, np.float32))
+        return -(target * F.log_softmax(logits, -1)).sum(-1).mean()
+
+    def _dp(self, episodes):
+        routes, labels = [], []
+        for ep in episodes:
+            g = self.graphs[ep.scan]
+            path = [g.node(v) for v in ep.path]
+            p = perturb_path(g, path, self.task_rng)
+            self.kinds.append(p)
+            routes.append(p.route if p else path)
+            labels.append(p.labels if p else [0] * len(path))
+        obs, batch = self._walk(episodes, routes)
+        out = self.model(batch)
+        logits, target = [], []
+        for i, (o, r, lab) in enumerate(zip(obs, routes, labels)):
+            m = self.policy.maps[o.instr_id]
+            by_node = {}
+            for node, y in zip(r, lab):
+                by_node[self.graphs[o.scan].ids[node]] = y  # the latest label of a node walked twice
+            for v, y in by_node.items():
+                logits.append(out["deviation"][i, m.index[v] + 1])
+                target.append(y)
+        return F.cross_entropy(torch.stack(logits), torch.tensor(target))
+
+    def _gen(self) -> torch.Generator:
+        return torch.Generator().manual_seed(self.task_rng.randrange(2**31))

@@ -1,0 +1,192 @@
+"""The neural planner and its training, on tiny configs and real episodes."""
+
+import random
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from stratxplore.agents.neural import NeuralPolicy
+from stratxplore.agents.policy import PolicyAgent
+from stratxplore.data.errors import DataError
+from stratxplore.env.batch import BatchEnv
+from stratxplore.env.tasks import load_task
+from stratxplore.eval.evaluate import evaluate
+from stratxplore.eval.runner import run_agent
+from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
+from stratxplore.features.provider import ObjectObservations
+from stratxplore.model import StratXplorePlanner
+from stratxplore.train.checkpoint import load_checkpoint
+from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
+from stratxplore.train.imitation import imitation_loss, teacher_targets
+from stratxplore.train.trainer import Trainer
+
+TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
+
+
+@pytest.fixture(scope="module")
+def glove_obs(source, tmp_path_factory):
+    return ObjectObservations(source, CachedEmbedder(GloVeEmbedder(), tmp_path_factory.mktemp("glove")))
+
+
+@pytest.fixture(scope="module")
+def episodes(source, graphs):
+    return load_task("r2r", "val_seen", source, graphs)
+
+
+def tiny_policy(glove_obs, graphs, **model):
+    torch.manual_seed(0)
+    model_ = StratXplorePlanner(replace(TINY.model, **model))
+    return NeuralPolicy(model_, glove_obs.views, graphs)
+
+
+def test_output_shapes_and_masks(glove_obs, graphs, episodes):
+    policy = tiny_policy(glove_obs, graphs)
+    env = BatchEnv(graphs)
+    obs = env.reset(episodes[:3])
+    policy.reset(obs)
+    policy.inputs(obs)  # step 0
+    obs = env.step([o.candidates[0].viewpoint_id for o in obs])
+    batch = policy.inputs(obs)
+    out = policy.model(batch)
+    b, n = batch["node_mask"].shape
+    c = batch["cand_mask"].shape[1]
+    assert out["logits"].shape == (b, n) and out["confidence"].shape == (b, c) and out["deviation"].shape == (b, n, 3)
+    assert out["local_logits"].shape == (b, 1 + c) and out["fusion"].shape == (b, 1)
+    # Stop and frontiers are allowed; visited nodes and padding are not.
+    for i, o in enumerate(obs):
+        m = policy.maps[o.instr_id]
+        for v, k in m.index.items():
+            assert torch.isfinite(out["logits"][i, k + 1]) == (v not in m.visited_at)
+        assert torch.isinf(out["logits"][i, len(m.nodes) + 1:]).all() and torch.isfinite(out["logits"][i, 0])
+        conf = out["confidence"][i, :len(o.candidates)]
+        assert ((conf > 0) & (conf < 1)).all()
+    # Node distances in the agent's graph: symmetric, zero on the diagonal.
+    n0 = len(policy.maps[obs[0].instr_id].nodes)
+    d = batch["node_dist"][0, 1:n0 + 1, 1:n0 + 1]
+    assert torch.allclose(d, d.T) and not d.diagonal().any()
+
+
+def test_bev_local_branch_shapes(glove_obs, graphs, episodes, source):
+    from stratxplore.features.scene import SceneObjects
+
+    scenes = SceneObjects(source, graphs)
+    builders = {}
+
+    def bev(scan, node, heading):
+        if scan not in builders:
+            builders[scan] = scenes.bev_builder(scan, glove_obs.embedder)
+        x = builders[scan].build(node, heading)
+        feats = np.concatenate([x.features.reshape(441, -1), x.counts.reshape(441, 1) / 5], 1)
+        pos = np.concatenate([x.polar.reshape(441, 2), x.navigable.reshape(441, 1), np.ones((441, 1))], 1)
+        return feats, pos
+
+    policy = tiny_policy(glove_obs, graphs, local_branch="bev")
+    policy.bev = bev
+    env = BatchEnv(graphs)
+    obs = env.reset(episodes[:2])
+    policy.reset(obs)
+    batch = policy.inputs(obs)
+    assert batch["local_feats"].shape[1] == 1 + batch["cand_mask"].shape[1] + 441
+    assert policy.model(batch)["logits"].shape[0] == 2
+
+
+def test_teacher_reaches_the_goal_from_any_node(glove_obs, graphs, episodes):
+    policy = tiny_policy(glove_obs, graphs)
+    rng = random.Random(0)
+    env = BatchEnv(graphs)
+    for ep in rng.sample(episodes, 12):
+        g = graphs[ep.scan]
+        start = rng.choice(g.ids)
+        ep = replace(ep, path=(start,) + ep.path[1:] if len(ep.path) > 1 else (start, ep.goal))
+        obs = env.reset([ep])
+        policy.reset(obs)
+        for _ in range(60):
+            batch = policy.inputs(obs)
+            k = int(teacher_targets(policy, obs, batch, graphs)[0])
+            if k == 0:
+                break
+            m = policy.maps[ep.instr_id]
+            obs = env.step([m.route(obs[0].viewpoint, m.nodes[k - 1])])
+        assert obs[0].viewpoint == ep.goal
+        walked = [t[0] for t in env.trajectories()[0]["trajectory"]]
+        assert len(walked) - 1 <= 3 * len(g.path(start, ep.goal)) + 5
+
+
+def test_the_model_overfits_16_real_episodes(glove_obs, graphs, episodes):
+    policy = tiny_policy(glove_obs, graphs, hidden=64)
+    sample = episodes[:16]
+    opt = torch.optim.Adam([p for p in policy.model.parameters() if p.requires_grad], lr=3e-3)
+    rng = random.Random(0)
+    for _ in range(150):
+        policy.model.train()
+        loss, stats = imitation_loss(policy, sample, graphs, max_steps=10, teacher_prob=1.0, loss_lambda=0.4,
+                                     d_max=3.0, rng=rng)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if stats["accuracy"] == 1.0 and stats["ce"] < 0.05:
+            break
+    report = evaluate(run_agent(PolicyAgent(policy), sample, graphs, max_steps=10, progress=False), sample, graphs)
+    assert report.summary["sr"] == 100
+
+
+def test_config_yaml_round_trip_and_mismatch(tmp_path):
+    assert load_config_text(dump_config(TINY), tmp_path) == TINY
+    with pytest.raises(DataError, match="not a training configuration"):
+        from_dict({"nonsense": 1})
+    with pytest.raises(ValueError, match="gives 51-d view features"):
+        from_dict({**to_dict(TINY), "model": {**to_dict(TINY)["model"], "feature_dim": 385}})
+
+
+def load_config_text(text, tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text(text)
+    return load_config(path)
+
+
+def small_trainer(out, glove_obs, source, resume=False, **overrides):
+    config = replace(TINY, teacher_prob=(0.5, 0.5), **overrides)
+    return Trainer(config, out, source, resume=resume, progress=False, observations=glove_obs)
+
+
+def test_kill_and_resume_continues_to_the_same_weights(tmp_path, glove_obs, source):
+    straight = small_trainer(tmp_path / "a", glove_obs, source)
+    straight.train(max_batches=4)
+    first = small_trainer(tmp_path / "b", glove_obs, source)
+    first.train(max_batches=2)  # checkpoint_every = 2: last.pt holds batch 2; then the process "dies"
+    del first
+    resumed = small_trainer(tmp_path / "b", glove_obs, source, resume=True)
+    assert resumed.state["step"] == 2
+    resumed.train(max_batches=2)
+    for (k, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values()):
+        assert torch.equal(a, b), k
+    with pytest.raises(DataError, match="another configuration: lr"):
+        small_trainer(tmp_path / "b", glove_obs, source, resume=True, lr=0.5)
+    state = load_checkpoint(tmp_path / "b" / "last.pt")
+    assert state["progress"]["step"] == 4 and (tmp_path / "b" / "last.yaml").is_file()
+
+
+def test_a_truncated_checkpoint_is_a_clear_error(tmp_path):
+    bad = tmp_path / "last.pt"
+    bad.write_bytes(b"PK\x03\x04 not really")
+    with pytest.raises(DataError, match="last.pt: not a readable checkpoint"):
+        load_checkpoint(bad)
+
+
+def test_cached_text_is_the_same_in_any_batch():
+    from stratxplore.model.text_encoder import TextEncoder
+
+    torch.manual_seed(0)
+    enc = TextEncoder(replace(TINY.model, freeze_text=True)).eval()
+    long_ids = torch.tensor([[101, 5, 6, 7, 8, 102], [101, 9, 102, 0, 0, 0]])
+    mask = long_ids != 0
+    first = enc(long_ids, mask, ["a", "b"])
+    # "b" again, now in a batch padded to 3 tokens, and "a" in one padded to 8.
+    again = enc(long_ids[1:, :3], mask[1:, :3], ["b"])
+    assert torch.allclose(again[0], first[1, :3])
+    wide = torch.zeros(1, 8, dtype=torch.long)
+    wide[0, :6] = long_ids[0]
+    assert torch.allclose(enc(wide, wide != 0, ["a"])[0, :6], first[0])
