@@ -111,6 +111,18 @@ def test_r2r_bad_records(change, message):
         parse_paths([rec, rec], "r2r.json")
 
 
+def test_reverie_episodes(source, tmp_path):
+    from stratxplore.data.r2r import load_reverie
+
+    eps = load_reverie(source, "val_seen")
+    assert len(eps) == 1384 and eps[0].episode.instr_id.endswith("_0") and eps[0].object_id.isdigit()
+    root = _external_copy(tmp_path)
+    (root / "reverie").mkdir()
+    (root / "reverie/REVERIE_val_seen.json").write_text('[{"id": "1_2", "scan": "s"}]')
+    with pytest.raises(DataError, match="REVERIE_val_seen.json: record 0: missing field 'objId'"):
+        load_reverie(DataSource.resolve(root), "val_seen")
+
+
 def test_unknown_split_and_scan(source):
     with pytest.raises(DataError, match="unknown R2R split 'dev'"):
         load_r2r(source, "dev")

@@ -14,11 +14,11 @@ from stratxplore.train.config import load_config
 TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
 
 
-@pytest.mark.parametrize("task", ["sap", "mlm", "mrc", "dp"])
+@pytest.mark.parametrize("task", ["sap", "mlm", "mrc", "dp", "og"])
 def test_pretraining_losses_fall(task, tmp_path, source):
     from stratxplore.train.pretrain import Pretrainer
 
-    model = replace(TINY.model, mrc_classes=1091, hidden=64)
+    model = replace(TINY.model, mrc_classes=1091, og_dim=50, hidden=64)
     config = replace(TINY, model=model, pretrain_tasks={task: 1.0}, pretrain_steps=40, train_episodes=8,
                      batch_size=8, lr=3e-3, checkpoint_every=1000)
     trainer = Pretrainer(config, tmp_path / task, source, progress=False)

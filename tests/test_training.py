@@ -70,26 +70,16 @@ def test_output_shapes_and_masks(glove_obs, graphs, episodes):
 
 
 def test_bev_local_branch_shapes(glove_obs, graphs, episodes, source):
-    from stratxplore.features.scene import SceneObjects
-
-    scenes = SceneObjects(source, graphs)
-    builders = {}
-
-    def bev(scan, node, heading):
-        if scan not in builders:
-            builders[scan] = scenes.bev_builder(scan, glove_obs.embedder)
-        x = builders[scan].build(node, heading)
-        feats = np.concatenate([x.features.reshape(441, -1), x.counts.reshape(441, 1) / 5], 1)
-        pos = np.concatenate([x.polar.reshape(441, 2), x.navigable.reshape(441, 1), np.ones((441, 1))], 1)
-        return feats, pos
+    from stratxplore.features.scene import BEVContext, SceneObjects
 
     policy = tiny_policy(glove_obs, graphs, local_branch="bev")
-    policy.bev = bev
+    policy.bev = BEVContext(SceneObjects(source, graphs), glove_obs.embedder)
     env = BatchEnv(graphs)
     obs = env.reset(episodes[:2])
     policy.reset(obs)
     batch = policy.inputs(obs)
     assert batch["local_feats"].shape[1] == 1 + batch["cand_mask"].shape[1] + 441
+    assert batch["local_kind"][0, -1] == 2 and batch["local_angle"][0, -1, 3] == 1
     assert policy.model(batch)["logits"].shape[0] == 2
 
 

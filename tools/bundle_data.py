@@ -13,7 +13,7 @@ import hashlib
 import lzma
 from pathlib import Path
 
-FOLDERS = ("connectivity", "r2r", "objects")
+FOLDERS = ("connectivity", "r2r", "objects", "reverie")
 BUNDLE = Path(__file__).resolve().parents[1] / "src" / "stratxplore" / "data" / "bundled"
 
 

@@ -237,7 +237,7 @@ def _neural_agent(name, graphs, args, source):
     from ..agents.recovery_agent import RecoveryAgent
     from ..model import StratXplorePlanner
     from ..train.checkpoint import load_checkpoint, load_weights
-    from ..train.trainer import make_views
+    from ..train.trainer import make_bev, make_views
 
     if not getattr(args, "checkpoint", None):
         raise ValueError(f"--agent {name} needs --checkpoint")
@@ -245,7 +245,8 @@ def _neural_agent(name, graphs, args, source):
     model = StratXplorePlanner(state["config"].model)
     load_weights(model, state)
     observations = make_views(state["config"], source)
-    policy = NeuralPolicy(model, observations.views, graphs)
+    policy = NeuralPolicy(model, observations.views, graphs, bev=make_bev(state["config"], source, graphs,
+                                                                           observations))
     if name == "stratxplore":
         return RecoveryAgent(policy, observations, _recovery_config(args))
     return PolicyAgent(policy)

@@ -7,7 +7,7 @@ from tqdm import tqdm
 from .connectivity import connectivity_file, load_connectivity
 from .errors import DataError
 from .objects import OBJECTS_FILE, load_objects
-from .r2r import R2R_SPLITS, load_r2r, r2r_file
+from .r2r import R2R_SPLITS, REVERIE_SPLITS, load_r2r, load_reverie, r2r_file
 from .source import DataSource
 
 
@@ -18,6 +18,7 @@ def check_data(source: DataSource, progress: bool = True) -> list[str]:
     ]
     checks += [(r2r_file(split), lambda s=split: load_r2r(source, s)) for split in R2R_SPLITS]
     checks.append((OBJECTS_FILE, lambda: load_objects(source)))
+    checks += [(f"reverie/REVERIE_{split}.json", lambda s=split: load_reverie(source, s)) for split in REVERIE_SPLITS]
 
     sums = source.checksums()
     problems = []

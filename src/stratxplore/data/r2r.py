@@ -107,3 +107,33 @@ def _parse_path(rec, i: int, where: str) -> NavPath:
         fail("'distance' must be a non-negative number")
     return NavPath(rec["path_id"], rec["scan"], tuple(path), float(heading), tuple(instructions),
                    None if distance is None else float(distance))
+
+
+REVERIE_SPLITS = ("train", "val_seen", "val_unseen", "test")
+
+
+@dataclass(frozen=True)
+class ReverieEpisode:
+    """A REVERIE instruction: an R2R-style episode whose goal holds a target object."""
+
+    episode: Episode
+    object_id: str | None  # the target's object id at the goal viewpoint (None in the test split, which hides it)
+
+
+def load_reverie(source: DataSource, split: str) -> list[ReverieEpisode]:
+    if split not in REVERIE_SPLITS:
+        raise DataError(str(source.root / "reverie"), None, f"unknown REVERIE split {split!r}")
+    rel = f"reverie/REVERIE_{split}.json"
+    where = str(source.path(rel))
+    records = source.read_json(rel)
+    if not isinstance(records, list):
+        raise DataError(where, None, "expected a JSON list of REVERIE records")
+    out = []
+    for i, rec in enumerate(records):
+        if not isinstance(rec, dict) or "id" not in rec or ("objId" not in rec and split != "test"):
+            raise DataError(where, f"record {i}", "missing field 'objId' or 'id'")
+        path = _parse_path(dict(rec, path_id=rec["id"]), i, where)
+        out.extend(ReverieEpisode(Episode(f"{rec['id']}_{k}", path.scan, rec["id"], path.path, path.heading, text),
+                                  None if rec.get("objId") is None else str(rec["objId"]))
+                   for k, text in enumerate(path.instructions))
+    return out

@@ -2,6 +2,8 @@
 
 from collections.abc import Mapping
 
+import numpy as np
+
 from ..data.objects import load_objects
 from ..data.source import DataSource
 from ..env.graph import NavGraph
@@ -26,3 +28,22 @@ class SceneObjects:
     def bev_builder(self, scan: str, embedder: TextEmbedder, config: BEVConfig = BEVConfig()) -> BEVBuilder:
         placed = self[scan]
         return BEVBuilder(self.graphs[scan], placed, embedder.embed(list(placed.names)), config)
+
+
+class BEVContext:
+    """The ego-centric grid as local-branch tokens: ``(scan, node, heading) -> (features (441, D + 1),
+    positions (441, 4))``, features the cell's mean object embedding and its object count / 5, positions
+    (distance / radius, bearing / pi, navigable neighbours, 1)."""
+
+    def __init__(self, scenes: SceneObjects, embedder: TextEmbedder, config: BEVConfig = BEVConfig()):
+        self.scenes, self.embedder, self.config = scenes, embedder, config
+        self._builders: dict[str, BEVBuilder] = {}
+
+    def __call__(self, scan: str, node: int, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        if scan not in self._builders:
+            self._builders[scan] = self.scenes.bev_builder(scan, self.embedder, self.config)
+        x = self._builders[scan].build(node, heading)
+        cells = self.config.size ** 2
+        feats = np.concatenate([x.features.reshape(cells, -1), x.counts.reshape(cells, 1) / 5], 1)
+        pos = np.concatenate([x.polar.reshape(cells, 2), x.navigable.reshape(cells, 1), np.ones((cells, 1))], 1)
+        return feats.astype(np.float32), pos.astype(np.float32)

@@ -19,3 +19,4 @@ class ModelConfig:
     freeze_text: bool = True  # frozen MiniLM: its outputs are cached per instruction (several times faster)
     vocab_size: int = 30522
     mrc_classes: int = 0  # object vocabulary size for masked region classification (0: no MRC head)
+    og_dim: int = 0  # object embedding size for REVERIE object grounding (0: no OG head)

@@ -36,6 +36,7 @@ class StratXplorePlanner(nn.Module):
         self.mlm_bias = nn.Parameter(torch.zeros(config.vocab_size))
         self.mlm_fuse = nn.MultiheadAttention(config.text_dim, 4, batch_first=True, kdim=h, vdim=h)
         self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
+        self.og = nn.Linear(config.og_dim, h) if config.og_dim else None
 
     def forward(self, batch: dict, text: torch.Tensor | None = None) -> dict:
         if text is None:
@@ -55,6 +56,11 @@ class StratXplorePlanner(nn.Module):
         return {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
                 "confidence": torch.sigmoid(self.confidence(cand).squeeze(-1)),
                 "deviation": self.deviation(g), "global": g, "local": loc, "text": text}
+
+    def og_logits(self, node_state: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
+        """Object grounding: score each object (its name embedding, (B, K, og_dim)) against the global output
+        at the agent's node (B, H). -> (B, K)."""
+        return (self.og(objects) * node_state[:, None]).sum(-1) / node_state.shape[-1] ** 0.5
 
     def mlm_logits(self, ids, mask, graph, graph_mask) -> torch.Tensor:
         """Masked-language-model scores: the text encoder's outputs attend to the graph tokens, then a vocabulary

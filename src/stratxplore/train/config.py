@@ -32,7 +32,7 @@ class TrainConfig:
     checkpoint_every: int = 200  # batches
     log_every: int = 20
     bf16: bool = False  # autocast for training on hardware where it helps
-    # Pre-training task mix: relative weights of MLM, SAP, MRC, DP (OG needs REVERIE: see pretrain.py).
+    # Pre-training task mix: relative weights of MLM, SAP, MRC, DP, and OG (REVERIE object grounding).
     pretrain_tasks: dict[str, float] = field(default_factory=lambda: {"mlm": 1.0, "sap": 1.0, "mrc": 1.0, "dp": 1.0})
     pretrain_steps: int = 1000
 

@@ -8,7 +8,8 @@
   the distribution of object classes (area-weighted) each showed.
 - DP, deviation prediction: walk a perturbed reference path (``perturb.py``); label every visited node on track,
   deviated or recovering.
-- OG (object grounding on REVERIE) is not built: REVERIE's instructions are not bundled (see the closing note).
+- OG, object grounding (optional, REVERIE): walk a REVERIE path to its goal and pick the target among the objects
+  annotated there, scored against the global output at the agent's node (needs ``model.og_dim``).
 Each batch draws one task with probability proportional to ``pretrain_tasks``.
 """
 
@@ -37,7 +38,13 @@ class Pretrainer(Trainer):
 
     def train(self, max_batches: int | None = None) -> dict:
         cfg = self.config
-        tasks = [t for t, w in cfg.pretrain_tasks.items() if w > 0 and (t != "mrc" or self.model.mrc is not None)]
+        tasks = [t for t, w in cfg.pretrain_tasks.items() if w > 0]
+        for task, head in (("mrc", self.model.mrc), ("og", self.model.og)):
+            if task in tasks and head is None:
+                raise ValueError(f"pre-training task {task!r} needs its head: set model.mrc_classes / model.og_dim")
+        unknown = set(tasks) - {"mlm", "sap", "mrc", "dp", "og"}
+        if unknown:
+            raise ValueError(f"unknown pre-training tasks {sorted(unknown)}")
         weights = [cfg.pretrain_tasks[t] for t in tasks]
         self.state.setdefault("losses", {t: [] for t in tasks})
         bar = tqdm(total=cfg.pretrain_steps, initial=self.state["step"], desc="pretrain", unit="batch",
@@ -167,6 +174,31 @@ class Pretrainer(Trainer):
                 logits.append(out["deviation"][i, m.index[v] + 1])
                 target.append(y)
         return F.cross_entropy(torch.stack(logits), torch.tensor(target))
+
+    def _og(self, episodes):
+        if not hasattr(self, "_reverie"):
+            from ..data.r2r import load_reverie
+
+            objects = self.observations.objects
+            usable = [r for r in load_reverie(self.source, "train")
+                      if any(o.object_id == r.object_id for o in objects.get((r.episode.scan, r.episode.goal), []))]
+            random.Random(self.config.seed).shuffle(usable)
+            self._reverie = usable[: self.config.train_episodes] if self.config.train_episodes else usable
+        picked = [self._reverie[self.task_rng.randrange(len(self._reverie))] for _ in episodes]
+        eps = [r.episode for r in picked]
+        routes = [[self.graphs[e.scan].node(v) for v in e.path] for e in eps]
+        obs, batch = self._walk(eps, routes)
+        out = self.model(batch)
+        vocab = self.observations.vocab
+        losses = []
+        for i, (o, r) in enumerate(zip(obs, picked)):
+            objs = self.observations.objects[(o.scan, o.viewpoint)]
+            vectors = torch.from_numpy(vocab.vectors[[vocab.rows[ob.name] for ob in objs]])[None]
+            here = self.policy.maps[o.instr_id].index[o.viewpoint] + 1
+            logits = self.model.og_logits(out["global"][i:i + 1, here], vectors)
+            target = torch.tensor([[ob.object_id for ob in objs].index(r.object_id)])
+            losses.append(F.cross_entropy(logits, target))
+        return torch.stack(losses).mean()
 
     def _gen(self) -> torch.Generator:
         return torch.Generator().manual_seed(self.task_rng.randrange(2**31))

@@ -63,6 +63,15 @@ def make_views(config: TrainConfig, source: DataSource):
     return observations
 
 
+def make_bev(config: TrainConfig, source: DataSource, graphs, observations):
+    """The BEV local-branch context when the model asks for it, else None (the panorama)."""
+    if config.model.local_branch != "bev":
+        return None
+    from ..features.scene import BEVContext, SceneObjects
+
+    return BEVContext(SceneObjects(source, graphs), observations.embedder)
+
+
 class Trainer:
     def __init__(self, config: TrainConfig, out: str | Path, source: DataSource | None = None,
                  resume: bool = False, progress: bool = True, observations=None, init: str | Path | None = None):
@@ -78,7 +87,8 @@ class Trainer:
         self.optimizer = torch.optim.AdamW(trainable, lr=config.lr, weight_decay=config.weight_decay)
         warmup = max(1, config.warmup_steps)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda s: min(1.0, (s + 1) / warmup))
-        self.policy = NeuralPolicy(self.model, self.observations.views, self.graphs)
+        self.bev = make_bev(config, self.source, self.graphs, self.observations)
+        self.policy = NeuralPolicy(self.model, self.observations.views, self.graphs, bev=self.bev)
         self.rollout_rng = random.Random(config.seed + self.rank)
         self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": []}
         self.out.mkdir(parents=True, exist_ok=True)
@@ -181,7 +191,7 @@ class Trainer:
             episodes = load_task("r2r", split, self.source, self.graphs)
             if self.config.val_episodes:
                 episodes = episodes[: self.config.val_episodes]
-            agent = PolicyAgent(NeuralPolicy(self.model, self.observations.views, self.graphs))
+            agent = PolicyAgent(NeuralPolicy(self.model, self.observations.views, self.graphs, bev=self.bev))
             summary = evaluate(run_agent(agent, episodes, self.graphs, max_steps=self.config.max_steps,
                                          progress=self.progress), episodes, self.graphs).summary
             for k in ("sr", "spl", "ne", "tl", "ndtw"):
