@@ -180,3 +180,14 @@ def test_cached_text_is_the_same_in_any_batch():
     wide = torch.zeros(1, 8, dtype=torch.long)
     wide[0, :6] = long_ids[0]
     assert torch.allclose(enc(wide, wide != 0, ["a"])[0, :6], first[0])
+
+
+def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
+    # A run resumed after an epoch boundary must not take a worse epoch for the best one: the score of the best
+    # epoch has to be in last.pt (it used to be saved only after last.pt was written).
+    trainer = small_trainer(tmp_path / "run", glove_obs, source)
+    trainer.train()
+    history = trainer.state["history"][-1]
+    best = history["val_unseen_sr"] + history["val_unseen_spl"]
+    assert load_checkpoint(tmp_path / "run" / "last.pt")["progress"]["best"] == best
+    assert load_checkpoint(tmp_path / "run" / "best.pt")["progress"]["best"] == best

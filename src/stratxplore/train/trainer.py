@@ -161,9 +161,11 @@ class Trainer:
             self.state["batch"] = 0
             self.state["history"].append({"epoch": epoch, **metrics})
             score = metrics.get("val_unseen_sr", 0.0) + metrics.get("val_unseen_spl", 0.0)
-            self.save("last.pt")
-            if score > self.state["best"]:
+            improved = score > self.state["best"]
+            if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
+            self.save("last.pt")
+            if improved:
                 self.save("best.pt")
                 if self.rank == 0:  # weights only, small enough to share: what `stratxplore run` needs
                     save_weights(self.out / "best.weights.pt", self.config, self.model, metrics)
