@@ -14,12 +14,13 @@ model:
   freeze_text: true
   vocab_size: 30522
   mrc_classes: 0
+  og_dim: 0
 embedding: minilm
 batch_size: 8
 lr: 0.0002
 weight_decay: 0.01
 warmup_steps: 200
-epochs: 2
+epochs: 1
 max_steps: 15
 loss_lambda: 0.4
 d_max: 3.0

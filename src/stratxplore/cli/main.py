@@ -14,7 +14,8 @@ from ..env.tasks import DATASETS, load_task
 from ..features.embeddings import EMBEDDINGS
 
 AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
-COMPARED = AGENTS + ("heuristic+recovery",)
+COMPARED = ("random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore")
+NEEDS_CHECKPOINT = ("neural", "stratxplore")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -120,7 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
     _task_args(p, default_split="val_unseen")
-    p.add_argument("--agents", nargs="+", choices=COMPARED, default=list(COMPARED))
+    p.add_argument("--agents", nargs="+", choices=COMPARED,
+                   help="default: all of them (neural and stratxplore when --checkpoint is given)")
+    p.add_argument("--checkpoint", type=Path, help="trained planner for the neural and stratxplore agents")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
     p.add_argument("--max-steps", type=int, default=15, help="actions before an episode is stopped")
@@ -378,7 +381,8 @@ def _compare(args) -> int:
 
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
-    agents = [_agent(name, graphs, args.seed, args, source) for name in args.agents]
+    names = args.agents or [a for a in COMPARED if args.checkpoint or a not in NEEDS_CHECKPOINT]
+    agents = [_agent(name, graphs, args.seed, args, source) for name in names]
     rows = compare_agents(agents, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     print(markdown_table(rows, f"{args.dataset.upper()} {args.split}"))
     if args.json:
