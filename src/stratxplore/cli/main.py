@@ -251,7 +251,9 @@ def _neural_agent(name, graphs, args, source):
     policy = NeuralPolicy(model, observations.views, graphs, bev=make_bev(state["config"], source, graphs,
                                                                            observations))
     if name == "stratxplore":
-        return RecoveryAgent(policy, observations, _recovery_config(args))
+        agent = RecoveryAgent(policy, observations, _recovery_config(args))
+        agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
+        return agent
     return PolicyAgent(policy)
 
 
