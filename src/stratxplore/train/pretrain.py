@@ -23,7 +23,7 @@ from tqdm import tqdm
 from ..data.tokenizer import MASK_ID
 from ..env.batch import BatchEnv
 from .perturb import kind_distribution, perturb_path
-from .trainer import Trainer, average_gradients
+from .trainer import Trainer
 
 
 class Pretrainer(Trainer):
@@ -58,12 +58,7 @@ class Pretrainer(Trainer):
             shard = order[start:start + cfg.batch_size * self.world][self.rank::self.world]
             self.model.train()
             loss = getattr(self, f"_{task}")(shard)
-            self.optimizer.zero_grad()
-            loss.backward()
-            average_gradients(self.model, self.world)
-            torch.nn.utils.clip_grad_norm_(self.model.parameters(), 5.0)
-            self.optimizer.step()
-            self.scheduler.step()
+            self.update(loss)
             self.state["losses"][task].append(loss.item())
             self.state["step"] += 1
             done += 1

@@ -177,13 +177,17 @@ class Trainer:
             loss, stats = imitation_loss(self.policy, episodes, self.graphs, max_steps=self.config.max_steps,
                                          teacher_prob=teacher_prob, loss_lambda=self.config.loss_lambda,
                                          d_max=self.config.d_max, rng=self.rollout_rng)
+        self.update(loss)
+        return stats
+
+    def update(self, loss: torch.Tensor) -> None:
+        """One optimisation step: gradients averaged over the processes, clipped, then applied."""
         self.optimizer.zero_grad()
         loss.backward()
         average_gradients(self.model, self.world)
         torch.nn.utils.clip_grad_norm_(self.model.parameters(), 5.0)
         self.optimizer.step()
         self.scheduler.step()
-        return stats
 
     def validate(self) -> dict:
         if self.rank != 0:
