@@ -49,7 +49,7 @@ class NeuralPolicy:
             context = [self.bev(o.scan, o.node, o.heading) for o in observations]
         cfg = self.model.config
         batch = collate(maps, observations, views, [self._ids[o.instr_id] for o in observations], cfg.feature_dim,
-                        cfg.max_steps, context)
+                        context)
         batch["text_keys"] = [o.instr_id for o in observations]
         return batch
 

@@ -31,6 +31,7 @@ class TopoMap:
         self.position: dict[str, tuple[float, float, float]] = {}
         self.edges: list[tuple[int, int, float]] = []
         self._edge_set: set[tuple[int, int]] = set()
+        self._paths: tuple[np.ndarray, np.ndarray] | None = None  # all-pairs (distances, predecessors), per update
 
     def _add(self, v: str) -> int:
         if v not in self.index:
@@ -40,6 +41,7 @@ class TopoMap:
 
     def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
         """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
+        self._paths = None
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
@@ -67,12 +69,15 @@ class TopoMap:
         return out
 
     def shortest(self, source: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """All-pairs known-graph distances (N, N), and the distances and predecessors from ``source``."""
-        n = len(self.nodes)
-        rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
-            if self.edges else ((), (), ())
-        graph = csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
-        dist, pred = shortest_path(graph, method="D", directed=True, return_predecessors=True)
+        """All-pairs known-graph distances (N, N), and the distances and predecessors from ``source``. Computed
+        once per update: the batch tensors, the teacher and the route all read them."""
+        if self._paths is None:
+            n = len(self.nodes)
+            rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
+                if self.edges else ((), (), ())
+            graph = csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
+            self._paths = shortest_path(graph, method="D", directed=True, return_predecessors=True)
+        dist, pred = self._paths
         return dist, dist[source], pred[source]
 
     def route(self, source: str, target: str) -> list[str]:
@@ -88,7 +93,7 @@ class TopoMap:
 
 
 def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_feats: Sequence[np.ndarray],
-            text_ids: Sequence[Sequence[int]], feature_dim: int, max_steps: int,
+            text_ids: Sequence[Sequence[int]], feature_dim: int,
             local_context: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> dict:
     """Padded planner inputs for one step of a batch (maps already updated with ``observations``).
 
@@ -117,7 +122,7 @@ def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_f
         out["text_mask"][i, :len(ids)] = True
         n = len(m.nodes)
         here = m.index[o.viewpoint]
-        all_dist, dist_here, pred = m.shortest(here)
+        all_dist, _, pred = m.shortest(here)
         out["node_feats"][i, 1:n + 1] = torch.from_numpy(m.node_features(feature_dim))
         out["node_pose"][i, 1:n + 1] = torch.from_numpy(_poses(m, o))
         for k, v in enumerate(m.nodes, 1):

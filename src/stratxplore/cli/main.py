@@ -114,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
     p.add_argument("--released-variant", action="store_true")
     p.add_argument("--max-steps", type=int, default=15)
+    p.add_argument("--seed", type=int, default=0, help="seed of the calibration sample")
     p.add_argument("--out", type=Path, default=Path("results/recovery_study"),
                    help="writes OUT.md and OUT.json")
     p.set_defaults(func=_study_recovery)
@@ -342,7 +343,6 @@ def _run(args) -> int:
 
 
 def _study_recovery(args) -> int:
-    args.seed = 0
     from ..data.io import atomic_write, write_json_atomic
     from ..experiments.recovery_study import recovery_study, study_markdown
 
