@@ -40,9 +40,17 @@ def test_run_then_evaluate_json(tmp_path, capsys):
 
 def test_evaluate_reports_missing_episodes_and_errors(tmp_path, capsys):
     pred = tmp_path / "pred.json"
+    # No prediction at all is an error, not a table of NaN (which --json would print as non-JSON).
     pred.write_text(json.dumps([]))
+    for extra in ([], ["--json"]):
+        assert main(["evaluate", "--split", "val_seen", str(pred), *extra]) == 1
+        captured = capsys.readouterr()
+        assert "pred.json: no prediction to score" in captured.err and "NaN" not in captured.out
+    assert main(["run", "--agent", "shortest", "--split", "val_seen", "--out", str(pred), "--quiet"]) == 0
+    pred.write_text(json.dumps(json.loads(pred.read_text())[:1]))
+    capsys.readouterr()
     assert main(["evaluate", "--split", "val_seen", str(pred)]) == 0
-    assert "1021 of 1021 episodes have no prediction" in capsys.readouterr().err
+    assert "1020 of 1021 episodes have no prediction" in capsys.readouterr().err
     assert main(["evaluate", "--split", "val_seen", str(pred), "--require-all"]) == 1
     assert "episodes have no prediction" in capsys.readouterr().err
     pred.write_text(json.dumps([{"instr_id": "nope_0", "trajectory": [["x", 0, 0]]}]))
@@ -118,18 +126,20 @@ def test_train_run_and_resume_commands(tmp_path, capsys):
     history = json.loads(capsys.readouterr().out)["history"]
     assert len(history) == 1 and "val_unseen_sr" in history[0]
     assert (out / "best.weights.pt").is_file() and (out / "config.yaml").is_file()
-    # Resuming a finished run with more epochs continues it; another learning rate is refused.
-    assert main(["train", *base, "--set", "train_episodes=8", "epochs=2", "--resume"]) == 0
-    assert json.loads(capsys.readouterr().out)["epochs"] == 2
-    assert main(["train", *base, "--set", "train_episodes=8", "lr=0.5", "--resume"]) == 1
-    assert "another configuration: lr" in capsys.readouterr().err
+    # Resuming a finished run continues it (nothing left to do); another learning rate, or another number of
+    # epochs (the schedules were fixed when the run started), is refused.
+    assert main(["train", *base, "--set", "train_episodes=8", "--resume"]) == 0
+    assert json.loads(capsys.readouterr().out)["epochs"] == 1
+    for change in ("lr=0.5", "epochs=2"):
+        assert main(["train", *base, "--set", "train_episodes=8", change, "--resume"]) == 1
+        assert f"another configuration: {change.split('=')[0]}" in capsys.readouterr().err
     pred = tmp_path / "pred.json"
     for agent in ("neural", "stratxplore"):
         assert main(["run", "--agent", agent, "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",
                      "--out", str(pred), "--max-steps", "5", "--quiet"]) == 0
         assert "wrote 1021 trajectories" in capsys.readouterr().out
     assert main(["run", "--agent", "neural", "--split", "val_seen", "--out", str(pred)]) == 1
-    assert "needs --checkpoint" in capsys.readouterr().err
+    assert "need a checkpoint (--checkpoint)" in capsys.readouterr().err
     assert main(["pretrain", "--config", tiny, "--out", str(tmp_path / "pt"), "--quiet",
                  "--set", "pretrain_steps=4", "pretrain_tasks={sap: 1.0, dp: 1.0}"]) == 0
     assert json.loads(capsys.readouterr().out)["steps"] == 4

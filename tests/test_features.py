@@ -1,3 +1,4 @@
+import json
 import math
 
 import h5py
@@ -10,7 +11,8 @@ from stratxplore.data.tokenizer import SEP_ID, WordPieceTokenizer, encode_split
 from stratxplore.features.build import ObjectVocabulary
 from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
 from stratxplore.features.knowledge import direction_knowledge, frontier_knowledge, visited_knowledge
-from stratxplore.features.store import FeatureStore, PatchFeatureStore, partial_keys, write_view_features
+from stratxplore.features.store import (FeatureStore, PatchFeatureStore, completed_keys, done_path, partial_path,
+                                        write_view_features)
 from stratxplore.features.view_features import IMAGE_AREA, node_feature, view_features
 
 TOILET_VP = ("17DRP5sb8fy", "00ebbf3782c64d74aaf7dd39cd561175")
@@ -121,12 +123,17 @@ def test_store_round_trip_memory_mapped_and_resumable(tmp_path):
     rng = np.random.default_rng(0)
     items = [(f"scan_vp{i}", rng.standard_normal((36, 8)).astype(np.float32)) for i in range(6)]
     out = tmp_path / "views.h5"
-    # A build that stopped after three viewpoints leaves a partial file, not the output.
-    with h5py.File(tmp_path / "views.h5.partial", "w") as f:
+    values = dict(items)
+    # A build that stopped after three viewpoints leaves a partial file and its list of finished keys, not the
+    # output; a fourth dataset it was writing holds no data and is not listed, so it is written again.
+    with h5py.File(partial_path(out), "w") as f:
         for key, arr in items[:3]:
             f.create_dataset(key, data=arr)
-    assert partial_keys(out) == {k for k, _ in items[:3]} and not out.exists()
-    assert write_view_features(out, iter(items)) == 3
+        f.create_dataset(items[3][0], shape=(36, 8), dtype=np.float32)
+    done_path(out).write_text(json.dumps([k for k, _ in items[:3]]))
+    assert completed_keys(out) == {k for k, _ in items[:3]} and not out.exists()
+    assert write_view_features(out, list(values), values.__getitem__) == 3
+    assert not partial_path(out).exists() and not done_path(out).exists()
     store = FeatureStore(out)
     assert store._views is not None  # contiguous float32: memory-mapped
     assert len(store) == 6 and store.dim == 8
@@ -134,7 +141,7 @@ def test_store_round_trip_memory_mapped_and_resumable(tmp_path):
         assert np.array_equal(store[key], arr)
     assert np.array_equal(store.get_many(["scan_vp1", "scan_vp4"]), np.stack([items[1][1], items[4][1]]))
     assert np.array_equal(store.get("scan", "vp2"), items[2][1])
-    with pytest.raises(KeyError, match="no features for 'scan_nope'"):
+    with pytest.raises(KeyError, match="key scan_nope: no features"):
         store["scan_nope"]
 
 
@@ -154,18 +161,27 @@ def test_store_reads_a_users_compressed_file_and_rejects_bad_ones(tmp_path):
     wrong = tmp_path / "wrong.h5"
     with h5py.File(wrong, "w") as f:
         f.create_dataset("s_a", data=np.ones((12, 5), np.float32))
-    with pytest.raises(DataError, match=r"key s_a: shape \(12, 5\), expected \(36, D\)"):
+    with pytest.raises(DataError, match=r"key s_a: \(12, 5\), expected shape \(36, D\)"):
         FeatureStore(wrong)
+    # A store whose second dataset has another shape names the file and the key when it is opened.
+    mixed = tmp_path / "mixed.h5"
+    with h5py.File(mixed, "w") as f:
+        f.create_dataset("s_a", data=np.ones((36, 8), np.float32))
+        f.create_dataset("s_b", data=np.ones((36, 9), np.float32))
+    with pytest.raises(DataError, match=r"mixed.h5: key s_b: shape \(36, 9\), dtype float32; every viewpoint"):
+        FeatureStore(mixed)
     with pytest.raises(DataError, match="file not found"):
         FeatureStore(tmp_path / "none.h5")
 
 
 def test_resuming_with_other_settings_is_an_error(tmp_path):
     out = tmp_path / "v.h5"
-    with h5py.File(tmp_path / "v.h5.partial", "w") as f:
+    with h5py.File(partial_path(out), "w") as f:
         f.attrs["embedding"] = "glove"
+        f.create_dataset("s_a", data=np.ones((36, 4), np.float32))
+    done_path(out).write_text(json.dumps(["s_a"]))
     with pytest.raises(DataError, match="resuming a build with embedding='glove', asked for 'minilm'"):
-        write_view_features(out, iter([]), attrs={"embedding": "minilm"})
+        write_view_features(out, ["s_a"], lambda k: np.ones((36, 4), np.float32), attrs={"embedding": "minilm"})
 
 
 def test_bevbert_patch_features_with_depth(tmp_path):
@@ -187,7 +203,8 @@ def test_bevbert_patch_features_with_depth(tmp_path):
 def test_real_build_of_one_scan(tmp_path, objects, vocab):
     keys = [k for k in objects if k[0] == "17DRP5sb8fy"]
     out = tmp_path / "scan.h5"
-    write_view_features(out, ((f"{s}_{v}", view_features(objects[s, v], vocab.rows, vocab.vectors)) for s, v in keys))
+    write_view_features(out, [f"{s}_{v}" for s, v in keys],
+                        lambda key: view_features(objects[tuple(key.split("_", 1))], vocab.rows, vocab.vectors))
     store = FeatureStore(out)
     assert len(store) == len(keys) and store.shape == (36, 385)
     assert math.isclose(float(store.get(*TOILET_VP)[3, -1]), float(view_features(objects[TOILET_VP], vocab.rows,

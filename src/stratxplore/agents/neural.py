@@ -1,34 +1,95 @@
 """The neural planner as a policy: it keeps each episode's topological map, reads the planner's fused scores over
-the map's nodes, and goes to the best one (a frontier further away is reached by its known route)."""
+the map's nodes, and goes to the best one (a frontier further away is reached by its known route).
 
-from collections.abc import Mapping, Sequence
+View features come from the object annotations (``ObjectObservations.views``: 36 x (embedding, coverage)) or from
+an HDF5 store in the DUET layout (``--features``: 36 x D, any D, e.g. a user's CLIP or ViT features).
+"""
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 import torch
 
+from ..data.errors import DataError
+from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
 from ..env.batch import Observation
 from ..env.graph import NavGraph
+from ..features.provider import ObjectObservations
+from ..model.config import ModelConfig
+from ..model.weights import load_planner
 from .neural_state import TopoMap, collate
 from .policy import PolicyOutput
 
 MAX_TEXT = 80
+Views = Callable[[str, str], np.ndarray]
+
+
+def store_views(path: str | os.PathLike, feature_dim: int | None = None) -> Views:
+    """``views(scan, viewpoint) -> (36, D)`` float32 read from an HDF5 store keyed ``f"{scan}_{viewpoint}"``."""
+    from ..features.store import FeatureStore
+
+    store = FeatureStore(path)
+    if feature_dim is not None and store.dim != feature_dim:
+        raise DataError(str(path), None, f"{store.dim}-d view features, but the planner reads {feature_dim}-d "
+                        "(model.feature_dim)")
+    return lambda scan, viewpoint: np.array(store.get(scan, viewpoint), dtype=np.float32)
+
+
+def bev_context(config: ModelConfig, source: DataSource, graphs, observations: ObjectObservations):
+    """The BEV local-branch context when the model asks for it, else None (the panorama)."""
+    if config.local_branch != "bev":
+        return None
+    from ..features.scene import BEVContext, SceneObjects
+
+    return BEVContext(SceneObjects(source, graphs), observations.embedder)
 
 
 class NeuralPolicy:
     name = "neural"
 
-    def __init__(self, model, views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
-                 bev=None):
+    def __init__(self, model, views: Views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
+                 bev=None, coverage: bool = True):
         """``views(scan, viewpoint) -> (36, F)`` gives view features (``ObjectObservations.views`` or a store);
-        ``bev(scan, node, heading) -> (features, positions)`` the grid cells when the local branch is BEV."""
-        self.model, self.views, self.graphs, self.bev = model, views, graphs, bev
+        ``bev(scan, node, heading) -> (features, positions)`` the grid cells when the local branch is BEV;
+        ``coverage``: the views' last channel is the object coverage (ours), else they are pooled by a plain mean.
+        Batch tensors go to the device the model is on."""
+        self.model, self.views, self.graphs, self.bev, self.coverage = model, views, graphs, bev, coverage
         self.tokenizer = tokenizer or WordPieceTokenizer()
         self.maps: dict[str, TopoMap] = {}
         self._ids: dict[str, list[int]] = {}
 
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, source: DataSource, graphs: Mapping[str, NavGraph], *,
+                        observations: Callable[[str], ObjectObservations] | None = None,
+                        features: str | os.PathLike | None = None, device: str = "cpu") -> "NeuralPolicy":
+        """The planner of a checkpoint or weights file (read weights-only), with its view features: ``features``
+        (an HDF5 store), else the store the run was trained on, else the object annotations embedded as the run
+        embedded them. ``observations(embedding)`` gives those (built here when not given); the policy keeps them
+        as ``.observations`` (the recovery module reads their knowledge vectors)."""
+        model, state = load_planner(path, device)
+        run = state["config"]
+        if observations is None:
+            from ..features.embeddings import make_embedder
+
+            def observations(name):
+                return ObjectObservations(source, make_embedder(name))
+        objects = observations(run.get("embedding", "minilm"))
+        features = features or run.get("features")
+        views = objects.views if features is None else store_views(Path(features), model.config.feature_dim)
+        policy = cls(model, views, graphs, bev=bev_context(model.config, source, graphs, objects),
+                     coverage=features is None)
+        policy.observations = objects
+        return policy
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.model.parameters()).device
+
     def reset(self, observations: Sequence[Observation]) -> None:
-        self.maps = {o.instr_id: TopoMap() for o in observations}
+        self.maps = {o.instr_id: TopoMap(self.coverage) for o in observations}
         for o in observations:
             if o.instr_id not in self._ids:
                 self._ids[o.instr_id] = self.tokenizer.encode(o.episode.instruction, MAX_TEXT)
@@ -50,17 +111,19 @@ class NeuralPolicy:
         cfg = self.model.config
         batch = collate(maps, observations, views, [self._ids[o.instr_id] for o in observations], cfg.feature_dim,
                         context)
+        batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
         batch["text_keys"] = [o.instr_id for o in observations]
         return batch
 
     def decode(self, observations: Sequence[Observation], batch: dict, out: dict) -> list[PolicyOutput]:
-        probs = torch.softmax(out["logits"], -1).detach().numpy()
-        conf = out["confidence"].detach().numpy()
+        probs = torch.softmax(out["logits"].float(), -1).detach().cpu().numpy()
+        conf = out["confidence"].float().detach().cpu().numpy()
+        cand_node = batch["cand_node"].cpu().numpy()
         results = []
         for i, o in enumerate(observations):
             n = len(o.candidates)
             target = int(np.argmax(probs[i]))
-            scores = probs[i][batch["cand_node"][i, :n].numpy()] if n else np.zeros(0)
+            scores = probs[i][cand_node[i, :n]] if n else np.zeros(0)
             scores = scores / scores.sum() if scores.sum() > 0 else np.full(n, 1.0 / max(n, 1))
             m = self.maps[o.instr_id]
             choice = None if target == 0 else m.route(o.viewpoint, m.nodes[target - 1])

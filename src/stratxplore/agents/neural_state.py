@@ -22,7 +22,9 @@ STOP, VISITED, FRONTIER = 0, 1, 2  # node kinds; local kinds: stop 0, candidate 
 
 
 class TopoMap:
-    def __init__(self):
+    def __init__(self, coverage: bool = True):
+        """``coverage``: the views' last channel is object coverage (our features); else a user's (36, D) store."""
+        self.coverage = coverage
         self.nodes: list[str] = []
         self.index: dict[str, int] = {}
         self.visited_at: dict[str, int] = {}
@@ -45,7 +47,8 @@ class TopoMap:
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
-        self.feature[o.viewpoint] = np.append(node_feature(views), views[:, -1].mean())
+        self.feature[o.viewpoint] = (np.append(node_feature(views), views[:, -1].mean()) if self.coverage
+                                     else node_feature(views, has_coverage=False))
         self.position[o.viewpoint] = position
         self.seen.pop(o.viewpoint, None)
         for c in o.candidates:

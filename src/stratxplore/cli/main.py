@@ -5,17 +5,18 @@ import json
 import sys
 from pathlib import Path
 
+from ..agents.factory import AGENTS as COMPARED
+from ..agents.factory import NEEDS_CHECKPOINT, AgentFactory, AgentOptions
 from ..data.check import check_data
 from ..data.errors import DataError
 from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
 from ..env.tasks import DATASETS, load_task
+from ..eval.metrics import SPL_REFERENCES
 from ..features.embeddings import EMBEDDINGS
 
 AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
-COMPARED = ("random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore")
-NEEDS_CHECKPOINT = ("neural", "stratxplore")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,9 +27,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args) or 0
-    except (DataError, KeyError, ValueError) as err:
+    except (DataError, ValueError) as err:
         print(f"stratxplore: error: {err}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print("stratxplore: interrupted; what was finished is kept, and the same command resumes resumable work "
+              "(features build, train/pretrain with --resume)", file=sys.stderr)
+        return 130
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -84,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--released-variant", action="store_true",
                    help="recovery with every difference of the authors' released code (docs/recovery.md)")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="object/landmark embedding")
-    p.add_argument("--checkpoint", type=Path, help="trained planner for --agent neural|stratxplore")
+    _planner_args(p)
     p.set_defaults(func=_run)
 
     for name, helptext in (("train", "imitation learning on R2R train (resumable, TensorBoard logs in OUT/tb)"),
@@ -92,7 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, parents=[common], help=helptext)
         p.add_argument("--config", type=Path, default=Path("configs/default.yaml"), help="a preset from configs/")
         p.add_argument("--out", type=Path, required=True, help="run folder: checkpoints, config.yaml, tb/")
-        p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt exactly")
+        p.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/last.pt exactly")
+        p.add_argument("--force", action="store_true", help="start over in a folder that already holds a run "
+                                                            "(its checkpoints are removed)")
         p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                        help="override config fields, e.g. epochs=2 model.hidden=128")
         p.add_argument("--init", type=Path, help="start from this checkpoint's weights (e.g. pre-training's)")
@@ -104,6 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON line instead of a table")
     p.add_argument("--require-all", action="store_true", help="fail if an episode of the split has no prediction")
     p.add_argument("--allow-jumps", action="store_true", help="accept moves between non-adjacent viewpoints")
+    p.add_argument("--spl-reference", choices=SPL_REFERENCES, default="shortest",
+                   help="SPL's reference length: the start-goal geodesic (the standard definition) or the reference "
+                        "path's length (as DUET's evaluator computes it)")
     p.set_defaults(func=_evaluate)
 
     study = sub.add_parser("study", help="studies that write a table (Markdown and JSON)")
@@ -124,13 +134,20 @@ def build_parser() -> argparse.ArgumentParser:
     _task_args(p, default_split="val_unseen")
     p.add_argument("--agents", nargs="+", choices=COMPARED,
                    help="default: all of them (neural and stratxplore when --checkpoint is given)")
-    p.add_argument("--checkpoint", type=Path, help="trained planner for the neural and stratxplore agents")
+    _planner_args(p)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
     p.add_argument("--max-steps", type=int, default=15, help="actions before an episode is stopped")
     p.add_argument("--json", type=Path, help="also write the table as JSON here")
     p.set_defaults(func=_compare)
     return parser
+
+
+def _planner_args(p):
+    p.add_argument("--checkpoint", type=Path, help="trained planner for the neural and stratxplore agents")
+    p.add_argument("--features", type=Path, help="HDF5 view features in the DUET layout (keys {scan}_{viewpoint}, "
+                                                 "(36, D)) for the planner, instead of the object features")
+    p.add_argument("--device", default="cpu", help="cpu, or cuda / cuda:N")
 
 
 def _task_args(p, default_split=None):
@@ -215,68 +232,21 @@ def _features_bev(args) -> int:
     return 0
 
 
-def _agent(name: str, graphs, seed: int, args, source):
-    from ..agents import RandomWalkAgent, RandomWalkConfig, ShortestPathAgent
+def _factory(args, source, graphs) -> AgentFactory:
+    from ..recovery import RecoveryConfig
 
-    if name == "random":
-        return RandomWalkAgent(RandomWalkConfig(seed=seed))
-    if name == "shortest":
-        return ShortestPathAgent(graphs)
-    if name in ("neural", "stratxplore"):
-        return _neural_agent(name, graphs, args, source)
-    from ..agents.heuristic import LandmarkPolicy
-    from ..agents.policy import PolicyAgent
-    from ..agents.recovery_agent import RecoveryAgent
-
-    observations, heuristic = _heuristic(source, graphs, args)
-    policy = LandmarkPolicy(observations, heuristic)
-    if name == "heuristic+recovery" or getattr(args, "recovery", False):
-        return RecoveryAgent(policy, observations, _recovery_config(args))
-    return PolicyAgent(policy)
-
-
-def _neural_agent(name, graphs, args, source):
-    from ..agents.neural import NeuralPolicy
-    from ..agents.policy import PolicyAgent
-    from ..agents.recovery_agent import RecoveryAgent
-    from ..model import StratXplorePlanner
-    from ..train.checkpoint import load_checkpoint, load_weights
-    from ..train.trainer import make_bev, make_views
-
-    if not getattr(args, "checkpoint", None):
-        raise ValueError(f"--agent {name} needs --checkpoint")
-    state = load_checkpoint(args.checkpoint)
-    model = StratXplorePlanner(state["config"].model)
-    load_weights(model, state)
-    observations = make_views(state["config"], source)
-    policy = NeuralPolicy(model, observations.views, graphs, bev=make_bev(state["config"], source, graphs,
-                                                                           observations))
-    if name == "stratxplore":
-        agent = RecoveryAgent(policy, observations, _recovery_config(args))
-        agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
-        return agent
-    return PolicyAgent(policy)
+    released = getattr(args, "released_variant", False)
+    return AgentFactory(source, graphs, AgentOptions(
+        seed=args.seed, embedding=args.embedding, checkpoint=getattr(args, "checkpoint", None),
+        features=getattr(args, "features", None), device=getattr(args, "device", "cpu"),
+        recovery=getattr(args, "recovery", False),
+        recovery_config=RecoveryConfig.released() if released else RecoveryConfig()))
 
 
 def _train_config(args):
-    from ..train.config import from_dict, load_config, to_dict
+    from ..train.config import load_config, with_overrides
 
-    config = load_config(args.config)
-    raw = to_dict(config)
-    for item in args.set:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
-        target = raw
-        *parents, leaf = key.split(".")
-        for p in parents:
-            target = target[p]
-        if leaf not in target:
-            raise ValueError(f"--set: unknown config field {key!r}")
-        import yaml
-
-        target[leaf] = yaml.safe_load(value)
-    return from_dict(raw, str(args.config))
+    return with_overrides(load_config(args.config), args.set)
 
 
 def _train(args) -> int:
@@ -284,7 +254,8 @@ def _train(args) -> int:
 
     config = _train_config(args)
     source = DataSource.resolve(args.data_root)
-    trainer = Trainer(config, args.out, source, resume=args.resume, progress=not args.quiet, init=args.init)
+    trainer = Trainer(config, args.out, source, resume=args.resume, force=args.force, progress=not args.quiet,
+                      init=args.init)
     state = trainer.train()
     if trainer.rank == 0:
         print(json.dumps({"epochs": state["epoch"], "steps": state["step"], "history": state["history"]}))
@@ -296,32 +267,10 @@ def _pretrain(args) -> int:
 
     config = _train_config(args)
     source = DataSource.resolve(args.data_root)
-    trainer = Pretrainer(config, args.out, source, resume=args.resume, progress=not args.quiet, init=args.init)
+    trainer = Pretrainer(config, args.out, source, resume=args.resume, force=args.force, progress=not args.quiet,
+                         init=args.init)
     print(json.dumps(trainer.train()))
     return 0
-
-
-_HEURISTIC_CACHE: dict = {}
-
-
-def _heuristic(source, graphs, args):
-    """The landmark policy's observations, and its confidence calibrated on R2R train (once per command)."""
-    from ..agents.heuristic import calibrate
-    from ..features.embeddings import make_embedder
-    from ..features.provider import ObjectObservations
-
-    key = (str(source.root), args.embedding, args.seed)
-    if key not in _HEURISTIC_CACHE:
-        observations = ObjectObservations(source, make_embedder(args.embedding))
-        heuristic = calibrate(observations, load_task("r2r", "train", source, graphs), graphs, seed=args.seed)
-        _HEURISTIC_CACHE[key] = observations, heuristic
-    return _HEURISTIC_CACHE[key]
-
-
-def _recovery_config(args):
-    from ..recovery import RecoveryConfig
-
-    return RecoveryConfig.released() if getattr(args, "released_variant", False) else RecoveryConfig()
 
 
 def _run(args) -> int:
@@ -330,7 +279,7 @@ def _run(args) -> int:
 
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
-    agent = _agent(args.agent, graphs, args.seed, args, source)
+    agent = _factory(args, source, graphs).make(args.agent)
     trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)
     print(f"wrote {len(trajectories)} trajectories to {args.out}")
@@ -347,9 +296,10 @@ def _study_recovery(args) -> int:
     from ..experiments.recovery_study import recovery_study, study_markdown
 
     source, graphs = _context(args)
-    observations, heuristic = _heuristic(source, graphs, args)
+    factory = _factory(args, source, graphs)
+    observations, heuristic = factory.observations(), factory.heuristic_config()
     results = {split: recovery_study(load_task("r2r", split, source, graphs), graphs, observations, heuristic,
-                                     _recovery_config(args), args.max_steps, progress=not args.quiet)
+                                     factory.options.recovery_config, args.max_steps, progress=not args.quiet)
                for split in args.splits}
     table = study_markdown(results)
     print(table)
@@ -365,13 +315,14 @@ def _evaluate(args) -> int:
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
     report = evaluate(load_predictions(args.predictions), episodes, graphs, where=str(args.predictions),
-                      require_all=args.require_all, allow_jumps=args.allow_jumps)
+                      require_all=args.require_all, allow_jumps=args.allow_jumps, spl_reference=args.spl_reference)
     if report.missing:
         print(f"note: {len(report.missing)} of {len(episodes)} episodes have no prediction "
               f"(first: {report.missing[0]}); metrics are over the {report.summary['episodes']} predicted",
               file=sys.stderr)
     if args.json:
-        print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in report.summary.items()}))
+        print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in report.summary.items()},
+                         allow_nan=False))
     else:
         print(markdown_table({args.predictions.name: report.summary}, f"{args.dataset.upper()} {args.split}"))
     return 0
@@ -384,7 +335,8 @@ def _compare(args) -> int:
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)
     names = args.agents or [a for a in COMPARED if args.checkpoint or a not in NEEDS_CHECKPOINT]
-    agents = [_agent(name, graphs, args.seed, args, source) for name in names]
+    factory = _factory(args, source, graphs)
+    agents = [factory.make(name) for name in names]
     rows = compare_agents(agents, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     print(markdown_table(rows, f"{args.dataset.upper()} {args.split}"))
     if args.json:

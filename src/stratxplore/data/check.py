@@ -7,7 +7,7 @@ from tqdm import tqdm
 from .connectivity import connectivity_file, load_connectivity
 from .errors import DataError
 from .objects import OBJECTS_FILE, load_objects
-from .r2r import R2R_SPLITS, REVERIE_SPLITS, load_r2r, load_reverie, r2r_file
+from .r2r import R2R_SPLITS, REVERIE_SPLITS, check_references, load_r2r, load_reverie, r2r_file
 from .source import DataSource
 
 
@@ -16,7 +16,17 @@ def check_data(source: DataSource, progress: bool = True) -> list[str]:
     checks: list[tuple[str, Callable[[], object]]] = [
         (connectivity_file(scan), lambda s=scan: load_connectivity(source, s)) for scan in source.scans()
     ]
-    checks += [(r2r_file(split), lambda s=split: load_r2r(source, s)) for split in R2R_SPLITS]
+    viewpoints: dict[str, frozenset[str]] = {}
+
+    def included(scan: str) -> frozenset[str]:
+        if scan not in viewpoints:
+            viewpoints[scan] = frozenset(load_connectivity(source, scan).ids)
+        return viewpoints[scan]
+
+    def references(split: str) -> None:
+        check_references(load_r2r(source, split), included, str(source.path(r2r_file(split))))
+
+    checks += [(r2r_file(split), lambda s=split: references(s)) for split in R2R_SPLITS]
     checks.append((OBJECTS_FILE, lambda: load_objects(source)))
     checks += [(f"reverie/REVERIE_{split}.json", lambda s=split: load_reverie(source, s)) for split in REVERIE_SPLITS]
 

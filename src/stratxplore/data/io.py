@@ -8,13 +8,27 @@ from pathlib import Path
 from typing import IO
 
 
+TEMP_SUFFIX = ".tmp"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], binary: bool = False) -> Path:
+    """Write ``path`` through ``write(file)`` into a temp file beside it, then rename: readers see the old file or
+    the new one, never a part. The file gets the permissions of an ordinary new file (the user's umask)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private (0600)
         with os.fdopen(fd, "wb" if binary else "w") as f:
             write(f)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -23,4 +37,14 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], binary: b
 
 
 def write_json_atomic(path: str | os.PathLike, payload, indent: int | None = None) -> Path:
-    return atomic_write(path, lambda f: json.dump(payload, f, indent=indent))
+    """Strict JSON (NaN and infinities are an error, not the non-standard ``NaN``), written atomically."""
+    text = json.dumps(payload, indent=indent, allow_nan=False)
+    return atomic_write(path, lambda f: f.write(text))
+
+
+def remove_stale_temp_files(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temp files that a killed ``atomic_write`` left in ``folder``; returns them."""
+    stale = [p for p in Path(folder).glob(f".*{TEMP_SUFFIX}") if p.is_file()]
+    for p in stale:
+        p.unlink(missing_ok=True)
+    return stale

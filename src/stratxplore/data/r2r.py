@@ -4,6 +4,7 @@ An R2R path carries three instructions; an *episode* is one of them, named ``f"{
 """
 
 import math
+from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass
 
 from .errors import DataError
@@ -64,6 +65,21 @@ def parse_paths(records, where: str) -> list[NavPath]:
             raise DataError(where, f"record {i} (path_id {out[-1].path_id})", "duplicate path_id")
         seen.add(out[-1].path_id)
     return out
+
+
+def check_references(paths: Sequence[NavPath], viewpoints: Callable[[str], Container[str]], where: str) -> None:
+    """Every path's scan is known and every viewpoint of its reference path is an included viewpoint of that scan
+    (``viewpoints(scan)`` gives them and raises ``DataError`` for an unknown scan)."""
+    for i, p in enumerate(paths):
+        record = f"record {i} (path_id {p.path_id})"
+        try:
+            known = viewpoints(p.scan)
+        except DataError as err:
+            raise DataError(where, record, f"scan {p.scan!r}: {err.problem}") from None
+        for k, v in enumerate(p.path):
+            if v not in known:
+                raise DataError(where, record, f"path[{k}]: viewpoint {v!r} is not an included viewpoint of scan "
+                                f"{p.scan}")
 
 
 def episodes(paths: list[NavPath]) -> list[Episode]:

@@ -17,7 +17,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from ..data.connectivity import Connectivity, connectivity_file, load_connectivity
-from ..data.errors import DataError
+from ..data.errors import DataError, NotFound
 from ..data.io import atomic_write
 from ..data.source import DataSource
 from .geometry import closest_view
@@ -64,7 +64,7 @@ class NavGraph:
         try:
             return self.index[viewpoint]
         except KeyError:
-            raise KeyError(f"viewpoint {viewpoint!r} is not an included viewpoint of scan {self.scan}") from None
+            raise NotFound(f"scan {self.scan}", f"viewpoint {viewpoint!r}", "not an included viewpoint") from None
 
     @cached_property
     def adjacent(self) -> tuple[frozenset[int], ...]:

@@ -3,7 +3,7 @@
 from collections.abc import Mapping
 
 from ..data.errors import DataError
-from ..data.r2r import R2R_SPLITS, Episode, episodes, load_r2r, parse_paths
+from ..data.r2r import R2R_SPLITS, Episode, check_references, episodes, load_r2r, parse_paths, r2r_file
 from ..data.r4r import generate_r4r
 from ..data.source import DataSource
 from .graph import NavGraph
@@ -12,14 +12,17 @@ DATASETS = ("r2r", "r4r")
 
 
 def load_task(dataset: str, split: str, source: DataSource, graphs: Mapping[str, NavGraph]) -> list[Episode]:
+    """The episodes of a split; every reference viewpoint is checked against its scan's graph."""
+    if dataset not in DATASETS:
+        raise DataError(dataset, None, f"unknown dataset (known: {', '.join(DATASETS)})")
+    if dataset == "r4r" and split == "test":
+        raise DataError(f"R4R {split}", None, "R4R needs reference paths; the R2R test split has none")
+    paths = load_r2r(source, split)
+    check_references(paths, lambda scan: graphs[scan].index, str(source.path(r2r_file(split))))
     if dataset == "r2r":
-        return episodes(load_r2r(source, split))
-    if dataset == "r4r":
-        if split == "test":
-            raise DataError(f"R4R {split}", None, "R4R needs reference paths; the R2R test split has none")
-        records = generate_r4r(load_r2r(source, split), graphs)
-        return episodes(parse_paths(records, f"R4R {split} (generated)"))
-    raise DataError(dataset, None, f"unknown dataset (known: {', '.join(DATASETS)})")
+        return episodes(paths)
+    records = generate_r4r(paths, graphs)
+    return episodes(parse_paths(records, f"R4R {split} (generated)"))
 
 
 __all__ = ["DATASETS", "R2R_SPLITS", "load_task"]

@@ -38,11 +38,13 @@ def load_predictions(path: str | os.PathLike) -> list:
 
 
 def evaluate(predictions: Sequence, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
-             where: str = "predictions", require_all: bool = False, allow_jumps: bool = False) -> Report:
+             where: str = "predictions", require_all: bool = False, allow_jumps: bool = False,
+             spl_reference: str = "shortest") -> Report:
     """Metrics of ``predictions`` (leaderboard records) over the episodes they name.
 
     Consecutive repeats of a viewpoint (turns in place) are one node. Each trajectory must start at its
-    episode's start and, unless ``allow_jumps``, move only between navigable neighbours.
+    episode's start and, unless ``allow_jumps``, move only between navigable neighbours. No prediction at all
+    is an error (there is nothing to average). ``spl_reference``: see ``metrics``.
     """
     by_id = {ep.instr_id: ep for ep in episodes}
     if episodes and all(len(ep.path) < 2 and ep.distance is None for ep in episodes):
@@ -65,9 +67,11 @@ def evaluate(predictions: Sequence, episodes: Sequence[Episode], graphs: Mapping
             ref_nodes[key] = [graph.node(v) for v in ep.path]
         refs.append(ref_nodes[key])
     missing = [ep.instr_id for ep in episodes if ep.instr_id not in seen]
+    if not ids:
+        raise DataError(where, None, "no prediction to score: the list is empty")
     if require_all and missing:
         raise DataError(where, None, f"{len(missing)} episodes have no prediction (first: {missing[0]})")
-    per = batch_metrics(dists, preds, refs)
+    per = batch_metrics(dists, preds, refs, spl_reference=spl_reference)
     return Report(summarize(per), ids, per, missing)
 
 

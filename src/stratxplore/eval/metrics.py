@@ -7,7 +7,8 @@
 - NE   = d(P[-1], g)                                 navigation error
 - SR   = [NE < threshold]                            success
 - OSR  = [min_k d(P[k], g) < threshold]              oracle success
-- SPL  = SR * d(R[0], g) / max(TL, d(R[0], g), 0.01)
+- SPL  = SR * l / max(TL, l, 0.01), l = d(R[0], g) (``spl_reference="shortest"``, the standard definition), or
+         l = L(R), the reference path's length (``"path"``, as DUET's evaluator computes it)
 - nDTW = exp(-DTW(P, R) / (|R| * threshold)), DTW with cost d and steps (1,0), (0,1), (1,1)
 - SDTW = SR * nDTW
 - CLS  = PC * LS, PC = mean_r exp(-min_p d(r, p) / threshold), EPL = PC * L(R), LS = EPL / (EPL + |EPL - TL|)
@@ -27,19 +28,22 @@ from collections.abc import Sequence
 import numpy as np
 
 SUCCESS_DISTANCE = 3.0
+SPL_REFERENCES = ("shortest", "path")
 METRICS = ("tl", "ne", "sr", "osr", "spl", "ndtw", "sdtw", "cls")
 RATES = ("sr", "osr", "spl", "ndtw", "sdtw", "cls")  # reported as percentages
 
 
 def episode_metrics(dist: np.ndarray, pred: Sequence[int], ref: Sequence[int],
-                    threshold: float = SUCCESS_DISTANCE) -> dict[str, float]:
+                    threshold: float = SUCCESS_DISTANCE, spl_reference: str = "shortest") -> dict[str, float]:
     """All metrics of one episode; ``dist`` is the scan's (N, N) geodesic table, paths are node indices."""
+    _check_spl_reference(spl_reference)
     goal = ref[-1]
     tl = sum(dist[a, b] for a, b in zip(pred[:-1], pred[1:]))
     ne = dist[pred[-1], goal]
     sr = float(ne < threshold)
     osr = float(min(dist[p, goal] for p in pred) < threshold)
-    shortest = dist[ref[0], goal]
+    ref_length = sum(dist[a, b] for a, b in zip(ref[:-1], ref[1:]))
+    shortest = dist[ref[0], goal] if spl_reference == "shortest" else ref_length
     spl = sr * shortest / max(tl, shortest, 0.01)
 
     dtw = [[math.inf] * (len(ref) + 1) for _ in range(len(pred) + 1)]
@@ -50,7 +54,7 @@ def episode_metrics(dist: np.ndarray, pred: Sequence[int], ref: Sequence[int],
     ndtw = math.exp(-dtw[-1][-1] / (len(ref) * threshold))
 
     pc = sum(math.exp(-min(dist[r, p] for p in pred) / threshold) for r in ref) / len(ref)
-    epl = pc * sum(dist[a, b] for a, b in zip(ref[:-1], ref[1:]))
+    epl = pc * ref_length
     denom = epl + abs(epl - tl)
     ls = epl / denom if denom > 0 else 1.0
     return {"tl": float(tl), "ne": float(ne), "sr": sr, "osr": osr, "spl": float(spl),
@@ -58,8 +62,10 @@ def episode_metrics(dist: np.ndarray, pred: Sequence[int], ref: Sequence[int],
 
 
 def batch_metrics(dists: Sequence[np.ndarray], preds: Sequence[Sequence[int]], refs: Sequence[Sequence[int]],
-                  threshold: float = SUCCESS_DISTANCE, chunk: int = 4096) -> dict[str, np.ndarray]:
+                  threshold: float = SUCCESS_DISTANCE, chunk: int = 4096,
+                  spl_reference: str = "shortest") -> dict[str, np.ndarray]:
     """Per-episode metrics for many episodes; episode e uses the table ``dists[e]`` (shared tables are fine)."""
+    _check_spl_reference(spl_reference)
     n = len(preds)
     out = {k: np.empty(n) for k in METRICS}
     if n == 0:
@@ -80,13 +86,18 @@ def batch_metrics(dists: Sequence[np.ndarray], preds: Sequence[Sequence[int]], r
     for start in range(0, n, chunk):
         idx = order[start:start + chunk]
         part = _chunk_metrics(flat, base[idx, None], size[idx, None], [preds[e] for e in idx],
-                              [refs[e] for e in idx], threshold)
+                              [refs[e] for e in idx], threshold, spl_reference)
         for k in METRICS:
             out[k][idx] = part[k]
     return out
 
 
-def _chunk_metrics(flat, base, size, preds, refs, threshold):
+def _check_spl_reference(name: str) -> None:
+    if name not in SPL_REFERENCES:
+        raise ValueError(f"unknown SPL reference {name!r} (known: {', '.join(SPL_REFERENCES)})")
+
+
+def _chunk_metrics(flat, base, size, preds, refs, threshold, spl_reference):
     e = len(preds)
     P, lp = _padded(preds)  # (E, Lp), (E,)
     R, lr = _padded(refs)  # (E, Lr), (E,)
@@ -101,7 +112,8 @@ def _chunk_metrics(flat, base, size, preds, refs, threshold):
     ne = gather(P[rows, lp - 1][:, None], goal[:, None])[:, 0]
     sr = (ne < threshold).astype(float)
     osr = (gather(P, np.broadcast_to(goal[:, None], P.shape)).min(axis=1) < threshold).astype(float)
-    shortest = gather(R[:, :1], goal[:, None])[:, 0]
+    ref_length = gather(R[:, :-1], R[:, 1:]).sum(axis=1)
+    shortest = gather(R[:, :1], goal[:, None])[:, 0] if spl_reference == "shortest" else ref_length
     spl = sr * shortest / np.maximum(np.maximum(tl, shortest), 0.01)
 
     cost = flat[base[:, :, None] + P[:, :, None] * size[:, :, None] + R[:, None, :]]  # (E, Lp, Lr)
@@ -110,7 +122,7 @@ def _chunk_metrics(flat, base, size, preds, refs, threshold):
 
     ref_mask = np.arange(width_r)[None, :] < lr[:, None]
     pc = (np.exp(-cost.min(axis=1) / threshold) * ref_mask).sum(axis=1) / lr
-    epl = pc * gather(R[:, :-1], R[:, 1:]).sum(axis=1)
+    epl = pc * ref_length
     denom = epl + np.abs(epl - tl)
     ls = np.divide(epl, denom, out=np.ones_like(epl), where=denom > 0)
     return {"tl": tl, "ne": ne, "sr": sr, "osr": osr, "spl": spl, "ndtw": ndtw, "sdtw": sr * ndtw, "cls": pc * ls}

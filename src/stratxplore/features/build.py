@@ -4,12 +4,10 @@ import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from tqdm import tqdm
-
 from ..data.objects import AnnotatedObject, load_objects
 from ..data.source import DataSource
 from .embeddings import TextEmbedder
-from .store import partial_keys, write_view_features
+from .store import write_view_features
 from .view_features import view_features
 
 
@@ -35,17 +33,13 @@ def build_view_features(source: DataSource, embedder: TextEmbedder, out: str | o
                         progress: bool = True) -> dict:
     objects = load_objects(source)
     vocab = ObjectVocabulary(objects, embedder)
-    done = partial_keys(out)
-    todo = sorted(k for k in objects if f"{k[0]}_{k[1]}" not in done)
-
-    def items():
-        for scan, vp in tqdm(todo, desc="view features", unit="vp", disable=not progress):
-            yield f"{scan}_{vp}", view_features(objects[scan, vp], vocab.rows, vocab.vectors)
-
-    written = write_view_features(out, items(), attrs={"embedding": embedder.name, "dim": int(embedder.dim),
-                                                       "layout": "36 views x (object embedding, coverage)"})
+    by_key = {f"{scan}_{vp}": objs for (scan, vp), objs in objects.items()}
+    keys = sorted(by_key)
+    written = write_view_features(out, keys, lambda key: view_features(by_key[key], vocab.rows, vocab.vectors),
+                                  attrs={"embedding": embedder.name, "dim": int(embedder.dim),
+                                         "layout": "36 views x (object embedding, coverage)"}, progress=progress)
     empty = sum(1 for objs in objects.values() if not objs)
-    return {"viewpoints": len(objects), "written": written, "resumed": len(done), "names": len(vocab.names),
+    return {"viewpoints": len(objects), "written": written, "resumed": len(keys) - written, "names": len(vocab.names),
             "dim": int(vocab.vectors.shape[1]) + 1, "viewpoints_without_objects": empty, "out": str(out)}
 
 

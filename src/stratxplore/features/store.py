@@ -8,13 +8,16 @@ Reads are memory-mapped where the datasets allow it (contiguous, uncompressed: w
 writes), which makes a read a slice of the page cache; other files fall back to h5py reads.
 """
 
+import json
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from ..data.errors import DataError
+from ..data.errors import DataError, NotFound
+from ..data.io import write_json_atomic
 
 
 def _open(path: Path):
@@ -32,16 +35,25 @@ class FeatureStore:
     """``store[f"{scan}_{viewpoint}"]`` or ``store.get(scan, viewpoint)``: a (36, D) float array."""
 
     def __init__(self, path: str | os.PathLike, views: int = 36):
+        import h5py
+
         self.path = Path(path)
         self._file = _open(self.path)
         self.keys = sorted(self._file.keys())
         if not self.keys:
             raise DataError(str(self.path), None, "the store holds no viewpoint")
         first = self._file[self.keys[0]]
-        if first.ndim != 2 or first.shape[0] != views:
-            raise DataError(str(self.path), f"key {self.keys[0]}", f"shape {first.shape}, expected ({views}, D)")
+        if not isinstance(first, h5py.Dataset) or first.ndim != 2 or first.shape[0] != views:
+            shape = first.shape if isinstance(first, h5py.Dataset) else "a group"
+            raise DataError(str(self.path), f"key {self.keys[0]}", f"{shape}, expected shape ({views}, D)")
         self.shape, self.dtype = first.shape, first.dtype
         self.dim = self.shape[1]
+        for key in self.keys:  # metadata only: every dataset's shape and type are known before any is read
+            ds = self._file[key]
+            if not isinstance(ds, h5py.Dataset) or ds.shape != self.shape or ds.dtype.kind != "f":
+                what = f"shape {ds.shape}, dtype {ds.dtype}" if isinstance(ds, h5py.Dataset) else "a group"
+                raise DataError(str(self.path), f"key {key}", f"{what}; every viewpoint must be a float array of "
+                                f"shape {self.shape} like {self.keys[0]}")
         self._views = self._memory_map()
         self._checked: set[str] = set()
 
@@ -60,11 +72,10 @@ class FeatureStore:
         else:
             arr = self._file[key][()] if key in self._file else None
         if arr is None:
-            raise KeyError(f"{self.path}: no features for {key!r}")
+            raise NotFound(str(self.path), f"key {key}", "no features for this viewpoint in the store")
         if key not in self._checked:
-            if arr.shape != self.shape or not np.isfinite(arr).all():
-                raise DataError(str(self.path), f"key {key}", f"shape {arr.shape} (expected {self.shape}) "
-                                "or non-finite values")
+            if not np.isfinite(arr).all():
+                raise DataError(str(self.path), f"key {key}", "non-finite values (NaN or infinity)")
             self._checked.add(key)
         return arr
 
@@ -104,7 +115,7 @@ class PatchFeatureStore:
     def __getitem__(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         for f, path in ((self._features, self.features_path), (self._depth, self.depth_path)):
             if key not in f:
-                raise KeyError(f"{path}: no entry for {key!r}")
+                raise NotFound(str(path), f"key {key}", "no entry for this viewpoint in the store")
         patches, depth = self._features[key][()], self._depth[key][()]
         if patches.ndim != 3 or depth.ndim != 3 or patches.shape[0] != depth.shape[0]:
             raise DataError(str(self.features_path), f"key {key}",
@@ -122,46 +133,77 @@ def partial_path(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".partial")
 
 
-def write_view_features(path: str | os.PathLike, items: Iterable[tuple[str, np.ndarray]], *,
-                        attrs: dict | None = None, resume: bool = True, flush_every: int = 500) -> int:
-    """Write (key, (36, D)) items into ``path``, atomically: the work goes to ``path + '.partial'``, renamed when
-    complete. With ``resume`` an existing partial file is continued: keys already in it are skipped (see
-    ``partial_keys`` to avoid computing them), and its ``attrs`` must match. Returns how many items were written."""
+def done_path(path: str | os.PathLike) -> Path:
+    """The list of keys whose data an interrupted build has on disk (written after each flush)."""
+    partial = partial_path(path)
+    return partial.with_name(partial.name + ".done")
+
+
+def completed_keys(path: str | os.PathLike) -> set[str]:
+    """Keys an interrupted ``write_view_features`` into ``path`` finished (data flushed to the file)."""
+    try:
+        return set(json.loads(done_path(path).read_text()))
+    except (OSError, ValueError, TypeError):
+        return set()
+
+
+def write_view_features(path: str | os.PathLike, keys: Sequence[str], compute: Callable[[str], np.ndarray], *,
+                        attrs: dict | None = None, resume: bool = True, flush_every: int = 500,
+                        progress: bool = False) -> int:
+    """Write ``compute(key)`` (36, D) for every key into ``path``, atomically: the work goes to
+    ``path + '.partial'``, renamed when complete. A build stopped at any moment (Ctrl-C, a kill) and run again
+    continues it (``resume``) and ends with the same store as one uninterrupted build: a key counts as done only
+    once its data has been flushed to the file and listed in ``path + '.partial.done'``; any other dataset found in
+    the partial file is removed and written again, and a partial file that cannot be read is started anew. The
+    partial file's ``attrs`` must match. Returns how many keys were computed and written."""
     import h5py
 
-    path, partial = Path(path), partial_path(path)
+    path, partial, done_file = Path(path), partial_path(path), done_path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        f = h5py.File(partial, "a" if resume else "w")
-    except OSError:
-        f = h5py.File(partial, "w")  # a partial file killed mid-write can be unreadable: start it again
-    written = 0
+    done = completed_keys(path) if resume else set()
+    f = None
+    if done and partial.is_file():
+        try:
+            f = h5py.File(partial, "a")
+        except OSError:
+            f = None  # a partial file killed mid-write can be unreadable: start it again
+    if f is None:
+        done = set()
+        f = h5py.File(partial, "w")
+    written, pending = 0, []
+
+    def commit():
+        f.flush()
+        done.update(pending)
+        pending.clear()
+        write_json_atomic(done_file, sorted(done))
+
     with f:
         for k, v in (attrs or {}).items():
             if k in f.attrs and f.attrs[k] != v:
                 raise DataError(str(partial), None, f"resuming a build with {k}={f.attrs[k]!r}, asked for {v!r}; "
                                 "remove the partial file or pass the same settings")
             f.attrs[k] = v
-        for key, arr in items:
-            if key in f:
-                continue
-            f.create_dataset(key, data=arr)
+        for key in list(f.keys()):
+            if key not in done or not _complete(f[key]):  # being written when the build stopped
+                del f[key]
+                done.discard(key)
+        done &= set(f.keys())
+        todo = [k for k in keys if k not in done]
+        for key in tqdm(todo, desc="view features", unit="vp", disable=not progress):
+            f.create_dataset(key, data=compute(key))
+            pending.append(key)
             written += 1
-            if written % flush_every == 0:
-                f.flush()
+            if len(pending) >= flush_every:
+                commit()
+        commit()
     os.replace(partial, path)
+    done_file.unlink(missing_ok=True)
     return written
 
 
-def partial_keys(path: str | os.PathLike) -> set[str]:
-    """Keys already written by an interrupted ``write_view_features`` into ``path``."""
+def _complete(ds) -> bool:
+    """A dataset whose storage was allocated and written (an interrupted write can leave one with none)."""
     import h5py
 
-    partial = partial_path(path)
-    if not partial.is_file():
-        return set()
-    try:
-        with h5py.File(partial, "r") as f:
-            return set(f.keys())
-    except OSError:
-        return set()
+    return isinstance(ds, h5py.Dataset) and (ds.size == 0 or ds.id.get_storage_size() > 0)

@@ -1,6 +1,8 @@
 """Checkpoints written atomically (temp file, then rename) with everything needed to resume exactly: weights,
-optimizer, scheduler, the position in the epoch, and the configuration (also as YAML beside it); the trainer keeps
-each process's random states in a small file beside it."""
+optimizer, scheduler, the position in the epoch, the configuration (also as YAML beside it) and rank 0's random
+states, all in one file, so a kill at any moment leaves either the previous checkpoint or the new one. Everything is
+tensors and plain data, read back with ``weights_only=True`` (``model.weights``): opening a checkpoint runs no code.
+"""
 
 import random
 from pathlib import Path
@@ -10,24 +12,55 @@ import torch
 
 from ..data.errors import DataError
 from ..data.io import atomic_write
+from ..model.weights import load_weights, read_state, trainable_state
 from .config import TrainConfig, config_differences, dump_config, from_dict, to_dict
+
+__all__ = ["load_checkpoint", "load_matching_weights", "load_weights", "rng_state", "save_checkpoint",
+           "save_weights", "set_rng_state"]
+
+
+def python_rng(state: tuple) -> dict:
+    """``random.getstate()`` as plain data."""
+    version, internal, gauss = state
+    return {"version": version, "internal": list(internal), "gauss": gauss}
+
+
+def restore_python_rng(state: dict) -> tuple:
+    return state["version"], tuple(int(x) for x in state["internal"]), state["gauss"]
 
 
 def rng_state() -> dict:
-    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    """This process's random states (python, numpy, torch) as tensors and plain data."""
+    kind, keys, pos, has_gauss, gauss = np.random.get_state()
+    return {"python": python_rng(random.getstate()),
+            "numpy": {"kind": kind, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos),
+                      "has_gauss": int(has_gauss), "gauss": float(gauss)},
+            "torch": torch.get_rng_state()}
 
 
 def set_rng_state(state: dict) -> None:
-    random.setstate(state["python"])
-    np.random.set_state(state["numpy"])
+    random.setstate(restore_python_rng(state["python"]))
+    n = state["numpy"]
+    np.random.set_state((n["kind"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["gauss"]))
     torch.set_rng_state(state["torch"])
+
+
+def plain(value):
+    """numpy scalars and tuples as the plain Python values a weights-only load accepts."""
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain(v) for v in value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
 
 
 def save_checkpoint(path: str | Path, config: TrainConfig, model, optimizer, scheduler, progress: dict,
                     extra: dict | None = None) -> Path:
     path = Path(path)
-    state = {"config": to_dict(config), "model": _trainable_state(model), "optimizer": optimizer.state_dict(),
-             "scheduler": scheduler.state_dict(), "progress": progress, **(extra or {})}
+    state = {"config": to_dict(config), "model": trainable_state(model), "optimizer": optimizer.state_dict(),
+             "scheduler": scheduler.state_dict(), "progress": plain(progress), **plain(extra or {})}
     atomic_write(path, lambda f: torch.save(state, f), binary=True)
     atomic_write(path.with_suffix(".yaml"), lambda f: f.write(dump_config(config)))
     return path
@@ -35,22 +68,15 @@ def save_checkpoint(path: str | Path, config: TrainConfig, model, optimizer, sch
 
 def save_weights(path: str | Path, config: TrainConfig, model, metrics: dict | None = None) -> Path:
     """The trainable weights and the configuration only (no optimizer): for running and sharing."""
-    state = {"config": to_dict(config), "model": _trainable_state(model), "metrics": metrics or {}}
+    state = {"config": to_dict(config), "model": trainable_state(model), "metrics": plain(metrics or {})}
     atomic_write(Path(path), lambda f: torch.save(state, f), binary=True)
     return Path(path)
 
 
 def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict:
-    """The checkpoint's contents; with ``config``, a mismatch that changes the model or the run is an error."""
-    path = Path(path)
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except FileNotFoundError:
-        raise DataError(str(path), None, "checkpoint not found") from None
-    except Exception as err:  # a truncated or foreign file
-        raise DataError(str(path), None, f"not a readable checkpoint ({err})") from None
-    if not isinstance(state, dict) or "config" not in state or "model" not in state:
-        raise DataError(str(path), None, "not a stratxplore checkpoint")
+    """The checkpoint's contents, ``config`` parsed; with ``config``, a mismatch that changes the model or the run
+    is an error that lists the differences."""
+    state = read_state(path)
     state["config"] = from_dict(state["config"], str(path))
     if config is not None:
         diff = config_differences(state["config"], config)
@@ -58,23 +84,6 @@ def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict
             raise DataError(str(path), None, "the checkpoint was trained with another configuration: "
                             + "; ".join(diff))
     return state
-
-
-def _trainable_state(model) -> dict:
-    """The weights, without a frozen text encoder's (they come from the MiniLM package, not the checkpoint)."""
-    model = getattr(model, "module", model)
-    frozen = model.config.text == "minilm" and model.config.freeze_text
-    return {k: v for k, v in model.state_dict().items() if not (frozen and k.startswith("text.bert."))}
-
-
-def load_weights(model, state: dict) -> None:
-    model = getattr(model, "module", model)
-    missing, unexpected = model.load_state_dict(state["model"], strict=False)
-    frozen = model.config.text == "minilm" and model.config.freeze_text
-    missing = [k for k in missing if not (frozen and k.startswith("text.bert."))]
-    if missing or unexpected:
-        raise DataError("checkpoint", None, f"weights do not fit the model (missing {missing[:3]}, "
-                        f"unexpected {unexpected[:3]})")
 
 
 def load_matching_weights(model, state: dict) -> list[str]:

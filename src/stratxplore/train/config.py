@@ -11,6 +11,9 @@ from ..data.errors import DataError
 from ..model.config import ModelConfig
 
 
+EMBEDDING_DIMS = {"minilm": 385, "glove": 51}  # view-feature size: object embedding + coverage
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
@@ -31,14 +34,18 @@ class TrainConfig:
     val_episodes: int | None = None  # None: the whole split
     checkpoint_every: int = 200  # batches
     log_every: int = 20
-    bf16: bool = False  # autocast for training on hardware where it helps
+    bf16: bool = False  # autocast (on the device's type) for training on hardware where it helps
+    device: str = "cpu"  # "cuda" or "cuda:1": the model and every batch tensor go there
+    features: str | None = None  # an HDF5 store of (36, D) view features in the DUET layout, instead of objects
     # Pre-training task mix: relative weights of MLM, SAP, MRC, DP, and OG (REVERIE object grounding).
     pretrain_tasks: dict[str, float] = field(default_factory=lambda: {"mlm": 1.0, "sap": 1.0, "mrc": 1.0, "dp": 1.0})
     pretrain_steps: int = 1000
 
     def __post_init__(self):
-        dim = {"minilm": 385, "glove": 51}[self.embedding]
-        if self.model.feature_dim != dim:
+        if self.embedding not in EMBEDDING_DIMS:
+            raise ValueError(f"unknown embedding {self.embedding!r} (known: {', '.join(EMBEDDING_DIMS)})")
+        dim = EMBEDDING_DIMS[self.embedding]
+        if self.features is None and self.model.feature_dim != dim:
             raise ValueError(f"embedding {self.embedding!r} gives {dim}-d view features, but model.feature_dim is "
                              f"{self.model.feature_dim}")
 
@@ -55,8 +62,29 @@ def from_dict(raw: dict, where: str = "config") -> TrainConfig:
             if key in rest:
                 rest[key] = tuple(rest[key])
         return TrainConfig(model=model, **rest)
-    except TypeError as err:
+    except (TypeError, ValueError) as err:
         raise DataError(where, None, f"not a training configuration ({err})") from None
+
+
+def with_overrides(config: TrainConfig, assignments: list[str], where: str = "--set") -> TrainConfig:
+    """``config`` with ``KEY=VALUE`` assignments applied (``model.hidden=128``; values read as YAML)."""
+    raw = to_dict(config)
+    for item in assignments:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise DataError(where, item, "expected KEY=VALUE")
+        names, target = key.split("."), raw
+        for i, name in enumerate(names):
+            at = ".".join(names[:i])
+            if not isinstance(target, dict):
+                raise DataError(where, item, f"{at!r} is a value, not a group of fields")
+            if name not in target:
+                raise DataError(where, item, f"unknown config field {key!r}; the fields"
+                                + (f" of {at!r}" if at else "") + f" are: {', '.join(sorted(target))}")
+            if i < len(names) - 1:
+                target = target[name]
+        target[names[-1]] = yaml.safe_load(value)
+    return from_dict(raw, where)
 
 
 def load_config(path: str | Path) -> TrainConfig:
@@ -72,8 +100,9 @@ def dump_config(config: TrainConfig) -> str:
     return yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
-# Fields that may change when a run resumes: they do not change what the weights mean.
-RESUMABLE = {"epochs", "checkpoint_every", "log_every", "val_episodes", "val_splits"}
+# Fields that may change when a run resumes: they change neither what the weights mean nor the schedules (the
+# teacher-forcing and learning-rate schedules are fixed by ``epochs`` when the run starts, so it is not here).
+RESUMABLE = {"checkpoint_every", "log_every", "val_episodes", "val_splits", "device"}
 
 
 def config_differences(saved: TrainConfig, current: TrainConfig) -> list[str]:

@@ -2,9 +2,9 @@
 and several processes (``torchrun``) through the same code: each process rolls out its shard of every batch and
 the gradients are averaged with ``torch.distributed`` (gloo on CPU, nccl on GPU) before each update."""
 
-import json
 import os
 import random
+import shutil
 import time
 from pathlib import Path
 
@@ -12,19 +12,25 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ..agents.neural import NeuralPolicy
+from ..agents.neural import NeuralPolicy, bev_context, store_views
 from ..agents.policy import PolicyAgent
+from ..data.errors import DataError
+from ..data.io import atomic_write, remove_stale_temp_files, write_json_atomic
 from ..data.source import DataSource
 from ..env.graph import GraphStore
 from ..env.tasks import load_task
 from ..eval.evaluate import evaluate
 from ..eval.runner import run_agent
+from ..features.provider import ObjectObservations
 from ..model import StratXplorePlanner
-from ..data.io import atomic_write
 from .checkpoint import (load_checkpoint, load_matching_weights, load_weights, rng_state, save_checkpoint, save_weights,
                          set_rng_state)
+from .checkpoint import python_rng, restore_python_rng
 from .config import TrainConfig, dump_config
 from .imitation import imitation_loss
+
+# What a run folder holds: a new run refuses to start over these unless told to (``force``).
+RUN_FILES = ("last.pt", "last.yaml", "best.pt", "best.yaml", "best.weights.pt", "config.yaml", "val_history.json")
 
 
 def distributed() -> tuple[int, int]:
@@ -45,8 +51,10 @@ def average_gradients(model, world: int) -> None:
             p.grad /= world
 
 
-def rank_state_path(checkpoint: Path, rank: int) -> Path:
-    return checkpoint.with_name(f"{checkpoint.stem}.rank{rank}.rng")
+def rank_state_path(checkpoint: Path, rank: int, step: int) -> Path:
+    """Where rank ``rank`` > 0 keeps its random states for the checkpoint saved at ``step`` (rank 0's are inside
+    the checkpoint itself)."""
+    return checkpoint.with_name(f"{checkpoint.stem}.rank{rank}.step{step}.rng")
 
 
 def seed_everything(seed: int) -> None:
@@ -55,60 +63,108 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def make_views(config: TrainConfig, source: DataSource):
+def make_views(config: TrainConfig, source: DataSource) -> ObjectObservations:
     from ..features.embeddings import make_embedder
-    from ..features.provider import ObjectObservations
 
-    observations = ObjectObservations(source, make_embedder(config.embedding))
-    return observations
+    return ObjectObservations(source, make_embedder(config.embedding))
 
 
-def make_bev(config: TrainConfig, source: DataSource, graphs, observations):
-    """The BEV local-branch context when the model asks for it, else None (the panorama)."""
-    if config.model.local_branch != "bev":
-        return None
-    from ..features.scene import BEVContext, SceneObjects
+def resolve_device(name: str) -> torch.device:
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise DataError("config", f"device {name!r}", "CUDA is not available on this machine (use device=cpu)")
+    return device
 
-    return BEVContext(SceneObjects(source, graphs), observations.embedder)
+
+def prepare_run_folder(out: Path, resume: bool, force: bool) -> bool:
+    """Check that ``out`` may hold this run; returns whether there is a run to resume. A folder with a run in it
+    is continued (``resume``) or started over (``force``, which removes the run's files), never overwritten
+    silently. Temp files left by a killed write are removed."""
+    if resume and force:
+        raise DataError(str(out), None, "--resume continues the run in this folder and --force starts it over: "
+                        "pass one of them")
+    out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_files(out)
+    present = [name for name in RUN_FILES if (out / name).exists()]
+    if force:
+        for name in present:
+            (out / name).unlink()
+        for stale in out.glob("*.rng"):
+            stale.unlink()
+        shutil.rmtree(out / "tb", ignore_errors=True)
+        return False
+    if resume:
+        if present and not (out / "last.pt").is_file():
+            raise DataError(str(out), None, f"--resume: no last.pt to continue from (the folder holds "
+                            f"{', '.join(present)}); use --force to start over")
+        return (out / "last.pt").is_file()
+    if present:
+        raise DataError(str(out), None, f"this folder already holds a run ({', '.join(present)}): pass --resume "
+                        "to continue it, or --force to start over and replace it")
+    return False
 
 
 class Trainer:
     def __init__(self, config: TrainConfig, out: str | Path, source: DataSource | None = None,
-                 resume: bool = False, progress: bool = True, observations=None, init: str | Path | None = None):
-        """``init``: a checkpoint (e.g. pre-training's) whose matching weights start this run."""
+                 resume: bool = False, progress: bool = True, observations=None, init: str | Path | None = None,
+                 force: bool = False):
+        """``resume``: continue the run in ``out`` exactly; ``force``: replace the run in ``out``; ``init``: a
+        checkpoint (e.g. pre-training's) whose matching weights start this run."""
         self.config, self.out, self.progress = config, Path(out), progress
         self.rank, self.world = distributed()
+        self.device = resolve_device(config.device)
+        resuming = prepare_run_folder(self.out, resume, force) if self.rank == 0 else resume
         seed_everything(config.seed + self.rank)
         self.source = source or DataSource.resolve()
         self.graphs = GraphStore(self.source)
         self.observations = observations or make_views(config, self.source)
-        self.model = StratXplorePlanner(config.model)
+        self.model = StratXplorePlanner(config.model).to(self.device)
         trainable = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.AdamW(trainable, lr=config.lr, weight_decay=config.weight_decay)
         warmup = max(1, config.warmup_steps)
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda s: min(1.0, (s + 1) / warmup))
-        self.bev = make_bev(config, self.source, self.graphs, self.observations)
-        self.policy = NeuralPolicy(self.model, self.observations.views, self.graphs, bev=self.bev)
+        self.bev = bev_context(config.model, self.source, self.graphs, self.observations)
+        views = (self.observations.views if config.features is None
+                 else store_views(config.features, config.model.feature_dim))
+        self.policy = NeuralPolicy(self.model, views, self.graphs, bev=self.bev, coverage=config.features is None)
         self.rollout_rng = random.Random(config.seed + self.rank)
         self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": []}
-        self.out.mkdir(parents=True, exist_ok=True)
-        if resume and (self.out / "last.pt").is_file():
-            ckpt = load_checkpoint(self.out / "last.pt", config)
-            load_weights(self.model, ckpt)
-            self.optimizer.load_state_dict(ckpt["optimizer"])
-            self.scheduler.load_state_dict(ckpt["scheduler"])
-            self.state = ckpt["progress"]
-            mine = torch.load(rank_state_path(self.out / "last.pt", self.rank), weights_only=False)
-            set_rng_state(mine["rng"])
-            self.rollout_rng.setstate(mine["rollout"])
+        if resuming:
+            self._resume(self.out / "last.pt")
         else:
             if init is not None:
                 load_matching_weights(self.model, load_checkpoint(init))
             if self.rank == 0:
-                (self.out / "config.yaml").write_text(dump_config(config))
-        episodes = load_task("r2r", config.train_split, self.source, self.graphs)
-        self.episodes = episodes
+                atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(config)))
+        self.episodes = load_task("r2r", config.train_split, self.source, self.graphs)
         self._writer = None
+
+    def _resume(self, path: Path) -> None:
+        ckpt = load_checkpoint(path, self.config)
+        load_weights(self.model, ckpt, str(path))
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        self.scheduler.load_state_dict(ckpt["scheduler"])
+        self.state = ckpt["progress"]
+        if ckpt.get("world", 1) != self.world:
+            raise DataError(str(path), None, f"saved by {ckpt.get('world', 1)} processes, resumed with "
+                            f"{self.world}: the random states of each process cannot be restored")
+        if self.rank == 0:
+            mine = ckpt.get("rng")
+            if mine is None:
+                raise DataError(str(path), None, "no random states in the checkpoint: it cannot resume exactly")
+        else:
+            rng_path = rank_state_path(path, self.rank, self.state["step"])
+            try:
+                mine = torch.load(rng_path, weights_only=True)
+            except FileNotFoundError:
+                raise DataError(str(rng_path), None, f"missing: rank {self.rank}'s random states for step "
+                                f"{self.state['step']} (the run was killed while saving?); resume cannot be "
+                                "exact, use --force to start over") from None
+            except Exception as err:
+                raise DataError(str(rng_path), None, f"unreadable random states ({type(err).__name__}: {err}); "
+                                "resume cannot be exact, use --force to start over") from None
+        set_rng_state(mine["rng"])
+        self.rollout_rng.setstate(restore_python_rng(mine["rollout"]))
 
     @property
     def writer(self):
@@ -173,7 +229,7 @@ class Trainer:
 
     def train_step(self, episodes, teacher_prob: float) -> dict:
         self.model.train()
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.config.bf16):
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
             loss, stats = imitation_loss(self.policy, episodes, self.graphs, max_steps=self.config.max_steps,
                                          teacher_prob=teacher_prob, loss_lambda=self.config.loss_lambda,
                                          d_max=self.config.d_max, rng=self.rollout_rng)
@@ -197,7 +253,8 @@ class Trainer:
             episodes = load_task("r2r", split, self.source, self.graphs)
             if self.config.val_episodes:
                 episodes = episodes[: self.config.val_episodes]
-            agent = PolicyAgent(NeuralPolicy(self.model, self.observations.views, self.graphs, bev=self.bev))
+            agent = PolicyAgent(NeuralPolicy(self.model, self.policy.views, self.graphs, bev=self.bev,
+                                             coverage=self.policy.coverage))
             summary = evaluate(run_agent(agent, episodes, self.graphs, max_steps=self.config.max_steps,
                                          progress=self.progress), episodes, self.graphs).summary
             for k in ("sr", "spl", "ne", "tl", "ndtw"):
@@ -205,15 +262,22 @@ class Trainer:
                 if self.writer:
                     self.writer.add_scalar(f"{split}/{k}", summary[k], self.state["step"])
         if metrics:
-            (self.out / "val_history.json").write_text(json.dumps(self.state["history"] + [metrics], indent=2))
+            write_json_atomic(self.out / "val_history.json", self.state["history"] + [metrics], indent=2)
         return metrics
 
     def save(self, name: str) -> None:
-        """Rank 0 writes the checkpoint; every rank writes its own random states beside it (no collective, so a
-        save on one rank only cannot hang)."""
+        """Rank 0 writes the checkpoint with its own random states inside (one atomic file); other ranks write
+        theirs beside it, named by the step (no collective, so a save on one rank only cannot hang)."""
         path = self.out / name
-        rng = {"rng": rng_state(), "rollout": self.rollout_rng.getstate()}
-        atomic_write(rank_state_path(path, self.rank), lambda f: torch.save(rng, f), binary=True)
+        rng = {"rng": rng_state(), "rollout": python_rng(self.rollout_rng.getstate())}
         if self.rank == 0:
             save_checkpoint(path, self.config, self.model, self.optimizer, self.scheduler, self.state,
-                            {"saved_at": time.time(), "world": self.world})
+                            {"saved_at": time.time(), "world": self.world, "rng": rng})
+            return
+        mine = rank_state_path(path, self.rank, self.state["step"])
+        atomic_write(mine, lambda f: torch.save(rng, f), binary=True)
+        # Keep this save's and the one before (rank 0 may not have replaced the checkpoint that needs it yet).
+        saved = sorted(path.parent.glob(f"{path.stem}.rank{self.rank}.step*.rng"),
+                       key=lambda p: int(p.suffixes[-2].removeprefix(".step")))
+        for old in saved[:-2]:
+            old.unlink(missing_ok=True)

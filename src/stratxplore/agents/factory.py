@@ -1,0 +1,96 @@
+"""Every agent by name: ``make_agent("stratxplore", source, graphs, AgentOptions(checkpoint=...))``.
+
+An ``AgentFactory`` builds several agents for one command and shares what they have in common (the object
+observations, the heuristic's calibration, the loaded MiniLM), so ``compare`` loads each once.
+"""
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..data.errors import DataError
+from ..data.source import DataSource
+from ..env.graph import GraphStore
+from ..env.tasks import load_task
+from ..features.provider import ObjectObservations
+from ..recovery import RecoveryConfig
+from .base import Agent
+
+AGENTS = ("random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore")
+NEEDS_CHECKPOINT = ("neural", "stratxplore")
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    seed: int = 0  # the random walk's, and the heuristic calibration's sample
+    embedding: str = "minilm"  # object and landmark embedding of the heuristic and the recovery module
+    checkpoint: str | os.PathLike | None = None  # the trained planner of neural and stratxplore
+    features: str | os.PathLike | None = None  # an HDF5 store of (36, D) view features for the planner
+    device: str = "cpu"
+    recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
+    recovery_config: RecoveryConfig = RecoveryConfig()
+
+
+class AgentFactory:
+    def __init__(self, source: DataSource, graphs: GraphStore, options: AgentOptions = AgentOptions()):
+        self.source, self.graphs, self.options = source, graphs, options
+        self._observations: dict[str, ObjectObservations] = {}
+        self._calibration = None
+
+    def observations(self, embedding: str | None = None) -> ObjectObservations:
+        from ..features.embeddings import make_embedder
+
+        embedding = embedding or self.options.embedding
+        if embedding not in self._observations:
+            self._observations[embedding] = ObjectObservations(self.source, make_embedder(embedding))
+        return self._observations[embedding]
+
+    def heuristic_config(self):
+        """The landmark policy's confidence, calibrated on R2R train (once per factory)."""
+        from .heuristic import calibrate
+
+        if self._calibration is None:
+            train = load_task("r2r", "train", self.source, self.graphs)
+            self._calibration = calibrate(self.observations(), train, self.graphs, seed=self.options.seed)
+        return self._calibration
+
+    def make(self, name: str) -> Agent:
+        from .policy import PolicyAgent
+        from .random_walk import RandomWalkAgent, RandomWalkConfig
+        from .recovery_agent import RecoveryAgent
+        from .shortest import ShortestPathAgent
+
+        opts = self.options
+        if name not in AGENTS:
+            raise DataError("agent", name, f"unknown agent (known: {', '.join(AGENTS)})")
+        if name == "random":
+            return RandomWalkAgent(RandomWalkConfig(seed=opts.seed))
+        if name == "shortest":
+            return ShortestPathAgent(self.graphs)
+        if name in NEEDS_CHECKPOINT:
+            policy = self.neural_policy()
+            if name == "neural":
+                return PolicyAgent(policy)
+            agent = RecoveryAgent(policy, policy.observations, opts.recovery_config)
+            agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
+            return agent
+        from .heuristic import LandmarkPolicy
+
+        policy = LandmarkPolicy(self.observations(), self.heuristic_config())
+        if name == "heuristic+recovery" or opts.recovery:
+            return RecoveryAgent(policy, self.observations(), opts.recovery_config)
+        return PolicyAgent(policy)
+
+    def neural_policy(self):
+        from .neural import NeuralPolicy
+
+        if self.options.checkpoint is None:
+            raise DataError("agent", None, "the neural and stratxplore agents need a checkpoint (--checkpoint)")
+        return NeuralPolicy.from_checkpoint(Path(self.options.checkpoint), self.source, self.graphs,
+                                            observations=self.observations, features=self.options.features,
+                                            device=self.options.device)
+
+
+def make_agent(name: str, source: DataSource, graphs: GraphStore, options: AgentOptions = AgentOptions()) -> Agent:
+    """One agent by name (see ``AGENTS``); use an ``AgentFactory`` to build several that share their inputs."""
+    return AgentFactory(source, graphs, options).make(name)
