@@ -11,6 +11,7 @@ import random
 import time
 
 from _common import nx_graph, pin_one_core
+
 from stratxplore.data.source import DataSource
 from stratxplore.env import BatchEnv, GraphStore
 from stratxplore.env.tasks import load_task

@@ -10,8 +10,8 @@ import tempfile
 import time
 
 import networkx as nx
-
 from _common import nx_graph, pin_one_core, report
+
 from stratxplore.data.source import DataSource
 from stratxplore.env.graph import GraphStore
 

@@ -11,8 +11,8 @@ import math
 
 import networkx as nx
 import numpy as np
-
 from _common import best_of, pin_one_core, report
+
 from stratxplore.agents import RandomWalkAgent, RandomWalkConfig
 from stratxplore.data.connectivity import load_connectivity
 from stratxplore.data.source import DataSource

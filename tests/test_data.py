@@ -36,7 +36,7 @@ def test_data_check_passes_on_the_bundle(source):
 
 
 def _external_copy(tmp_path):
-    """A plain-file copy of a few bundled files, in the layout of shared/data."""
+    """A plain-file copy of a few bundled files, in the layout of the reference data."""
     root = tmp_path / "data"
     for rel in ("connectivity/scans.txt", "connectivity/17DRP5sb8fy_connectivity.json", "r2r/R2R_val_seen.json"):
         (root / rel).parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 import pytest
-from labelled_entities import HELD_OUT, LABELS
 
+from labelled_entities import HELD_OUT, LABELS
 from stratxplore.data.objects import load_objects
 from stratxplore.data.r2r import load_episodes
 from stratxplore.features.entities import EntityExtractor, entity_vectors, precision_recall, singular

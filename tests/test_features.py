@@ -11,8 +11,14 @@ from stratxplore.data.tokenizer import SEP_ID, WordPieceTokenizer, encode_split
 from stratxplore.features.build import ObjectVocabulary
 from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
 from stratxplore.features.knowledge import direction_knowledge, frontier_knowledge, visited_knowledge
-from stratxplore.features.store import (FeatureStore, PatchFeatureStore, completed_keys, done_path, partial_path,
-                                        write_view_features)
+from stratxplore.features.store import (
+    FeatureStore,
+    PatchFeatureStore,
+    completed_keys,
+    done_path,
+    partial_path,
+    write_view_features,
+)
 from stratxplore.features.view_features import IMAGE_AREA, node_feature, view_features
 
 TOILET_VP = ("17DRP5sb8fy", "00ebbf3782c64d74aaf7dd39cd561175")

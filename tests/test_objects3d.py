@@ -4,13 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from conftest import make_graph
 
+from conftest import make_graph
 from stratxplore.data.objects import AnnotatedObject
 from stratxplore.env.geometry import VIEW_ELEVATIONS, VIEW_HEADINGS, closest_view
 from stratxplore.features.bev import BEVBuilder, BEVConfig, polar_grid
-from stratxplore.features.objects3d import (CX, CY, FOCAL, intersect_rays, pixel_rays, place_objects,
-                                            placement_report)
+from stratxplore.features.objects3d import CX, CY, FOCAL, intersect_rays, pixel_rays, place_objects, placement_report
 from stratxplore.features.scene import SceneObjects
 
 

@@ -1,7 +1,6 @@
 import random
 
 from conftest import make_graph
-
 from stratxplore.train.perturb import kind_distribution, perturb_path
 
 

@@ -8,8 +8,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from stratxplore.recovery import (ActionMemory, RecoveryConfig, RecoveryModule, SceneObjectMemory, StepInput,
-                                  select_frontier, should_explore)
+from stratxplore.recovery import (
+    ActionMemory,
+    RecoveryConfig,
+    RecoveryModule,
+    SceneObjectMemory,
+    StepInput,
+    select_frontier,
+    should_explore,
+)
 from stratxplore.recovery.targets import confidence_targets, deviation_label_codes
 
 E2 = np.eye(2)

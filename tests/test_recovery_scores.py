@@ -8,8 +8,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from stratxplore.recovery.scores import (action_score, alignment_score, dtw, frontier_score, l2_novelty_score,
-                                         normalise, novelty_score, recency_score)
+from stratxplore.recovery.scores import (
+    action_score,
+    alignment_score,
+    dtw,
+    frontier_score,
+    l2_novelty_score,
+    normalise,
+    novelty_score,
+    recency_score,
+)
 
 
 def brute_force_dtw(a, b):

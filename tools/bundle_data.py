@@ -1,11 +1,14 @@
-"""Rebuild the package's compressed copy of the real data from ``../shared/data``.
+"""Rebuild the package's compressed copy of the real data from a reference data folder.
 
 A maintainer's tool, not part of the package: the bundle it writes is committed.
 Each file becomes ``<relative path>.xz`` under ``src/stratxplore/data/bundled``; the checksums
 of the original (uncompressed) files travel in ``SHA256SUMS`` so ``stratxplore data check``
 can verify what it decompresses.
 
-    python tools/bundle_data.py [--source ../shared/data]
+    python tools/bundle_data.py --source DATA
+
+``DATA`` holds ``connectivity/``, ``r2r/``, ``objects/``, ``reverie/`` and a ``SHA256SUMS`` of their files (the layout
+described in ``docs/architecture.md``).
 """
 
 import argparse
@@ -19,7 +22,7 @@ BUNDLE = Path(__file__).resolve().parents[1] / "src" / "stratxplore" / "data" / 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--source", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    parser.add_argument("--source", type=Path, required=True, help="the reference data folder")
     args = parser.parse_args()
 
     sums = {}

@@ -1,6 +1,10 @@
 """StratXplore: an error-recovering vision-and-language navigation agent for R2R and R4R.
 
-Layers (each imports only those below it): ``cli`` > ``experiments`` > ``eval`` > ``agents`` > ``env`` > ``data``.
+Layers, top to bottom (each imports only those below it): cli > experiments > train > eval > agents > model >
+recovery | features > env > data.
+
+``recovery`` and ``features`` are peers (neither imports the other); ``data``, ``env`` and ``recovery`` never import
+torch. ``docs/architecture.md`` says what each layer holds and the design choices the code relies on.
 """
 
 __version__ = "0.1.0"

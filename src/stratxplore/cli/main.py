@@ -2,7 +2,10 @@
 
 import argparse
 import json
+import os
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from ..agents.factory import AGENTS as COMPARED
@@ -25,6 +28,7 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
+    sys.unraisablehook = _interrupt_again
     try:
         return args.func(args) or 0
     except (DataError, ValueError) as err:
@@ -36,11 +40,21 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def _interrupt_again(unraisable) -> None:
+    """A Ctrl-C that lands in a finaliser (a weakref callback, a ``__del__``) is swallowed there and the work goes
+    on; deliver it again so that it reaches the command, which stops with one line."""
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        # From another thread, a moment later: raised here, it would be swallowed again.
+        threading.Timer(0.01, os.kill, (os.getpid(), signal.SIGINT)).start()
+    else:
+        sys.__unraisablehook__(unraisable)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="stratxplore", description="StratXplore: error-recovering VLN on R2R/R4R.")
     parser.add_argument("--version", action="version", version=_version())
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--data-root", help=f"folder with the data layout of shared/data (default: ${DATA_ROOT_ENV}, "
+    common.add_argument("--data-root", help=f"folder with the layout of the reference data (default: ${DATA_ROOT_ENV}, "
                                             "else the copy bundled in the package)")
     common.add_argument("--quiet", action="store_true", help="no progress bars")
     sub = parser.add_subparsers(metavar="COMMAND")
@@ -85,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="predictions file (leaderboard JSON)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random agent and of calibration sampling")
     p.add_argument("--max-steps", type=int, default=30, help="actions before an episode is stopped")
+    p.add_argument("--episodes", type=int, help="only the split's first N episodes (a quick look)")
     p.add_argument("--recovery", action="store_true", help="wrap the agent's policy with the recovery module")
     p.add_argument("--released-variant", action="store_true",
                    help="recovery with every difference of the authors' released code (docs/recovery.md)")
@@ -278,7 +293,7 @@ def _run(args) -> int:
     from ..eval.runner import run_agent
 
     source, graphs = _context(args)
-    episodes = load_task(args.dataset, args.split, source, graphs)
+    episodes = load_task(args.dataset, args.split, source, graphs)[:args.episodes]
     agent = _factory(args, source, graphs).make(args.agent)
     trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)

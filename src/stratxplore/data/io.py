@@ -7,7 +7,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
-
 TEMP_SUFFIX = ".tmp"
 
 

@@ -1,6 +1,7 @@
 """Where the data files come from: the compressed copy inside the package, or an external folder.
 
-Both have the layout of ``shared/data`` (``connectivity/``, ``r2r/``, ``objects/``). The external folder is
+Both have the layout of the reference data (``connectivity/``, ``r2r/``, ``objects/``, ``reverie/``, ``SHA256SUMS``;
+``docs/architecture.md``). The external folder is
 chosen with ``--data-root`` or the ``STRATXPLORE_DATA_ROOT`` environment variable; its files may be plain or
 ``.xz``-compressed.
 """

@@ -1,6 +1,6 @@
 """Knowledge vectors: what a direction shows, as the sum of the embeddings of its top-K objects by box area.
 
-They are the input of the scene-object memory (DESIGN.md section 7). A *frontier*'s knowledge is the sum of the
+They are the input of the scene-object memory (``docs/recovery.md``). A *frontier*'s knowledge is the sum of the
 directions that point to it (from every visited node that has seen it); a *visited* node's knowledge is the sum of
 its directions that hold no candidate.
 """

@@ -18,8 +18,16 @@ import numpy as np
 from .action_memory import ActionMemory
 from .config import RecoveryConfig
 from .scene_memory import SceneObjectMemory
-from .scores import (alignment_score, dtw_next_row, euclidean_costs, frontier_score, l2_novelty_score, normalise,
-                     novelty_scores, recency_score)
+from .scores import (
+    alignment_score,
+    dtw_next_row,
+    euclidean_costs,
+    frontier_score,
+    l2_novelty_score,
+    normalise,
+    novelty_scores,
+    recency_score,
+)
 
 
 @dataclass(frozen=True)

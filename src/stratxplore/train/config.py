@@ -10,7 +10,6 @@ import yaml
 from ..data.errors import DataError
 from ..model.config import ModelConfig
 
-
 EMBEDDING_DIMS = {"minilm": 385, "glove": 51}  # view-feature size: object embedding + coverage
 
 

@@ -32,7 +32,7 @@ def teacher_targets(policy: NeuralPolicy, observations, batch: dict, graphs: Map
             continue
         m = policy.maps[o.instr_id]
         _, dist_here, _ = m.shortest(m.index[o.viewpoint])
-        allowed = batch["node_allowed"][i, 1:len(m.nodes) + 1].numpy()
+        allowed = batch["node_allowed"][i, 1:len(m.nodes) + 1].cpu().numpy()
         to_goal = graph.distances[[graph.index[v] for v in m.nodes], goal]
         cost = np.where(allowed, dist_here + to_goal, np.inf)
         targets[i] = int(np.argmin(cost)) + 1
@@ -54,7 +54,7 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
             break
         batch = policy.inputs(active)
         out = model(batch)
-        target = teacher_targets(policy, active, batch, graphs)
+        target = teacher_targets(policy, active, batch, graphs).to(out["logits"].device)
         ce_terms.append(F.cross_entropy(out["logits"], target, reduction="sum"))
         conf_target = torch.zeros_like(out["confidence"])
         for i, o in enumerate(active):
@@ -63,7 +63,8 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
         mask = batch["cand_mask"].float()
         per_agent = (((out["confidence"] - conf_target) ** 2) * mask).sum(1) / mask.sum(1).clamp(min=1)
         mse_terms.append(per_agent.sum())
-        probs = torch.softmax(out["logits"].detach(), -1)
+        probs = torch.softmax(out["logits"].detach().float(), -1).cpu()
+        target = target.cpu()
         chosen = []
         for i, o in enumerate(active):
             if rng.random() < teacher_prob:

@@ -106,7 +106,7 @@ class Pretrainer(Trainer):
         out = self.model(batch)
         index = [self.policy.maps[o.instr_id].index for o in obs]
         target = torch.tensor([0 if nxt is None else index[i][self.graphs[o.scan].ids[nxt]] + 1
-                               for i, (o, nxt) in enumerate(zip(obs, nexts))])
+                               for i, (o, nxt) in enumerate(zip(obs, nexts))], device=self.device)
         return F.cross_entropy(out["logits"], target)
 
     def _mlm(self, episodes):
@@ -115,6 +115,7 @@ class Pretrainer(Trainer):
         out = self.model(batch)
         ids, mask = batch["text_ids"], batch["text_mask"]
         special = (ids == 101) | (ids == 102) | ~mask
+        ids, mask, special = ids.cpu(), mask.cpu(), special.cpu()  # masking draws from a CPU generator
         chosen = (torch.rand(ids.shape, generator=self._gen()) < 0.15) & ~special
         chosen[0, 1] |= not chosen.any()  # at least one token
         masked = ids.clone()
@@ -122,8 +123,8 @@ class Pretrainer(Trainer):
         masked[chosen & (roll < 0.8)] = MASK_ID
         swap = chosen & (roll >= 0.8) & (roll < 0.9)
         masked[swap] = torch.randint(1000, self.model.config.vocab_size, (int(swap.sum()),), generator=self._gen())
-        logits = self.model.mlm_logits(masked, mask, out["global"], batch["node_mask"])
-        return F.cross_entropy(logits[chosen], ids[chosen])
+        logits = self.model.mlm_logits(masked.to(self.device), mask.to(self.device), out["global"], batch["node_mask"])
+        return F.cross_entropy(logits[chosen.to(self.device)], ids[chosen].to(self.device))
 
     def _mrc(self, episodes):
         routes, _ = self._prefixes(episodes)
@@ -143,9 +144,9 @@ class Pretrainer(Trainer):
         if not tokens:
             return self._sap(episodes)
         out = self.model(batch)
-        idx = torch.tensor(tokens)
+        idx = torch.tensor(tokens, device=self.device)
         logits = self.model.mrc(out["local"][idx[:, 0], idx[:, 1]])
-        target = torch.from_numpy(np.array(targets, np.float32))
+        target = torch.from_numpy(np.array(targets, np.float32)).to(self.device)
         return -(target * F.log_softmax(logits, -1)).sum(-1).mean()
 
     def _dp(self, episodes):
@@ -168,7 +169,7 @@ class Pretrainer(Trainer):
             for v, y in by_node.items():
                 logits.append(out["deviation"][i, m.index[v] + 1])
                 target.append(y)
-        return F.cross_entropy(torch.stack(logits), torch.tensor(target))
+        return F.cross_entropy(torch.stack(logits), torch.tensor(target, device=self.device))
 
     def _og(self, episodes):
         if not hasattr(self, "_reverie"):
@@ -188,10 +189,10 @@ class Pretrainer(Trainer):
         losses = []
         for i, (o, r) in enumerate(zip(obs, picked)):
             objs = self.observations.objects[(o.scan, o.viewpoint)]
-            vectors = torch.from_numpy(vocab.vectors[[vocab.rows[ob.name] for ob in objs]])[None]
+            vectors = torch.from_numpy(vocab.vectors[[vocab.rows[ob.name] for ob in objs]])[None].to(self.device)
             here = self.policy.maps[o.instr_id].index[o.viewpoint] + 1
             logits = self.model.og_logits(out["global"][i:i + 1, here], vectors)
-            target = torch.tensor([[ob.object_id for ob in objs].index(r.object_id)])
+            target = torch.tensor([[ob.object_id for ob in objs].index(r.object_id)], device=self.device)
             losses.append(F.cross_entropy(logits, target))
         return torch.stack(losses).mean()
 

@@ -23,9 +23,17 @@ from ..eval.evaluate import evaluate
 from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
 from ..model import StratXplorePlanner
-from .checkpoint import (load_checkpoint, load_matching_weights, load_weights, rng_state, save_checkpoint, save_weights,
-                         set_rng_state)
-from .checkpoint import python_rng, restore_python_rng
+from .checkpoint import (
+    load_checkpoint,
+    load_matching_weights,
+    load_weights,
+    python_rng,
+    restore_python_rng,
+    rng_state,
+    save_checkpoint,
+    save_weights,
+    set_rng_state,
+)
 from .config import TrainConfig, dump_config
 from .imitation import imitation_loss
 
