@@ -28,7 +28,8 @@ def main(argv: list[str] | None = None) -> int:
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
-    sys.unraisablehook = _interrupt_again
+    previous = sys.unraisablehook
+    sys.unraisablehook = lambda unraisable: _interrupt_again(unraisable, previous)
     try:
         return args.func(args) or 0
     except (DataError, ValueError) as err:
@@ -38,16 +39,18 @@ def main(argv: list[str] | None = None) -> int:
         print("stratxplore: interrupted; what was finished is kept, and the same command resumes resumable work "
               "(features build, train/pretrain with --resume)", file=sys.stderr)
         return 130
+    finally:
+        sys.unraisablehook = previous
 
 
-def _interrupt_again(unraisable) -> None:
+def _interrupt_again(unraisable, previous) -> None:
     """A Ctrl-C that lands in a finaliser (a weakref callback, a ``__del__``) is swallowed there and the work goes
     on; deliver it again so that it reaches the command, which stops with one line."""
     if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
         # From another thread, a moment later: raised here, it would be swallowed again.
         threading.Timer(0.01, os.kill, (os.getpid(), signal.SIGINT)).start()
     else:
-        sys.__unraisablehook__(unraisable)
+        previous(unraisable)
 
 
 def build_parser() -> argparse.ArgumentParser:

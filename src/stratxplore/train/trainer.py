@@ -121,7 +121,8 @@ class Trainer:
         self.config, self.out, self.progress = config, Path(out), progress
         self.rank, self.world = distributed()
         self.device = resolve_device(config.device)
-        resuming = prepare_run_folder(self.out, resume, force) if self.rank == 0 else resume
+        resuming = (prepare_run_folder(self.out, resume, force) if self.rank == 0
+                    else resume and (self.out / "last.pt").is_file())
         seed_everything(config.seed + self.rank)
         self.source = source or DataSource.resolve()
         self.graphs = GraphStore(self.source)
