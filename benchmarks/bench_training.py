@@ -1,80 +1,134 @@
-"""Training cost of a config on this machine: seconds per imitation-learning batch, peak memory, parameters, and
-the time of a full val_unseen evaluation.
+"""Training throughput on this machine: imitation-learning episodes per second of a config, against the default
+configuration and code of an earlier commit measured in the same run (by default the last one before the faster
+training landed: batch 8, one planner forward per step, dropout in every sublayer), and peak memory.
 
-Baseline, measured in the same run: the same batches with the text encoder fine-tuned (not frozen and cached).
+    python benchmarks/bench_training.py [--config configs/default.yaml] [--episodes 256] [--baseline-rev REV]
 
-    python benchmarks/bench_training.py [--config configs/default.yaml] [--batches 20] [--no-eval]
+The baseline runs from a git worktree of REV in a subprocess; both time a second pass over the same episodes, so
+each has its instruction encodings cached as it would from the second epoch on.
 """
 
 import argparse
+import json
+import os
 import random
 import resource
+import subprocess
+import sys
+import tempfile
 import time
-from dataclasses import replace
+from pathlib import Path
 
 import torch
 
 from stratxplore.agents.neural import NeuralPolicy
-from stratxplore.agents.policy import PolicyAgent
 from stratxplore.data.source import DataSource
 from stratxplore.env.graph import GraphStore
 from stratxplore.env.tasks import load_task
-from stratxplore.eval.runner import run_agent
+from stratxplore.model import StratXplorePlanner
+from stratxplore.train.config import load_config
+from stratxplore.train.imitation import imitation_loss
+from stratxplore.train.trainer import available_cores, make_views
+
+BASELINE_REV = "f37058e"  # the last commit before issue 9's training changes
+REPO = Path(__file__).resolve().parents[1]
+
+# Runs in the baseline's worktree (its own package on the path): that commit's default config and API.
+BASELINE = """
+import json, random, resource, sys, time
+import torch
+import stratxplore
+from stratxplore.agents.neural import NeuralPolicy
+from stratxplore.data.source import DataSource
+from stratxplore.env.graph import GraphStore
+from stratxplore.env.tasks import load_task
 from stratxplore.model import StratXplorePlanner
 from stratxplore.train.config import load_config
 from stratxplore.train.imitation import imitation_loss
 from stratxplore.train.trainer import make_views
 
-
-def seconds_per_batch(config, observations, graphs, episodes, batches: int) -> float:
-    torch.manual_seed(0)
-    model = StratXplorePlanner(config.model)
-    policy = NeuralPolicy(model, observations.views, graphs)
-    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    rng = random.Random(0)
-    times = []
-    for b in range(batches + 1):
+n = int(sys.argv[1])
+config = load_config("configs/default.yaml")
+source = DataSource.resolve()
+graphs = GraphStore(source)
+episodes = load_task("r2r", "train", source, graphs)
+random.Random(0).shuffle(episodes)
+torch.manual_seed(0)
+model = StratXplorePlanner(config.model)
+policy = NeuralPolicy(model, make_views(config, source).views, graphs)
+opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
+rng = random.Random(0)
+model.train()
+for _ in range(2):
+    start = time.perf_counter()
+    for b in range(n // config.batch_size):
         shard = episodes[b * config.batch_size:(b + 1) * config.batch_size]
-        t = time.perf_counter()
         loss, _ = imitation_loss(policy, shard, graphs, max_steps=config.max_steps, teacher_prob=1.0,
                                  loss_lambda=config.loss_lambda, d_max=config.d_max, rng=rng)
         opt.zero_grad()
         loss.backward()
         opt.step()
-        times.append(time.perf_counter() - t)
-    return sum(times[1:]) / batches, model  # the first batch warms up
+print(json.dumps({"episodes_per_s": n // config.batch_size * config.batch_size / (time.perf_counter() - start),
+                  "batch_size": config.batch_size, "threads": torch.get_num_threads(),
+                  "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "code": stratxplore.__file__}))
+"""
+
+
+def baseline(rev: str, n: int) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        tree = Path(tmp) / "baseline"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet", str(tree), rev], check=True)
+        try:
+            out = subprocess.run([sys.executable, "-c", BASELINE, str(n)], cwd=tree, check=True, capture_output=True,
+                                 text=True, env={**os.environ, "PYTHONPATH": str(tree / "src")})
+            result = json.loads(out.stdout.strip().splitlines()[-1])
+            if not Path(result["code"]).is_relative_to(tree):
+                raise RuntimeError(f"the baseline ran {result['code']}, not the worktree of {rev}")
+            return result
+        finally:
+            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
+
+
+def episodes_per_second(config, n: int) -> tuple[float, int]:
+    torch.set_num_threads(config.threads or available_cores())
+    source = DataSource.resolve()
+    graphs = GraphStore(source)
+    episodes = load_task("r2r", "train", source, graphs)
+    random.Random(0).shuffle(episodes)
+    torch.manual_seed(0)
+    model = StratXplorePlanner(config.model)
+    policy = NeuralPolicy(model, make_views(config, source).views, graphs)
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
+    model.train()
+    for _ in range(2):  # the second pass is timed
+        start = time.perf_counter()
+        for b in range(n // config.batch_size):
+            shard = episodes[b * config.batch_size:(b + 1) * config.batch_size]
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
+                loss, _ = imitation_loss(policy, shard, graphs, config, seed=b)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    done = n // config.batch_size * config.batch_size
+    return done / (time.perf_counter() - start), sum(p.numel() for p in model.parameters() if p.requires_grad)
 
 
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--config", default="configs/default.yaml")
-    parser.add_argument("--batches", type=int, default=20)
-    parser.add_argument("--no-eval", action="store_true")
+    parser.add_argument("--episodes", type=int, default=256, help="training episodes timed per configuration")
+    parser.add_argument("--baseline-rev", default=BASELINE_REV, help="the commit whose default is the baseline")
     args = parser.parse_args()
     config = load_config(args.config)
-    source = DataSource.resolve()
-    graphs = GraphStore(source)
-    observations = make_views(config, source)
-    episodes = load_task("r2r", "train", source, graphs)
-    random.Random(0).shuffle(episodes)
-    frozen, model = seconds_per_batch(config, observations, graphs, episodes, args.batches)
-    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
-    total = sum(p.numel() for p in model.parameters())
+    base = baseline(args.baseline_rev, args.episodes)
+    new, trainable = episodes_per_second(config, args.episodes)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    epoch = frozen * len(episodes) / config.batch_size / 60
-    print(f"{args.config}: {frozen:.3f} s per batch of {config.batch_size} (one IL epoch over {len(episodes)} "
-          f"instructions: {epoch:.1f} min); {trainable / 1e6:.2f} M trainable parameters of {total / 1e6:.2f} M; "
+    print(f"baseline {args.baseline_rev} default (batch {base['batch_size']}, {base['threads']} threads): "
+          f"{base['episodes_per_s']:.1f} episodes/s, peak memory {base['peak_mb']:.0f} MB")
+    print(f"{args.config} (batch {config.batch_size}, recipe {config.recipe}, batched forward "
+          f"{config.batched_forward}, {config.threads or available_cores()} threads): {new:.1f} episodes/s, "
+          f"{new / base['episodes_per_s']:.2f}x the baseline; {trainable / 1e6:.2f} M trainable parameters; "
           f"peak memory {peak:.0f} MB")
-    if config.model.freeze_text:
-        tuned, _ = seconds_per_batch(replace(config, model=replace(config.model, freeze_text=False)), observations,
-                                     graphs, episodes, max(3, args.batches // 4))
-        print(f"with the text encoder fine-tuned instead: {tuned:.3f} s per batch ({tuned / frozen:.1f}x slower)")
-    if not args.no_eval:
-        val = load_task("r2r", "val_unseen", source, graphs)
-        t = time.perf_counter()
-        run_agent(PolicyAgent(NeuralPolicy(model, observations.views, graphs)), val, graphs,
-                  max_steps=config.max_steps, progress=False)
-        print(f"full val_unseen evaluation ({len(val)} episodes): {(time.perf_counter() - t) / 60:.2f} min")
 
 
 if __name__ == "__main__":

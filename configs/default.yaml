@@ -1,6 +1,7 @@
-# The default: sized for CPU training on 2 cores: one teacher-forced IL epoch over R2R train in about 16 minutes.
-# With epochs > 1 the teacher-forcing probability falls linearly to teacher_prob[1]; measured here, a second epoch at
-# 0.5 took 27.5 minutes (sampled rollouts run longer) and lowered val_unseen SR from 21.6 to 16.5 (results/README.md).
+# The default: sized for CPU training on 2 cores. Teacher-forced imitation learning, batch 32, the steps of each
+# rollout through the planner as one batch, a cosine learning-rate decay over 4 epochs (about 45 minutes here);
+# a fixed 300-episode subset of each validation split after every epoch, the whole splits after the last.
+# DUET's two-rollout recipe is `--set recipe=duet` (about 3x the cost per episode, measured untrained).
 model:
   hidden: 256
   heads: 4
@@ -13,15 +14,18 @@ model:
   text: minilm
   freeze_text: true
 embedding: minilm
-batch_size: 8
-lr: 0.0002
+batch_size: 32
+lr: 0.0003
 warmup_steps: 200
-epochs: 1
+lr_schedule: cosine
+epochs: 4
 max_steps: 15
 loss_lambda: 0.4
 d_max: 3.0
-teacher_prob: [1.0, 0.5]
+recipe: teacher_forced
+val_episodes: 300
+
 seed: 0
-checkpoint_every: 200
+checkpoint_every: 100
 log_every: 20
 pretrain_steps: 2000

@@ -22,7 +22,7 @@ from stratxplore.features.store import FeatureStore, done_path, partial_path
 from stratxplore.model.weights import read_state
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import load_config, with_overrides
-from stratxplore.train.trainer import Trainer, rank_state_path
+from stratxplore.train.trainer import Trainer, rank_state_path, validation_subset
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = ROOT / "src" / "stratxplore" / "data" / "bundled"
@@ -279,7 +279,8 @@ def _scans_of_tiny_run(config, source, graphs):
     random.Random(config.seed * 1000).shuffle(train)
     scans = {ep.scan for ep in train[:config.train_episodes]}
     for split in config.val_splits:
-        scans |= {ep.scan for ep in load_task("r2r", split, source, graphs)[:config.val_episodes]}
+        episodes = load_task("r2r", split, source, graphs)
+        scans |= {ep.scan for ep in validation_subset(episodes, config.val_episodes) + episodes[:2]}
     return scans
 
 

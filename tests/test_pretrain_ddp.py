@@ -1,7 +1,6 @@
 """Pre-training losses fall on a small real subset; two processes give the gradients of one."""
 
 import os
-import random
 from dataclasses import replace
 from pathlib import Path
 
@@ -51,8 +50,8 @@ def _grads(rank: int, world: int, episodes, out: str, port: int):
     model = StratXplorePlanner(TINY.model)
     policy = NeuralPolicy(model, obs.views, graphs)
     shard = episodes[rank::world]
-    loss, _ = imitation_loss(policy, shard, graphs, max_steps=6, teacher_prob=1.0, loss_lambda=0.4, d_max=3.0,
-                             rng=random.Random(0))
+    loss, stats = imitation_loss(policy, shard, graphs, replace(TINY, max_steps=6, recipe="duet"), 7, world)
+    assert stats["sampled_steps"] > 0
     loss.backward()
     average_gradients(model, world)
     if rank == 0:

@@ -41,8 +41,9 @@ def tiny_policy(glove_obs, graphs, **model):
     return NeuralPolicy(model_, glove_obs.views, graphs)
 
 
-def test_output_shapes_and_masks(glove_obs, graphs, episodes):
-    policy = tiny_policy(glove_obs, graphs)
+@pytest.mark.parametrize("revisit", [True, False])
+def test_output_shapes_and_masks(glove_obs, graphs, episodes, revisit):
+    policy = tiny_policy(glove_obs, graphs, revisit=revisit)
     env = BatchEnv(graphs)
     obs = env.reset(episodes[:3])
     policy.reset(obs)
@@ -54,11 +55,12 @@ def test_output_shapes_and_masks(glove_obs, graphs, episodes):
     c = batch["cand_mask"].shape[1]
     assert out["logits"].shape == (b, n) and out["confidence"].shape == (b, c) and out["deviation"].shape == (b, n, 3)
     assert out["local_logits"].shape == (b, 1 + c) and out["fusion"].shape == (b, 1)
-    # Stop and frontiers are allowed; visited nodes and padding are not.
+    # Stop and frontiers are allowed, and visited nodes other than the current one with ``revisit``; padding never.
     for i, o in enumerate(obs):
         m = policy.maps[o.instr_id]
         for v, k in m.index.items():
-            assert torch.isfinite(out["logits"][i, k + 1]) == (v not in m.visited_at)
+            allowed = v not in m.visited_at or (revisit and v != o.viewpoint)
+            assert torch.isfinite(out["logits"][i, k + 1]) == allowed
         assert torch.isinf(out["logits"][i, len(m.nodes) + 1:]).all() and torch.isfinite(out["logits"][i, 0])
         conf = out["confidence"][i, :len(o.candidates)]
         assert ((conf > 0) & (conf < 1)).all()
@@ -108,11 +110,10 @@ def test_the_model_overfits_16_real_episodes(glove_obs, graphs, episodes):
     policy = tiny_policy(glove_obs, graphs, hidden=64)
     sample = episodes[:16]
     opt = torch.optim.Adam([p for p in policy.model.parameters() if p.requires_grad], lr=3e-3)
-    rng = random.Random(0)
     for _ in range(150):
         policy.model.train()
-        loss, stats = imitation_loss(policy, sample, graphs, max_steps=10, teacher_prob=1.0, loss_lambda=0.4,
-                                     d_max=3.0, rng=rng)
+        loss, stats = imitation_loss(policy, sample, graphs, replace(TINY, max_steps=10, recipe="teacher_forced"),
+                                     0)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -137,7 +138,7 @@ def load_config_text(text, tmp_path):
 
 
 def small_trainer(out, glove_obs, source, resume=False, **overrides):
-    config = replace(TINY, teacher_prob=(0.5, 0.5), **overrides)
+    config = replace(TINY, **overrides)
     return Trainer(config, out, source, resume=resume, progress=False, observations=glove_obs)
 
 
@@ -172,13 +173,14 @@ def test_cached_text_is_the_same_in_any_batch():
     enc = TextEncoder(replace(TINY.model, freeze_text=True)).eval()
     long_ids = torch.tensor([[101, 5, 6, 7, 8, 102], [101, 9, 102, 0, 0, 0]])
     mask = long_ids != 0
-    first = enc(long_ids, mask, ["a", "b"])
-    # "b" again, now in a batch padded to 3 tokens, and "a" in one padded to 8.
-    again = enc(long_ids[1:, :3], mask[1:, :3], ["b"])
+    first = enc(long_ids, mask)
+    # The second again, now in a batch padded to 3 tokens, and the first in one padded to 8.
+    again = enc(long_ids[1:, :3], mask[1:, :3])
     assert torch.allclose(again[0], first[1, :3])
     wide = torch.zeros(1, 8, dtype=torch.long)
     wide[0, :6] = long_ids[0]
-    assert torch.allclose(enc(wide, wide != 0, ["a"])[0, :6], first[0])
+    assert torch.allclose(enc(wide, wide != 0)[0, :6], first[0])
+    assert len(enc._cache) == 2
 
 
 def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
@@ -187,6 +189,6 @@ def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
     trainer = small_trainer(tmp_path / "run", glove_obs, source)
     trainer.train()
     history = trainer.state["history"][-1]
-    best = history["val_unseen_sr"] + history["val_unseen_spl"]
+    best = history["val_seen_sr"] + history["val_seen_spl"]
     assert load_checkpoint(tmp_path / "run" / "last.pt")["progress"]["best"] == best
     assert load_checkpoint(tmp_path / "run" / "best.pt")["progress"]["best"] == best

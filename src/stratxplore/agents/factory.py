@@ -27,6 +27,8 @@ class AgentOptions:
     checkpoint: str | os.PathLike | None = None  # the trained planner of neural and stratxplore
     features: str | os.PathLike | None = None  # an HDF5 store of (36, D) view features for the planner
     device: str = "cpu"
+    # The planner's DUET end: an episode that reaches this many actions ends at its most stop-worthy visited node.
+    step_limit: int | None = None
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()
 
@@ -88,7 +90,7 @@ class AgentFactory:
             raise DataError("agent", None, "the neural and stratxplore agents need a checkpoint (--checkpoint)")
         return NeuralPolicy.from_checkpoint(Path(self.options.checkpoint), self.source, self.graphs,
                                             observations=self.observations, features=self.options.features,
-                                            device=self.options.device)
+                                            device=self.options.device, step_limit=self.options.step_limit)
 
 
 def make_agent(name: str, source: DataSource, graphs: GraphStore, options: AgentOptions = AgentOptions()) -> Agent:

@@ -51,20 +51,25 @@ class NeuralPolicy:
     name = "neural"
 
     def __init__(self, model, views: Views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
-                 bev=None, coverage: bool = True):
+                 bev=None, coverage: bool = True, step_limit: int | None = None):
         """``views(scan, viewpoint) -> (36, F)`` gives view features (``ObjectObservations.views`` or a store);
         ``bev(scan, node, heading) -> (features, positions)`` the grid cells when the local branch is BEV;
-        ``coverage``: the views' last channel is the object coverage (ours), else they are pooled by a plain mean.
+        ``coverage``: the views' last channel is the object coverage (ours), else they are pooled by a plain mean;
+        ``step_limit``: DUET's end of an episode that reaches its last action without stopping: it goes to the
+        visited node where the stop probability was highest (as last scored there) and ends there.
         Batch tensors go to the device the model is on."""
         self.model, self.views, self.graphs, self.bev, self.coverage = model, views, graphs, bev, coverage
+        self.step_limit = step_limit
         self.tokenizer = tokenizer or WordPieceTokenizer()
         self.maps: dict[str, TopoMap] = {}
+        self.stop_probability: dict[str, dict[str, float]] = {}  # per episode, per visited viewpoint
         self._ids: dict[str, list[int]] = {}
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, source: DataSource, graphs: Mapping[str, NavGraph], *,
                         observations: Callable[[str], ObjectObservations] | None = None,
-                        features: str | os.PathLike | None = None, device: str = "cpu") -> "NeuralPolicy":
+                        features: str | os.PathLike | None = None, device: str = "cpu",
+                        step_limit: int | None = None) -> "NeuralPolicy":
         """The planner of a checkpoint or weights file (read weights-only), with its view features: ``features``
         (an HDF5 store), else the store the run was trained on, else the object annotations embedded as the run
         embedded them. ``observations(embedding)`` gives those (built here when not given); the policy keeps them
@@ -80,7 +85,7 @@ class NeuralPolicy:
         features = features or run.get("features")
         views = objects.views if features is None else store_views(Path(features), model.config.feature_dim)
         policy = cls(model, views, graphs, bev=bev_context(model.config, source, graphs, objects),
-                     coverage=features is None)
+                     coverage=features is None, step_limit=step_limit)
         policy.observations = objects
         return policy
 
@@ -90,6 +95,7 @@ class NeuralPolicy:
 
     def reset(self, observations: Sequence[Observation]) -> None:
         self.maps = {o.instr_id: TopoMap(self.coverage) for o in observations}
+        self.stop_probability = {o.instr_id: {} for o in observations}
         for o in observations:
             if o.instr_id not in self._ids:
                 self._ids[o.instr_id] = self.tokenizer.encode(o.episode.instruction, MAX_TEXT)
@@ -109,11 +115,9 @@ class NeuralPolicy:
         if self.bev is not None:
             context = [self.bev(o.scan, o.node, o.heading) for o in observations]
         cfg = self.model.config
-        batch = collate(maps, observations, views, [self._ids[o.instr_id] for o in observations], cfg.feature_dim,
+        batch = collate(maps, observations, views, [self._ids[o.instr_id] for o in observations], cfg, self.graphs,
                         context)
-        batch = {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
-        batch["text_keys"] = [o.instr_id for o in observations]
-        return batch
+        return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
     def decode(self, observations: Sequence[Observation], batch: dict, out: dict) -> list[PolicyOutput]:
         probs = torch.softmax(out["logits"].float(), -1).detach().cpu().numpy()
@@ -127,6 +131,11 @@ class NeuralPolicy:
             scores = scores / scores.sum() if scores.sum() > 0 else np.full(n, 1.0 / max(n, 1))
             m = self.maps[o.instr_id]
             choice = None if target == 0 else m.route(o.viewpoint, m.nodes[target - 1])
+            stop_here = self.stop_probability[o.instr_id]
+            stop_here[o.viewpoint] = float(probs[i, 0])
+            if target != 0 and self.step_limit is not None and o.step >= self.step_limit - 1:
+                best = max(stop_here, key=stop_here.get)
+                target, choice = (0, None) if best == o.viewpoint else (target, m.route(o.viewpoint, best))
             results.append(PolicyOutput(scores, conf[i, :n].astype(float), target == 0, choice))
         return results
 

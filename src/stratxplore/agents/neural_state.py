@@ -7,7 +7,7 @@ and observations into padded tensors (node 0 is the stop token, candidate slot 0
 """
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import torch
@@ -16,7 +16,9 @@ from scipy.sparse.csgraph import shortest_path
 
 from ..env.batch import Observation
 from ..env.geometry import VIEW_ELEVATIONS, VIEW_HEADINGS, wrap_angle
+from ..env.graph import NavGraph
 from ..features.view_features import node_feature
+from ..model.config import ModelConfig
 
 STOP, VISITED, FRONTIER = 0, 1, 2  # node kinds; local kinds: stop 0, candidate 1, context 2
 
@@ -34,6 +36,7 @@ class TopoMap:
         self.edges: list[tuple[int, int, float]] = []
         self._edge_set: set[tuple[int, int]] = set()
         self._paths: tuple[np.ndarray, np.ndarray] | None = None  # all-pairs (distances, predecessors), per update
+        self._hops: np.ndarray | None = None  # all-pairs hop counts, per update
 
     def _add(self, v: str) -> int:
         if v not in self.index:
@@ -43,7 +46,7 @@ class TopoMap:
 
     def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
         """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
-        self._paths = None
+        self._paths = self._hops = None
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
@@ -71,17 +74,25 @@ class TopoMap:
                 out[i] = total / n
         return out
 
+    def _graph(self) -> csr_matrix:
+        n = len(self.nodes)
+        rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
+            if self.edges else ((), (), ())
+        return csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
+
     def shortest(self, source: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All-pairs known-graph distances (N, N), and the distances and predecessors from ``source``. Computed
         once per update: the batch tensors, the teacher and the route all read them."""
         if self._paths is None:
-            n = len(self.nodes)
-            rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
-                if self.edges else ((), (), ())
-            graph = csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
-            self._paths = shortest_path(graph, method="D", directed=True, return_predecessors=True)
+            self._paths = shortest_path(self._graph(), method="D", directed=True, return_predecessors=True)
         dist, pred = self._paths
         return dist, dist[source], pred[source]
+
+    def hops(self, source: int) -> np.ndarray:
+        """(N,) hop counts from ``source`` in the known graph (inf where unreachable)."""
+        if self._hops is None:
+            self._hops = shortest_path(self._graph(), method="D", directed=True, unweighted=True)
+        return self._hops[source]
 
     def route(self, source: str, target: str) -> list[str]:
         """The known shortest path source -> target, source excluded."""
@@ -96,13 +107,16 @@ class TopoMap:
 
 
 def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_feats: Sequence[np.ndarray],
-            text_ids: Sequence[Sequence[int]], feature_dim: int,
+            text_ids: Sequence[Sequence[int]], config: ModelConfig, graphs: Mapping[str, NavGraph],
             local_context: Sequence[tuple[np.ndarray, np.ndarray]] | None = None) -> dict:
     """Padded planner inputs for one step of a batch (maps already updated with ``observations``).
 
     ``local_context``: per agent (features (K, F), 4-d positions (K, 4)) to use instead of the 36 views (the BEV
-    cells); by default the views and their angles relative to the agent.
+    cells); by default the views and their angles relative to the agent. With ``config.geometry`` the positions
+    get four more columns (zero for context tokens) and candidates their distance, height change and degree.
     """
+    feature_dim, geometry = config.feature_dim, config.geometry
+    pose_dim, angle_dim = config.pose_dim, config.angle_dim
     b = len(maps)
     n_max = 1 + max(len(m.nodes) for m in maps)
     c_max = max(1, max(len(o.candidates) for o in observations))
@@ -111,11 +125,12 @@ def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_f
     l_max = max(len(ids) for ids in text_ids)
     out = {
         "text_ids": torch.zeros(b, l_max, dtype=torch.long), "text_mask": torch.zeros(b, l_max, dtype=torch.bool),
-        "node_feats": torch.zeros(b, n_max, feature_dim), "node_pose": torch.zeros(b, n_max, 5),
+        "node_feats": torch.zeros(b, n_max, feature_dim), "node_pose": torch.zeros(b, n_max, pose_dim),
         "node_step": torch.zeros(b, n_max, dtype=torch.long), "node_kind": torch.zeros(b, n_max, dtype=torch.long),
         "node_mask": torch.zeros(b, n_max, dtype=torch.bool), "node_dist": torch.zeros(b, n_max, n_max),
         "node_allowed": torch.zeros(b, n_max, dtype=torch.bool), "first_hop": torch.zeros(b, n_max, dtype=torch.long),
-        "local_feats": torch.zeros(b, t_max, feature_dim), "local_angle": torch.zeros(b, t_max, 4),
+        "local_feats": torch.zeros(b, t_max, feature_dim), "local_angle": torch.zeros(b, t_max, angle_dim),
+        "local_step": torch.tensor([o.step for o in observations], dtype=torch.long),
         "local_kind": torch.zeros(b, t_max, dtype=torch.long), "local_mask": torch.zeros(b, t_max, dtype=torch.bool),
         "cand_token": torch.zeros(b, c_max, dtype=torch.long), "cand_mask": torch.zeros(b, c_max, dtype=torch.bool),
         "cand_node": torch.zeros(b, c_max, dtype=torch.long),
@@ -127,12 +142,17 @@ def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_f
         here = m.index[o.viewpoint]
         all_dist, _, pred = m.shortest(here)
         out["node_feats"][i, 1:n + 1] = torch.from_numpy(m.node_features(feature_dim))
-        out["node_pose"][i, 1:n + 1] = torch.from_numpy(_poses(m, o))
+        pose = _poses(m, o)
+        if geometry:  # DUET's pose terms: known-route distance and hops from the agent, and where it stands
+            pose = np.concatenate([pose, np.stack([np.minimum(all_dist[here], 100.0) / 10,
+                                                   np.minimum(m.hops(here), 20.0) / 10,
+                                                   (np.arange(n) == here).astype(float)], 1)], 1)
+        out["node_pose"][i, 1:n + 1] = torch.from_numpy(pose)
         for k, v in enumerate(m.nodes, 1):
             visited = v in m.visited_at
             out["node_step"][i, k] = m.visited_at[v] + 1 if visited else 0
             out["node_kind"][i, k] = VISITED if visited else FRONTIER
-            out["node_allowed"][i, k] = not visited
+            out["node_allowed"][i, k] = not visited or (config.revisit and k - 1 != here)
         out["node_mask"][i, :n + 1] = True
         out["node_allowed"][i, 0] = True
         finite = np.where(np.isfinite(all_dist), all_dist, 100.0)
@@ -157,13 +177,24 @@ def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_f
         out["local_kind"][i, 1 + nc:1 + nc + len(feats)] = 2
         if nc:
             out["local_feats"][i, 1:1 + nc] = torch.from_numpy(views[[c.view_index for c in o.candidates]])
-            out["local_angle"][i, 1:1 + nc] = torch.tensor(
-                [[math.cos(c.rel_heading), math.sin(c.rel_heading), math.cos(c.rel_elevation),
-                  math.sin(c.rel_elevation)] for c in o.candidates], dtype=torch.float32)
+            out["local_angle"][i, 1:1 + nc] = torch.from_numpy(_candidate_angles(o, graphs[o.scan], geometry))
         out["local_feats"][i, 1 + nc:1 + nc + len(feats)] = torch.from_numpy(np.asarray(feats, np.float32))
-        out["local_angle"][i, 1 + nc:1 + nc + len(feats)] = torch.from_numpy(np.asarray(pos, np.float32))
+        out["local_angle"][i, 1 + nc:1 + nc + len(feats), :4] = torch.from_numpy(np.asarray(pos, np.float32))
         out["local_mask"][i, :1 + nc + len(feats)] = True
     return out
+
+
+def _candidate_angles(o: Observation, graph: NavGraph, geometry: bool) -> np.ndarray:
+    """(C, 4) [cos h, sin h, cos e, sin e] of each candidate relative to the agent; with ``geometry`` (C, 8): then
+    its distance / 5 m, the height change to it / 3 m (stairs), its number of neighbours / 5 (junctions), and 1."""
+    here_z = graph.points[o.node][2]
+    rows = []
+    for c in o.candidates:
+        row = [math.cos(c.rel_heading), math.sin(c.rel_heading), math.cos(c.rel_elevation), math.sin(c.rel_elevation)]
+        if geometry:
+            row += [c.rel_distance / 5, (c.point[2] - here_z) / 3, len(graph.adjacent[c.ix]) / 5, 1.0]
+        rows.append(row)
+    return np.asarray(rows, np.float32)
 
 
 def _view_angles(o: Observation) -> np.ndarray:

@@ -146,6 +146,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("results/recovery_study"),
                    help="writes OUT.md and OUT.json")
     p.set_defaults(func=_study_recovery)
+    for name, helptext in (("planner", "teacher-forced accuracy by step and direction, the left/right swap test, "
+                                       "when the planner stops"),
+                           ("confidence", "the recovery confidence as a detector of being on course: ROC AUC, "
+                                          "reliability, shares below thresholds, the F1-best threshold")):
+        p = study_sub.add_parser(name, parents=[common], help=helptext)
+        p.add_argument("--checkpoint", type=Path, required=True)
+        p.add_argument("--split", required=True, choices=[s for s in R2R_SPLITS if s != "test"])
+        p.add_argument("--episodes", type=int, help="a fixed random sample of the split (default: all of it)")
+        p.add_argument("--max-steps", type=int, default=15)
+        p.add_argument("--json", type=Path, help="also write the figures as JSON here")
+        p.add_argument("--device", default="cpu")
+        if name == "planner":
+            p.add_argument("--train-episodes", type=int, default=200, help="the train sample's size")
+        else:
+            p.add_argument("--png", type=Path, help="draw the reliability curve here")
+        p.set_defaults(func=_study_planner if name == "planner" else _study_confidence)
     study.set_defaults(func=lambda a: study.print_help() or 2)
 
     p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
@@ -166,6 +182,9 @@ def _planner_args(p):
     p.add_argument("--features", type=Path, help="HDF5 view features in the DUET layout (keys {scan}_{viewpoint}, "
                                                  "(36, D)) for the planner, instead of the object features")
     p.add_argument("--device", default="cpu", help="cpu, or cuda / cuda:N")
+    p.add_argument("--stop-at-best", action="store_true",
+                   help="DUET's end: an episode that reaches --max-steps ends at the visited node where the planner's "
+                        "stop probability was highest")
 
 
 def _task_args(p, default_split=None):
@@ -258,6 +277,7 @@ def _factory(args, source, graphs) -> AgentFactory:
         seed=args.seed, embedding=args.embedding, checkpoint=getattr(args, "checkpoint", None),
         features=getattr(args, "features", None), device=getattr(args, "device", "cpu"),
         recovery=getattr(args, "recovery", False),
+        step_limit=args.max_steps if getattr(args, "stop_at_best", False) else None,
         recovery_config=RecoveryConfig.released() if released else RecoveryConfig()))
 
 
@@ -323,6 +343,36 @@ def _study_recovery(args) -> int:
     print(table)
     write_json_atomic(args.out.with_suffix(".json"), {"heuristic": heuristic.__dict__, "results": results}, indent=2)
     atomic_write(args.out.with_suffix(".md"), lambda f: f.write(table + "\n"))
+    return 0
+
+
+def _study_planner(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..experiments.planner_study import planner_summary, run_planner_study
+
+    source, graphs = _context(args)
+    result = run_planner_study(args.checkpoint, args.split, source, graphs, episodes=args.episodes,
+                               train_episodes=args.train_episodes, max_steps=args.max_steps, device=args.device,
+                               progress=not args.quiet)
+    print(planner_summary(result, args.split))
+    if args.json:
+        write_json_atomic(args.json, result, indent=2)
+    return 0
+
+
+def _study_confidence(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..experiments.confidence_study import confidence_summary, reliability_png, run_confidence_study
+
+    source, graphs = _context(args)
+    result = run_confidence_study(args.checkpoint, args.split, source, graphs, episodes=args.episodes,
+                                  max_steps=args.max_steps, device=args.device, progress=not args.quiet)
+    title = f"Recovery confidence on {args.split}"
+    print(confidence_summary(result, title))
+    if args.json:
+        write_json_atomic(args.json, result, indent=2)
+    if args.png:
+        reliability_png(result, args.png, title)
     return 0
 
 

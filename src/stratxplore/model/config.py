@@ -1,6 +1,10 @@
 from dataclasses import dataclass
 from typing import Literal
 
+# Fields added after the first released checkpoints, with the values that reproduce them: a saved configuration
+# without one of these fields was trained without it.
+LEGACY = {"geometry": False, "confidence_input": "local", "revisit": False}
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -20,3 +24,25 @@ class ModelConfig:
     vocab_size: int = 30522
     mrc_classes: int = 0  # object vocabulary size for masked region classification (0: no MRC head)
     og_dim: int = 0  # object embedding size for REVERIE object grounding (0: no OG head)
+    # What the planner sees beyond the views: in the local branch the step and, per candidate, its distance, the
+    # height change to it (stairs) and its number of neighbours (junctions); in the global branch DUET's pose terms
+    # (known-route distance and hops from the agent, a current-node flag).
+    geometry: bool = True
+    # S_conf = sigmoid(FFN_c(...)) reads the candidate's local state ("local", the paper's C_t), or that together
+    # with the global state of the candidate's node and of the stop token ("local+global").
+    confidence_input: Literal["local", "local+global"] = "local+global"
+    # Visited nodes (not the current one) are actions too, so a passed goal can be walked back to.
+    revisit: bool = True
+
+    @classmethod
+    def saved(cls, fields: dict) -> "ModelConfig":
+        """The configuration a checkpoint was saved with (absent fields take their ``LEGACY`` values)."""
+        return cls(**{**LEGACY, **fields})
+
+    @property
+    def pose_dim(self) -> int:
+        return 8 if self.geometry else 5
+
+    @property
+    def angle_dim(self) -> int:
+        return 8 if self.geometry else 4

@@ -1,9 +1,10 @@
 """Global branch: a cross-modal transformer over the agent's topological graph.
 
 Token 0 is the stop token; the others are the visited nodes and the frontiers seen so far. Node embedding =
-projected node feature + pose embedding (relative heading and elevation as cos/sin, distance) + step embedding (the
-step a node was visited at, 0 for frontiers) + a type embedding. Graph-aware self-attention (GASA) adds to the
-attention logits a learned function of the pairwise shortest-path distance in the agent's graph.
+projected node feature + pose embedding (relative heading and elevation as cos/sin, straight-line distance; with
+``geometry`` also DUET's known-route distance and hop count from the agent and a current-node flag) + step
+embedding (the step a node was visited at, 0 for frontiers) + a type embedding. Graph-aware self-attention (GASA)
+adds to the attention logits a learned function of the pairwise shortest-path distance in the agent's graph.
 """
 
 from torch import nn
@@ -17,7 +18,7 @@ class GlobalPlanner(nn.Module):
         super().__init__()
         h = config.hidden
         self.feat = nn.Sequential(nn.Linear(config.feature_dim, h), nn.LayerNorm(h))
-        self.pose = nn.Sequential(nn.Linear(5, h), nn.LayerNorm(h))
+        self.pose = nn.Sequential(nn.Linear(config.pose_dim, h), nn.LayerNorm(h))
         self.step = nn.Embedding(config.max_steps + 2, h)
         self.kind = nn.Embedding(3, h)  # stop, visited, frontier
         self.gasa = nn.Sequential(nn.Linear(1, config.heads), nn.Tanh(), nn.Linear(config.heads, config.heads))
@@ -25,11 +26,11 @@ class GlobalPlanner(nn.Module):
                                     for _ in range(config.global_layers))
         self.max_steps = config.max_steps
 
-    def forward(self, feats, pose, step, kind, mask, dist, text, text_mask):
-        """feats (B, N, F), pose (B, N, 5), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
+    def forward(self, feats, pose, step, kind, mask, dist, text, text_mask, text_index=None):
+        """feats (B, N, F), pose (B, N, 5 or 8), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
         text (B, L, H) -> G (B, N, H)."""
         x = self.feat(feats) + self.pose(pose) + self.step(step.clamp(max=self.max_steps + 1)) + self.kind(kind)
         bias = self.gasa(dist.unsqueeze(-1) / 10.0).permute(0, 3, 1, 2)  # (B, heads, N, N)
         for layer in self.layers:
-            x = layer(x, mask, text, text_mask, bias)
+            x = layer(x, mask, text, text_mask, bias, text_index)
         return x

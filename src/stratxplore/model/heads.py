@@ -2,9 +2,9 @@ import torch
 from torch import nn
 
 
-def ffn(hidden: int, out: int, dropout: float = 0.1) -> nn.Sequential:
-    """The 2-layer FFN every head uses."""
-    return nn.Sequential(nn.Linear(hidden, hidden), nn.GELU(), nn.Dropout(dropout), nn.LayerNorm(hidden),
+def ffn(hidden: int, out: int, dropout: float = 0.1, inputs: int | None = None) -> nn.Sequential:
+    """The 2-layer FFN every head uses (``inputs`` features in, ``hidden`` by default)."""
+    return nn.Sequential(nn.Linear(inputs or hidden, hidden), nn.GELU(), nn.Dropout(dropout), nn.LayerNorm(hidden),
                          nn.Linear(hidden, out))
 
 

@@ -1,6 +1,8 @@
 """Local branch: a cross-modal transformer over what the agent sees where it stands.
 
-Tokens: a stop token, one token per candidate (its direction's feature and exact angle), then the context: the 36
+Tokens: a stop token, one token per candidate (its direction's feature and exact angle; with ``geometry`` also its
+distance, the height change to it and its number of neighbours, and the step embedding on every token), then the
+context: the 36
 views of the panorama (``local_branch="panorama"``, DUET's fallback) or the 21 x 21 cells of the ego-centric grid
 (``"bev"``: mean object embedding plus counts and navigability, with its polar position). C_t is the output at the
 candidate tokens.
@@ -17,15 +19,19 @@ class LocalPlanner(nn.Module):
         super().__init__()
         h = config.hidden
         self.feat = nn.Sequential(nn.Linear(config.feature_dim, h), nn.LayerNorm(h))
-        self.angle = nn.Sequential(nn.Linear(4, h), nn.LayerNorm(h))
+        self.angle = nn.Sequential(nn.Linear(config.angle_dim, h), nn.LayerNorm(h))
         self.kind = nn.Embedding(3, h)  # stop, candidate, context
+        self.step = nn.Embedding(config.max_steps + 2, h) if config.geometry else None
+        self.max_steps = config.max_steps
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.local_layers))
 
-    def forward(self, feats, angle, kind, mask, text, text_mask):
-        """feats (B, T, F), angle (B, T, 4) [cos h, sin h, cos e, sin e] or polar, kind (B, T), mask (B, T)
-        -> (B, T, H)."""
+    def forward(self, feats, angle, kind, mask, text, text_mask, step=None, text_index=None):
+        """feats (B, T, F), angle (B, T, 4 or 8) [cos h, sin h, cos e, sin e] or polar (then, with ``geometry``,
+        a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), step (B,) -> (B, T, H)."""
         x = self.feat(feats) + self.angle(angle) + self.kind(kind)
+        if self.step is not None:
+            x = x + self.step(step.clamp(max=self.max_steps + 1))[:, None]
         for layer in self.layers:
-            x = layer(x, mask, text, text_mask)
+            x = layer(x, mask, text, text_mask, text_index=text_index)
         return x

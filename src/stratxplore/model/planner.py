@@ -2,7 +2,8 @@
 
 Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); outputs:
 - ``logits`` (B, N): fused scores over the agent's graph nodes, index 0 = stop, -inf where not allowed;
-- ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate;
+- ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate (``confidence_input``:
+  C_t alone, the paper's, or with the global states of the candidate's node and of the stop token);
 - ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes);
 - ``global``, ``local`` hidden states for the pre-training heads.
 """
@@ -28,7 +29,7 @@ class StratXplorePlanner(nn.Module):
         self.global_score = ffn(h, 1, config.dropout)
         self.local_score = ffn(h, 1, config.dropout)
         self.fusion = DynamicFusion(h)
-        self.confidence = ffn(h, 1, config.dropout)
+        self.confidence = ffn(h, 1, config.dropout, inputs=h if config.confidence_input == "local" else 3 * h)
         self.deviation = ffn(h, 3, config.dropout)
         # Pre-training heads.
         # MLM decodes with the text encoder's word embeddings (tied, as in BERT): no 30522 x 384 matrix of its own.
@@ -39,13 +40,14 @@ class StratXplorePlanner(nn.Module):
         self.og = nn.Linear(config.og_dim, h) if config.og_dim else None
 
     def forward(self, batch: dict, text: torch.Tensor | None = None) -> dict:
-        if text is None:
-            text = self.text(batch["text_ids"], batch["text_mask"], batch.get("text_keys"))
-        tmask = batch["text_mask"]
+        tmask, text_index = batch["text_mask"], None
+        if text is None:  # each distinct instruction encoded and attended to once (rows of one episode share it)
+            ids, tmask, text_index = distinct_rows(batch["text_ids"], tmask)
+            text = self.text(ids, tmask)  # (U, L, H)
         g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
-                                batch["node_mask"], batch["node_dist"], text, tmask)  # (B, N, H)
+                                batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
         loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
-                                 batch["local_mask"], text, tmask)  # (B, T, H)
+                                 batch["local_mask"], text, tmask, batch.get("local_step"), text_index)  # (B, T, H)
         cand = torch.gather(loc, 1, batch["cand_token"].unsqueeze(-1).expand(-1, -1, loc.shape[-1]))  # (B, C, H)
         global_logits = self.global_score(g).squeeze(-1)  # (B, N)
         local_logits = torch.cat([self.local_score(loc[:, :1]), self.local_score(cand)], 1).squeeze(-1)  # (B, 1+C)
@@ -53,9 +55,15 @@ class StratXplorePlanner(nn.Module):
                                                             batch["cand_mask"]], 1), float("-inf"))
         fused, sigma = self.fusion(g[:, 0], loc[:, 0], global_logits, local_logits, batch["first_hop"])
         fused = fused.masked_fill(~batch["node_allowed"], float("-inf"))
+        conf_in = cand
+        if self.config.confidence_input == "local+global":
+            at_node = torch.gather(g, 1, batch["cand_node"].unsqueeze(-1).expand(-1, -1, g.shape[-1]))  # (B, C, H)
+            conf_in = torch.cat([cand, at_node, g[:, :1].expand_as(cand)], -1)  # (B, C, 3H)
+        conf_logits = self.confidence(conf_in).squeeze(-1)  # (B, C)
         return {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
-                "confidence": torch.sigmoid(self.confidence(cand).squeeze(-1)),
-                "deviation": self.deviation(g), "global": g, "local": loc, "text": text}
+                "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits,
+                "deviation": self.deviation(g), "global": g, "local": loc,
+                "text": text if text_index is None else text[text_index]}
 
     def og_logits(self, node_state: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
         """Object grounding: score each object (its name embedding, (B, K, og_dim)) against the global output
@@ -69,3 +77,10 @@ class StratXplorePlanner(nn.Module):
         fused = self.mlm_fuse(tokens, graph, graph, key_padding_mask=~graph_mask, need_weights=False)[0]
         words = self.text.bert.embeddings.word_embeddings.weight  # (vocab, text_dim)
         return self.mlm(tokens + fused) @ words.T + self.mlm_bias
+
+
+def distinct_rows(ids: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The distinct instructions of a batch: (U, L) ids and mask, and (B,) the index of each row's."""
+    width = ids.shape[1]
+    unique, index = torch.unique(torch.cat([ids, mask.long()], 1), dim=0, return_inverse=True)
+    return unique[:, :width], unique[:, width:].bool(), index

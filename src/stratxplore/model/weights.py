@@ -36,7 +36,7 @@ def read_state(path: str | Path) -> dict:
 
 def model_config(state: dict, where: str = "checkpoint") -> ModelConfig:
     try:
-        return ModelConfig(**state["config"].get("model", {}))
+        return ModelConfig.saved(state["config"].get("model", {}))
     except TypeError as err:
         raise DataError(where, None, f"not a planner configuration ({err})") from None
 

@@ -25,3 +25,29 @@ def deviation_label_codes(swapped: bool = False) -> dict[str, int]:
     """Class ids of the deviation head: on track 0, deviated 1, recovering 2 (the released code swaps 1 and 2)."""
     return {"on_track": ON_TRACK, "deviated": RECOVERING if swapped else DEVIATED,
             "recovering": DEVIATED if swapped else RECOVERING}
+
+
+def passed_index(reference: list[int], visited: set[int] | frozenset[int]) -> int:
+    """The furthest position along the reference path that the agent has stood on (-1 before any)."""
+    return max((k for k, node in enumerate(reference) if node in visited), default=-1)
+
+
+def remaining_reference(reference: list[int], visited: set[int] | frozenset[int]) -> list[int]:
+    """The part of the reference path not yet passed: after the furthest reference node the agent has stood on
+    (the goal alone once it has been reached)."""
+    k = passed_index(reference, visited)
+    return reference[k + 1:] or reference[-1:]
+
+
+def progress_targets(here_to_candidate: np.ndarray, candidate_to_goal: np.ndarray, here_to_goal: float,
+                     candidate_to_remaining: np.ndarray, radius: float = 1.5) -> np.ndarray:
+    """The progress-aware target of S_conf per candidate: 1 when moving to it keeps the agent on a shortest path to
+    the goal (``d(here, c) + d(c, goal) = d(here, goal)``) or brings it within ``radius`` metres of the part of the
+    reference path not yet passed, else 0 (trained with binary cross-entropy)."""
+    on_shortest = np.asarray(here_to_candidate) + np.asarray(candidate_to_goal) <= here_to_goal + 1e-6
+    return (on_shortest | (np.asarray(candidate_to_remaining) <= radius)).astype(np.float32)
+
+
+def off_course(here_to_remaining: float, threshold: float = 3.0) -> bool:
+    """Off course: more than ``threshold`` metres (geodesic) from every reference node not yet passed."""
+    return here_to_remaining > threshold

@@ -77,7 +77,7 @@ def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict
     """The checkpoint's contents, ``config`` parsed; with ``config``, a mismatch that changes the model or the run
     is an error that lists the differences."""
     state = read_state(path)
-    state["config"] = from_dict(state["config"], str(path))
+    state["config"] = from_dict(state["config"], str(path), saved=True)
     if config is not None:
         diff = config_differences(state["config"], config)
         if diff:

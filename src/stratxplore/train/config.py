@@ -17,20 +17,31 @@ EMBEDDING_DIMS = {"minilm": 385, "glove": 51}  # view-feature size: object embed
 class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     embedding: Literal["minilm", "glove"] = "minilm"
-    batch_size: int = 8
+    batch_size: int = 32
     lr: float = 2e-4
     weight_decay: float = 0.01
     warmup_steps: int = 200
+    # After the warm-up: "linear" or "cosine" decay to lr * lr_min over the whole run, or "constant".
+    lr_schedule: Literal["linear", "cosine", "constant"] = "cosine"
+    lr_min: float = 0.05
     epochs: int = 1
     max_steps: int = 15  # actions per episode
-    loss_lambda: float = 0.4  # L = lambda * CE(action) + (1 - lambda) * MSE(S_conf, 1 - d_c / d_max)
+    loss_lambda: float = 0.4  # L = lambda * CE(action) + (1 - lambda) * confidence loss
     d_max: float = 3.0
-    teacher_prob: tuple[float, float] = (1.0, 0.5)  # teacher forcing probability, first to last epoch
+    # "duet": a teacher-forced and a sampled rollout per batch; "teacher_forced": the first only.
+    recipe: Literal["duet", "teacher_forced"] = "teacher_forced"
+    sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
+    confidence_target: Literal["progress", "paper"] = "progress"  # see train/imitation.py
+    batched_forward: bool = True  # one planner forward over all steps of a teacher-forced rollout
+    threads: int | None = None  # torch threads; None: the cores this process may use
+    text_cache: bool = True  # keep a frozen text encoder's outputs on disk ($STRATXPLORE_CACHE/text/)
     seed: int = 0
     train_split: str = "train"
     train_episodes: int | None = None  # a prefix of the shuffled split (tests, quick runs)
     val_splits: tuple[str, ...] = ("val_seen", "val_unseen")
-    val_episodes: int | None = None  # None: the whole split
+    val_episodes: int | None = None  # a fixed random subset of each split validated after an epoch (None: all)
+    val_full_at_end: bool = True  # ... and the whole splits after the last epoch
+    select_on: str = "val_seen"  # the split whose SR + SPL picks best.pt
     checkpoint_every: int = 200  # batches
     log_every: int = 20
     bf16: bool = False  # autocast (on the device's type) for training on hardware where it helps
@@ -53,11 +64,17 @@ def to_dict(config) -> dict:
     return dataclasses.asdict(config)
 
 
-def from_dict(raw: dict, where: str = "config") -> TrainConfig:
+# Fields of earlier releases that no longer exist; a checkpoint that has them still loads.
+REMOVED = {"teacher_prob"}
+
+
+def from_dict(raw: dict, where: str = "config", saved: bool = False) -> TrainConfig:
+    """``saved``: read from a checkpoint, where absent model fields take their legacy values."""
     try:
-        model = ModelConfig(**raw.get("model", {}))
-        rest = {k: v for k, v in raw.items() if k != "model"}
-        for key in ("teacher_prob", "val_splits"):
+        fields = raw.get("model", {})
+        model = ModelConfig.saved(fields) if saved else ModelConfig(**fields)
+        rest = {k: v for k, v in raw.items() if k != "model" and not (saved and k in REMOVED)}
+        for key in ("val_splits",):
             if key in rest:
                 rest[key] = tuple(rest[key])
         return TrainConfig(model=model, **rest)
@@ -101,7 +118,8 @@ def dump_config(config: TrainConfig) -> str:
 
 # Fields that may change when a run resumes: they change neither what the weights mean nor the schedules (the
 # teacher-forcing and learning-rate schedules are fixed by ``epochs`` when the run starts, so it is not here).
-RESUMABLE = {"checkpoint_every", "log_every", "val_episodes", "val_splits", "device"}
+RESUMABLE = {"checkpoint_every", "log_every", "val_episodes", "val_full_at_end", "val_splits", "device", "threads",
+             "text_cache"}
 
 
 def config_differences(saved: TrainConfig, current: TrainConfig) -> list[str]:

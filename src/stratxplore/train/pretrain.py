@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from ..data.tokenizer import MASK_ID
 from ..env.batch import BatchEnv
+from .checkpoint import python_rng, restore_python_rng
 from .perturb import kind_distribution, perturb_path
 from .trainer import Trainer
 
@@ -34,7 +35,15 @@ class Pretrainer(Trainer):
             raise ValueError(f"model.mrc_classes is {self.model.config.mrc_classes}, the object vocabulary has "
                              f"{len(vocab.names)} names")
         self.task_rng = random.Random(self.config.seed + 17 * (self.rank + 1))
+        if "task" in self.resumed_own_rng:
+            self.task_rng.setstate(restore_python_rng(self.resumed_own_rng["task"]))
         self.kinds: list = []
+
+    def own_rng(self) -> dict:
+        return {"task": python_rng(self.task_rng.getstate())}
+
+    def total_steps(self) -> int:
+        return self.config.pretrain_steps
 
     def train(self, max_batches: int | None = None) -> dict:
         cfg = self.config

@@ -2,6 +2,7 @@
 and several processes (``torchrun``) through the same code: each process rolls out its shard of every batch and
 the gradients are averaged with ``torch.distributed`` (gloo on CPU, nccl on GPU) before each update."""
 
+import math
 import os
 import random
 import shutil
@@ -27,8 +28,6 @@ from .checkpoint import (
     load_checkpoint,
     load_matching_weights,
     load_weights,
-    python_rng,
-    restore_python_rng,
     rng_state,
     save_checkpoint,
     save_weights,
@@ -63,6 +62,31 @@ def rank_state_path(checkpoint: Path, rank: int, step: int) -> Path:
     """Where rank ``rank`` > 0 keeps its random states for the checkpoint saved at ``step`` (rank 0's are inside
     the checkpoint itself)."""
     return checkpoint.with_name(f"{checkpoint.stem}.rank{rank}.step{step}.rng")
+
+
+def validation_subset(episodes: list, n: int) -> list:
+    """The fixed random subset of a split validated between epochs (the same in every run)."""
+    return random.Random(0).sample(episodes, min(n, len(episodes)))
+
+
+def available_cores() -> int:
+    """The cores this process may run on (affinity), not the machine's count: more threads than that only wait."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+def lr_factor(config: TrainConfig, step: int, total_steps: int) -> float:
+    """The learning rate at optimisation step ``step`` of a run of ``total_steps``, as a fraction of ``config.lr``:
+    a linear warm-up, then constant or a linear or cosine decay to ``lr_min`` at the last step."""
+    warmup = max(1, config.warmup_steps)
+    if step < warmup or config.lr_schedule == "constant":
+        return min(1.0, (step + 1) / warmup)
+    total = max(total_steps, warmup + 1)
+    progress = min(1.0, (step - warmup) / (total - warmup))
+    decay = 1 - progress if config.lr_schedule == "linear" else 0.5 * (1 + math.cos(math.pi * progress))
+    return config.lr_min + (1 - config.lr_min) * decay
 
 
 def seed_everything(seed: int) -> None:
@@ -127,17 +151,25 @@ class Trainer:
         self.source = source or DataSource.resolve()
         self.graphs = GraphStore(self.source)
         self.observations = observations or make_views(config, self.source)
+        torch.set_num_threads(config.threads or available_cores())
         self.model = StratXplorePlanner(config.model).to(self.device)
         trainable = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.AdamW(trainable, lr=config.lr, weight_decay=config.weight_decay)
-        warmup = max(1, config.warmup_steps)
-        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, lambda s: min(1.0, (s + 1) / warmup))
         self.bev = bev_context(config.model, self.source, self.graphs, self.observations)
         views = (self.observations.views if config.features is None
                  else store_views(config.features, config.model.feature_dim))
         self.policy = NeuralPolicy(self.model, views, self.graphs, bev=self.bev, coverage=config.features is None)
-        self.rollout_rng = random.Random(config.seed + self.rank)
-        self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": []}
+        self.episodes = load_task("r2r", config.train_split, self.source, self.graphs)
+        # The learning-rate schedule is fixed by the run's length when it starts (and saved with it).
+        self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": [],
+                      "total_steps": self.total_steps()}
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, self.lr_factor)
+        self.text_cache, self.resumed_own_rng = None, {}
+        if config.text_cache and self.model.text.frozen:
+            from ..features.build import cache_root
+
+            self.text_cache = cache_root() / "text" / f"{config.model.text}_frozen.npz"
+            self.model.text.load_cache(self.text_cache)
         if resuming:
             self._resume(self.out / "last.pt")
         else:
@@ -145,8 +177,17 @@ class Trainer:
                 load_matching_weights(self.model, load_checkpoint(init))
             if self.rank == 0:
                 atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(config)))
-        self.episodes = load_task("r2r", config.train_split, self.source, self.graphs)
         self._writer = None
+
+    def batches_per_epoch(self) -> int:
+        n = min(len(self.episodes), self.config.train_episodes or len(self.episodes))
+        return n // (self.config.batch_size * self.world)
+
+    def total_steps(self) -> int:
+        return self.config.epochs * self.batches_per_epoch()
+
+    def lr_factor(self, step: int) -> float:
+        return lr_factor(self.config, step, self.state["total_steps"])
 
     def _resume(self, path: Path) -> None:
         ckpt = load_checkpoint(path, self.config)
@@ -173,7 +214,7 @@ class Trainer:
                 raise DataError(str(rng_path), None, f"unreadable random states ({type(err).__name__}: {err}); "
                                 "resume cannot be exact, use --force to start over") from None
         set_rng_state(mine["rng"])
-        self.rollout_rng.setstate(restore_python_rng(mine["rollout"]))
+        self.resumed_own_rng = mine.get("own", {})  # a subclass restores its generators from these
 
     @property
     def writer(self):
@@ -187,10 +228,6 @@ class Trainer:
         order = list(self.episodes)
         random.Random(self.config.seed * 1000 + epoch).shuffle(order)
         return order[: self.config.train_episodes] if self.config.train_episodes else order
-
-    def teacher_prob(self, epoch: int) -> float:
-        start, end = self.config.teacher_prob
-        return start if self.config.epochs <= 1 else start + (end - start) * epoch / (self.config.epochs - 1)
 
     def train(self, max_batches: int | None = None) -> dict:
         """Train to ``config.epochs`` (or stop after ``max_batches`` more batches, for tests); returns the state."""
@@ -208,7 +245,7 @@ class Trainer:
                     return self.state
                 b = self.state["batch"]
                 shard = order[b * per_batch:(b + 1) * per_batch][self.rank::self.world]
-                stats = self.train_step(shard, self.teacher_prob(epoch))
+                stats = self.train_step(shard)
                 self.state["batch"] += 1
                 self.state["step"] += 1
                 done_now += 1
@@ -221,11 +258,12 @@ class Trainer:
                 if self.state["step"] % cfg.checkpoint_every == 0:
                     self.save("last.pt")
             bar.close()
-            metrics = self.validate()
+            metrics = self.validate(final=epoch == cfg.epochs - 1)
             self.state["epoch"] += 1
             self.state["batch"] = 0
             self.state["history"].append({"epoch": epoch, **metrics})
-            score = metrics.get("val_unseen_sr", 0.0) + metrics.get("val_unseen_spl", 0.0)
+            # The best checkpoint is chosen on val_seen (SR + SPL): val_unseen is what it is reported on.
+            score = metrics.get(f"{cfg.select_on}_sr", 0.0) + metrics.get(f"{cfg.select_on}_spl", 0.0)
             improved = score > self.state["best"]
             if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
@@ -236,12 +274,11 @@ class Trainer:
                     save_weights(self.out / "best.weights.pt", self.config, self.model, metrics)
         return self.state
 
-    def train_step(self, episodes, teacher_prob: float) -> dict:
+    def train_step(self, episodes) -> dict:
         self.model.train()
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
-            loss, stats = imitation_loss(self.policy, episodes, self.graphs, max_steps=self.config.max_steps,
-                                         teacher_prob=teacher_prob, loss_lambda=self.config.loss_lambda,
-                                         d_max=self.config.d_max, rng=self.rollout_rng)
+            loss, stats = imitation_loss(self.policy, episodes, self.graphs, self.config,
+                                         self.config.seed * 1_000_003 + self.state["step"], self.world)
         self.update(loss)
         return stats
 
@@ -254,14 +291,16 @@ class Trainer:
         self.optimizer.step()
         self.scheduler.step()
 
-    def validate(self) -> dict:
+    def validate(self, final: bool = False) -> dict:
+        """Metrics of each validation split: a fixed random subset of ``val_episodes`` after an epoch, the whole
+        splits after the last (``final``, unless ``val_full_at_end`` is off)."""
         if self.rank != 0:
             return {}
         metrics = {}
         for split in self.config.val_splits:
             episodes = load_task("r2r", split, self.source, self.graphs)
-            if self.config.val_episodes:
-                episodes = episodes[: self.config.val_episodes]
+            if self.config.val_episodes and not (final and self.config.val_full_at_end):
+                episodes = validation_subset(episodes, self.config.val_episodes)
             agent = PolicyAgent(NeuralPolicy(self.model, self.policy.views, self.graphs, bev=self.bev,
                                              coverage=self.policy.coverage))
             summary = evaluate(run_agent(agent, episodes, self.graphs, max_steps=self.config.max_steps,
@@ -274,11 +313,18 @@ class Trainer:
             write_json_atomic(self.out / "val_history.json", self.state["history"] + [metrics], indent=2)
         return metrics
 
+    def own_rng(self) -> dict:
+        """Random generators of a subclass, as plain data (saved with the process's random states; after a resume
+        ``resumed_own_rng`` holds them)."""
+        return {}
+
     def save(self, name: str) -> None:
         """Rank 0 writes the checkpoint with its own random states inside (one atomic file); other ranks write
         theirs beside it, named by the step (no collective, so a save on one rank only cannot hang)."""
         path = self.out / name
-        rng = {"rng": rng_state(), "rollout": python_rng(self.rollout_rng.getstate())}
+        rng = {"rng": rng_state(), "own": self.own_rng()}
+        if self.rank == 0 and self.text_cache is not None:
+            self.model.text.save_cache(self.text_cache)
         if self.rank == 0:
             save_checkpoint(path, self.config, self.model, self.optimizer, self.scheduler, self.state,
                             {"saved_at": time.time(), "world": self.world, "rng": rng})

@@ -1,0 +1,151 @@
+"""What the neural planner has learned, state by state: teacher-forced step accuracy, by where the right next node
+lies (ahead, to the side, behind the agent), at the first step, the left/right swap test, and when it stops.
+
+The swap test: in teacher-forced states whose right node lies to the side and whose instruction says "left" or
+"right", swap the two words; a planner that reads them gives the right node less probability afterwards.
+"""
+
+import math
+import re
+from collections import Counter
+from collections.abc import Mapping, Sequence
+
+import torch
+from tqdm import tqdm
+
+from ..agents.neural import MAX_TEXT, NeuralPolicy
+from ..data.r2r import Episode
+from ..env.batch import BatchEnv
+from ..env.graph import NavGraph
+from ..train.imitation import teacher_targets
+from .step_log import Step, greedy_steps, split_sample
+
+SIDES = re.compile(r"\b(left|right)\b", re.IGNORECASE)
+
+
+def swap_left_right(text: str) -> str:
+    def swap(m):
+        word = "right" if m.group(0).lower() == "left" else "left"
+        return word.capitalize() if m.group(0)[0].isupper() else word
+
+    return SIDES.sub(swap, text)
+
+
+def direction(cos_h: float, sin_h: float) -> str:
+    """Where a node lies by its heading relative to the agent: within 45 degrees ahead, behind, else to the side."""
+    h = abs(math.atan2(sin_h, cos_h))
+    return "ahead" if h <= math.pi / 4 else "behind" if h >= 3 * math.pi / 4 else "side"
+
+
+def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                          max_steps: int = 15, batch_size: int = 32, progress: bool = True) -> list[dict]:
+    """Every state of teacher-forced rollouts: the step, where the teacher's node lies ("stop" at the goal),
+    whether the planner's best node is the teacher's, and for the swap test the teacher node's probability
+    with the instruction as written and with left and right swapped (None where the test does not apply)."""
+    model, env, states = policy.model, BatchEnv(graphs), []
+    model.eval()
+    for start in tqdm(range(0, len(episodes), batch_size), desc="teacher-forced", unit="batch", disable=not progress):
+        obs = env.reset(episodes[start:start + batch_size])
+        policy.reset(obs)
+        for _ in range(max_steps):
+            active = [o for o in obs if not o.done]
+            if not active:
+                break
+            with torch.no_grad():
+                batch = policy.inputs(active)
+                probs = torch.softmax(model(batch)["logits"].float(), -1).cpu()
+            target = teacher_targets(policy, active, batch, graphs)
+            pose = batch["node_pose"].cpu()
+            rows = []
+            for i, (o, k) in enumerate(zip(active, target.tolist())):
+                where = "stop" if k == 0 else direction(float(pose[i, k, 0]), float(pose[i, k, 1]))
+                swappable = where == "side" and SIDES.search(o.episode.instruction) is not None
+                states.append({"step": o.step, "direction": where, "correct": int(probs[i].argmax()) == k,
+                               "p_target": float(probs[i, k]), "p_swapped": None})
+                if swappable:
+                    rows.append((i, len(states) - 1, k))
+            if rows:
+                with torch.no_grad():
+                    p_swapped = _swapped_probabilities(policy, batch, [active[i] for i, _, _ in rows],
+                                                       [i for i, _, _ in rows])
+                for (_, s, k), p in zip(rows, p_swapped):
+                    states[s]["p_swapped"] = float(p[k])
+            actions = {o.instr_id: None if k == 0 else policy.maps[o.instr_id].route(
+                o.viewpoint, policy.maps[o.instr_id].nodes[k - 1]) for o, k in zip(active, target.tolist())}
+            obs = env.step([actions.get(o.instr_id) for o in obs])
+    return states
+
+
+def _swapped_probabilities(policy: NeuralPolicy, batch: dict, observations, rows: list[int]) -> torch.Tensor:
+    sub = {k: v[rows] for k, v in batch.items()}
+    ids = [policy.tokenizer.encode(swap_left_right(o.episode.instruction), MAX_TEXT) for o in observations]
+    width = max(map(len, ids))
+    sub["text_ids"] = torch.zeros(len(ids), width, dtype=torch.long)
+    sub["text_mask"] = torch.zeros(len(ids), width, dtype=torch.bool)
+    for j, row in enumerate(ids):
+        sub["text_ids"][j, :len(row)] = torch.tensor(row)
+        sub["text_mask"][j, :len(row)] = True
+    sub = {k: v.to(policy.device) for k, v in sub.items()}
+    return torch.softmax(policy.model(sub)["logits"].float(), -1).cpu()
+
+
+def _accuracy(states: list[dict]) -> dict:
+    return {"states": len(states),
+            "accuracy": round(sum(s["correct"] for s in states) / len(states), 4) if states else None}
+
+
+def planner_study(split_states: list[dict], train_states: list[dict], steps: list[Step], split: str) -> dict:
+    """The figures of one split from its teacher-forced states, a train sample's, and greedy rollouts' steps."""
+    swap = [s for s in split_states if s["p_swapped"] is not None]
+    moved = sum(s["p_swapped"] < s["p_target"] for s in swap)
+    stops = Counter()
+    last: dict[str, Step] = {}
+    for s in steps:
+        last[s.instr_id] = s
+    for s in last.values():  # decisions taken by the end: the stop's step + 1, or the limit
+        stops[s.step + 1] += 1
+    by_step: dict[int, list[bool]] = {}
+    for s in steps:
+        by_step.setdefault(s.step, []).append(s.stopped)
+    return {
+        "teacher_forced_accuracy": {"train": _accuracy(train_states), split: _accuracy(split_states)},
+        "by_direction": {d: _accuracy([s for s in split_states if s["direction"] == d])
+                         for d in ("ahead", "side", "behind", "stop")},
+        "first_step": _accuracy([s for s in split_states if s["step"] == 0]),
+        "first_moves_behind": round(sum(s["direction"] == "behind" for s in split_states if s["step"] == 0)
+                                    / max(1, sum(s["step"] == 0 for s in split_states)), 4),
+        "left_right_swap": {"states": len(swap), "moved_the_right_way": round(moved / len(swap), 4) if swap else None},
+        "decisions_per_episode": dict(sorted(stops.items())),
+        "stop_probability_by_step": {k: round(sum(v) / len(v), 4) for k, v in sorted(by_step.items())},
+    }
+
+
+def planner_summary(result: dict, split: str) -> str:
+    tf, swap = result["teacher_forced_accuracy"], result["left_right_swap"]
+    lines = [f"## Planner on {split}", "",
+             f"teacher-forced step accuracy: train {tf['train']['accuracy']} ({tf['train']['states']} states), "
+             f"{split} {tf[split]['accuracy']} ({tf[split]['states']} states)",
+             f"first step: {result['first_step']['accuracy']} ({100 * result['first_moves_behind']:.1f}% of first "
+             "right moves lie behind)",
+             f"left/right swap lowers the right node's probability in {swap['moved_the_right_way']} of "
+             f"{swap['states']} sideways states", "",
+             "| right next node | states | accuracy |", "|---|---|---|"]
+    lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["by_direction"].items()]
+    lines += ["", "| decisions | " + " | ".join(map(str, result["decisions_per_episode"])) + " |",
+              "|---" * (1 + len(result["decisions_per_episode"])) + "|",
+              "| episodes | " + " | ".join(map(str, result["decisions_per_episode"].values())) + " |",
+              "| P(stop) at that step | " + " | ".join(
+                  str(result["stop_probability_by_step"].get(k - 1, "")) for k in result["decisions_per_episode"])
+              + " |"]
+    return "\n".join(lines)
+
+
+def run_planner_study(checkpoint, split: str, source, graphs, episodes: int | None = None, train_episodes: int = 200,
+                      max_steps: int = 15, device: str = "cpu", progress: bool = True) -> dict:
+    """The study of a checkpoint's planner on (a fixed sample of) a split and a train sample."""
+    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device)
+    sample = split_sample(source, graphs, split, episodes)
+    states = teacher_forced_states(policy, sample, graphs, max_steps, progress=progress)
+    train = teacher_forced_states(policy, split_sample(source, graphs, "train", train_episodes), graphs, max_steps,
+                                  progress=progress)
+    return planner_study(states, train, greedy_steps(policy, sample, graphs, max_steps, progress=progress), split)

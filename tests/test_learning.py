@@ -1,0 +1,233 @@
+"""What imitation learning supervises and what the planner reads: the teacher, the sampled rollout, the batched
+forward, the geometry inputs, the two confidence targets, the learning-rate schedule and DUET's end at the limit."""
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import make_graph
+from stratxplore.agents.neural import NeuralPolicy
+from stratxplore.data.r2r import Episode
+from stratxplore.env.batch import BatchEnv
+from stratxplore.env.tasks import load_task
+from stratxplore.eval.runner import run_agent
+from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
+from stratxplore.features.provider import ObjectObservations
+from stratxplore.model import StratXplorePlanner
+from stratxplore.model.layers import CrossModalLayer
+from stratxplore.recovery.targets import confidence_targets, off_course, progress_targets, remaining_reference
+from stratxplore.train import imitation
+from stratxplore.train.config import load_config
+from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
+from stratxplore.train.trainer import lr_factor
+
+TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
+
+
+@pytest.fixture(scope="module")
+def glove_obs(source, tmp_path_factory):
+    return ObjectObservations(source, CachedEmbedder(GloVeEmbedder(), tmp_path_factory.mktemp("glove")))
+
+
+@pytest.fixture(scope="module")
+def episodes(source, graphs):
+    return load_task("r2r", "val_seen", source, graphs)
+
+
+def tiny_policy(views, graphs, **model):
+    torch.manual_seed(0)
+    return NeuralPolicy(StratXplorePlanner(replace(TINY.model, **model)), views, graphs)
+
+
+def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, graphs, episodes):
+    ep = next(e for e in episodes if len(graphs[e.scan].adjacent[graphs[e.scan].node(e.goal)]) >= 2)
+    g = graphs[ep.scan]
+    beyond = next(g.ids[j] for j in sorted(g.adjacent[g.node(ep.goal)]) if g.ids[j] not in ep.path)
+    policy = tiny_policy(glove_obs.views, graphs)
+    env = BatchEnv(graphs)
+    obs = env.reset([ep])
+    policy.reset(obs)
+    for v in [*ep.path[1:], beyond]:  # along the reference to the goal, then one step past it
+        policy.inputs(obs)
+        obs = env.step([v])
+    batch = policy.inputs(obs)
+    m = policy.maps[ep.instr_id]
+    assert int(teacher_targets(policy, obs, batch, graphs)[0]) == m.index[ep.goal] + 1
+    obs = env.step([m.route(beyond, ep.goal)])
+    assert int(teacher_targets(policy, obs, policy.inputs(obs), graphs)[0]) == 0
+    # Without revisiting the goal is not a choice: the teacher can only push on to a frontier.
+    policy = tiny_policy(glove_obs.views, graphs, revisit=False)
+    obs = env.reset([ep])
+    policy.reset(obs)
+    for v in [*ep.path[1:], beyond]:
+        policy.inputs(obs)
+        obs = env.step([v])
+    target = int(teacher_targets(policy, obs, policy.inputs(obs), graphs)[0])
+    assert target not in (0, policy.maps[ep.instr_id].index[ep.goal] + 1)
+
+
+def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(glove_obs, graphs, episodes,
+                                                                             monkeypatch):
+    labels, moves = [], []
+    real_targets, real_step = imitation.teacher_targets, BatchEnv.step
+
+    def spy_targets(policy, observations, batch, graphs_):
+        targets = real_targets(policy, observations, batch, graphs_)
+        labels.extend((o.viewpoint == o.episode.goal, int(t)) for o, t in zip(observations, targets))
+        return targets
+
+    def spy_step(env, actions):
+        before = env.observations()
+        moves.extend((o, a) for o, a in zip(before, actions) if not o.done)
+        return real_step(env, actions)
+
+    monkeypatch.setattr(imitation, "teacher_targets", spy_targets)
+    monkeypatch.setattr(BatchEnv, "step", spy_step)
+    # Starts one step from the goal, so that samples of an untrained planner reach it in some episodes.
+    short = [replace(e, path=e.path[-2:]) for e in episodes[:24]]
+    policy = tiny_policy(glove_obs.views, graphs)
+    sampled(policy, short, graphs, max_steps=8, variant="progress", d_max=3.0, seed=0)
+    at_goal = [t for here, t in labels if here]
+    assert at_goal and all(t == 0 for t in at_goal)
+    assert all(t != 0 for here, t in labels if not here)
+    # Every sampled action is stopping or one of the current candidates, never a far frontier.
+    assert moves and all(a is None or a in {c.viewpoint_id for c in o.candidates} for o, a in moves)
+
+
+def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_obs, graphs, episodes):
+    config = replace(TINY, recipe="teacher_forced")
+    policy = tiny_policy(glove_obs.views, graphs)
+    policy.model.train()  # dropout is 0 in the tiny config: the two must agree exactly up to float error
+    batched, stats = imitation_loss(policy, episodes[:6], graphs, replace(config, batched_forward=True), seed=0)
+    grads = torch.autograd.grad(batched, list(policy.model.global_score.parameters()))
+    stepwise, stats_step = imitation_loss(policy, episodes[:6], graphs, replace(config, batched_forward=False), seed=0)
+    grads_step = torch.autograd.grad(stepwise, list(policy.model.global_score.parameters()))
+    assert stats["steps"] == stats_step["steps"] > 6
+    assert torch.allclose(batched, stepwise, atol=1e-5)
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, grads_step))
+
+
+def test_keys_and_values_per_instruction_equal_multihead_attention():
+    torch.manual_seed(0)
+    layer = CrossModalLayer(32, 4, 0.0).eval()
+    x, text = torch.randn(5, 7, 32), torch.randn(3, 9, 32)
+    mask = torch.ones(3, 9, dtype=torch.bool)
+    mask[1, 5:] = False
+    index = torch.tensor([0, 1, 1, 2, 0])
+    expected = layer.cross_attn(x, text[index], text[index], key_padding_mask=~mask[index], need_weights=False)[0]
+    assert torch.allclose(layer.attend_text(x, text, mask, index), expected, atol=1e-6)
+
+
+def junction_with_stairs():
+    """v0 is a junction (v1 east, v2 up a flight of stairs to the north, v3 west); v4 lies east of v1."""
+    points = [(0, 0, 0), (1, 0, 0), (0, 2, 1.5), (-1, 0, 0), (2, 0, 0)]
+    return make_graph(points, [(0, 1), (0, 2), (0, 3), (1, 4)])
+
+
+def test_geometry_inputs_on_a_hand_made_graph():
+    graph = junction_with_stairs()
+    graphs = {"toy": graph}
+    ep = Episode("toy_0", "toy", 0, ("v0", "v1", "v4"), 0.0, "walk east past the stairs")
+    policy = tiny_policy(lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32), graphs)
+    env = BatchEnv(graphs)
+    obs = env.reset([ep])
+    policy.reset(obs)
+    batch = policy.inputs(obs)
+    names = [c.viewpoint_id for c in obs[0].candidates]
+    assert names == ["v1", "v2", "v3"]
+    geometry = batch["local_angle"][0, 1:4, 4:].numpy()  # distance / 5, height change / 3, neighbours / 5, 1
+    np.testing.assert_allclose(geometry, [[1 / 5, 0, 2 / 5, 1], [2.5 / 5, 1.5 / 3, 1 / 5, 1], [1 / 5, 0, 1 / 5, 1]],
+                               atol=1e-6)
+    assert batch["local_angle"].shape[-1] == 8 and not batch["local_angle"][0, 4:, 4:].any()  # context tokens
+    assert batch["local_step"].tolist() == [0]
+    m = policy.maps["toy_0"]
+    pose = batch["node_pose"][0, 1:len(m.nodes) + 1, 5:].numpy()  # route distance / 10, hops / 10, current
+    order = [m.index[v] for v in ("v0", "v1", "v2", "v3")]
+    np.testing.assert_allclose(pose[order], [[0, 0, 1], [0.1, 0.1, 0], [0.25, 0.1, 0], [0.1, 0.1, 0]], atol=1e-6)
+    obs = env.step(["v1"])
+    batch = policy.inputs(obs)
+    pose = batch["node_pose"][0, 1:len(m.nodes) + 1, 5:].numpy()
+    np.testing.assert_allclose(pose[m.index["v2"]], [0.35, 0.2, 0], atol=1e-6)  # back through the junction
+    np.testing.assert_allclose(pose[m.index["v1"]], [0, 0, 1], atol=1e-6)
+    assert batch["local_step"].tolist() == [1]
+    # The legacy layout (no geometry) keeps the old widths.
+    legacy = tiny_policy(policy.views, graphs, geometry=False)
+    legacy.reset(env.reset([ep]))
+    batch = legacy.inputs(env.observations())
+    assert batch["local_angle"].shape[-1] == 4 and batch["node_pose"].shape[-1] == 5
+
+
+def test_the_two_confidence_targets_on_a_hand_made_path():
+    # v0 - v1 - v2 - v3 on a line, v4 seven metres past v3; the reference is v0 v1 v2, the agent at v1.
+    graph = make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
+    d = graph.distances
+    reference = [0, 1, 2]
+    # Paper: 1 - d_c / d_max, d_c the candidate's distance to the nearest reference node.
+    np.testing.assert_allclose(confidence_targets(d[[0, 2]][:, reference].min(1), 3.0), [1, 1])
+    np.testing.assert_allclose(confidence_targets(np.array([d[3, 2], d[4, 2]]), 3.0), [2 / 3, 0])
+    # Progress: going back to v0 keeps the agent near the reference (so the paper's target says 1) but loses
+    # progress; going on to v2 is on a shortest path to the goal.
+    remaining = remaining_reference(reference, {0, 1})
+    assert remaining == [2]
+    cands = [0, 2]
+    y = progress_targets(d[1, cands], d[cands, 2], d[1, 2], d[cands][:, remaining].min(1))
+    np.testing.assert_array_equal(y, [0, 1])
+    # Past the goal at v3: walking back to v2 is progress; v4 is not.
+    remaining = remaining_reference(reference, {0, 1, 2, 3})
+    y = progress_targets(d[3, [2, 4]], d[[2, 4], 2], d[3, 2], d[[2, 4]][:, remaining].min(1))
+    np.testing.assert_array_equal(y, [1, 0])
+    assert not off_course(d[3, remaining].min()) and off_course(d[4, remaining].min())
+
+
+def test_confidence_labels_follow_the_chosen_variant():
+    graph = make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
+    graphs = {"toy": graph}
+    ep = Episode("toy_0", "toy", 0, ("v0", "v1", "v2"), 0.0, "walk on")
+    env = BatchEnv(graphs)
+    env.reset([ep])
+    obs = env.step(["v1"])
+    refs, visited = {"toy_0": [0, 1, 2]}, {"toy_0": {0, 1}}
+    paper = confidence_labels(obs, graphs, refs, visited, 3, "paper", 3.0)
+    progress = confidence_labels(obs, graphs, refs, visited, 3, "progress", 3.0)
+    assert [c.viewpoint_id for c in obs[0].candidates] == ["v0", "v2"]
+    assert paper[0].tolist() == [1, 1, 0] and progress[0].tolist() == [0, 1, 0]
+
+
+@pytest.mark.parametrize("schedule", ["linear", "cosine", "constant"])
+def test_learning_rate_schedules(schedule):
+    config = replace(TINY, lr_schedule=schedule, warmup_steps=10, lr_min=0.1)
+    factors = [lr_factor(config, s, 110) for s in range(110)]
+    assert factors[0] == pytest.approx(0.1) and factors[9] == pytest.approx(1.0)
+    assert all(a <= b for a, b in zip(factors[:10], factors[1:10]))
+    if schedule == "constant":
+        assert all(f == 1.0 for f in factors[9:])
+        return
+    assert all(a >= b for a, b in zip(factors[10:], factors[11:]))  # decays, never rises
+    assert factors[10] == pytest.approx(1.0) and lr_factor(config, 110, 110) == pytest.approx(0.1)
+    halfway = lr_factor(config, 60, 110)
+    assert halfway == pytest.approx(0.1 + 0.9 * (0.5 if schedule == "linear" else 0.5 * (1 + math.cos(math.pi / 2))))
+
+
+def test_duet_end_at_the_step_limit_goes_to_the_most_stop_worthy_visited_node(glove_obs, graphs, episodes):
+    sample = episodes[:12]
+    plain = tiny_policy(glove_obs.views, graphs)
+    free = run_agent(_agent(plain), sample, graphs, max_steps=4, progress=False)
+    ended = tiny_policy(glove_obs.views, graphs)
+    ended.step_limit = 4
+    limited = run_agent(_agent(ended), sample, graphs, max_steps=4, progress=False)
+    differ = [(a, b) for a, b in zip(free, limited) if a["trajectory"] != b["trajectory"]]
+    assert differ  # some episodes were still going at the limit
+    for a, b in differ:  # those ended at their best-scored visited viewpoint instead of moving on
+        scores = ended.stop_probability[b["instr_id"]]
+        assert b["trajectory"][-1][0] == max(scores, key=scores.get)
+        assert b["trajectory"][-1][0] in {t[0] for t in a["trajectory"]}
+
+
+def _agent(policy):
+    from stratxplore.agents.policy import PolicyAgent
+
+    return PolicyAgent(policy)

@@ -1,0 +1,74 @@
+"""The planner and confidence studies: their pure parts, and the commands on a few real episodes."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from stratxplore.cli.main import main
+from stratxplore.experiments.confidence_study import confidence_study, off_course_f1, reliability, roc_auc
+from stratxplore.experiments.planner_study import direction, swap_left_right
+from stratxplore.experiments.step_log import Step
+
+CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
+
+
+@given(st.lists(st.tuples(st.sampled_from([0.1, 0.3, 0.5, 0.7, 0.9]), st.booleans()), min_size=2, max_size=30))
+def test_roc_auc_is_the_share_of_correctly_ordered_pairs(pairs):
+    scores = np.array([s for s, _ in pairs])
+    positive = np.array([p for _, p in pairs])
+    pos, neg = scores[positive], scores[~positive]
+    auc = roc_auc(scores, positive)
+    if not len(pos) or not len(neg):
+        assert math.isnan(auc)
+        return
+    brute = np.mean([1.0 if p > n else 0.5 if p == n else 0.0 for p in pos for n in neg])
+    assert auc == brute or abs(auc - brute) < 1e-12
+
+
+def test_reliability_and_f1_on_hand_counted_steps():
+    scores = np.array([0.05, 0.15, 0.95, 0.92, 0.55])
+    on = np.array([False, False, True, False, True])
+    rows = reliability(scores, on)
+    assert [r["steps"] for r in rows] == [1, 1, 0, 0, 0, 1, 0, 0, 0, 2]
+    assert rows[9]["on_course"] == 0.5 and rows[0]["mean_confidence"] == 0.05
+    # Below 0.5: flags the two off-course steps at 0.05 and 0.15, misses the one at 0.92.
+    assert off_course_f1(scores, ~on, 0.5) == 2 * 2 / (2 + 3)
+    steps = [Step("a", k, 5.0 if not o else 0.0, s, False) for k, (s, o) in enumerate(zip(scores, on))]
+    result = confidence_study(steps)
+    assert result["steps"] == 5 and result["off_course_share"] == 0.6
+    assert result["auc_on_course"] == round(roc_auc(scores, on), 4) == 0.8333  # 5 of 6 pairs ordered
+
+
+def test_swapping_sides_and_directions():
+    assert swap_left_right("Turn left, then Right at the left door.") == "Turn right, then Left at the right door."
+    assert swap_left_right("go leftover bright") == "go leftover bright"
+    assert direction(1, 0) == "ahead" and direction(-1, 0) == "behind"
+    assert direction(0, 1) == "side" and direction(0, -1) == "side"
+    assert direction(math.cos(0.7), math.sin(0.7)) == "ahead" and direction(math.cos(2.5), math.sin(2.5)) == "behind"
+
+
+def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
+    out = tmp_path / "planner.json"
+    assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
+                 "--train-episodes", "3", "--json", str(out), "--quiet"]) == 0
+    assert "teacher-forced step accuracy" in capsys.readouterr().out
+    planner = json.loads(out.read_text())
+    tf = planner["teacher_forced_accuracy"]
+    assert tf["val_seen"]["states"] >= 6 * 4 and tf["train"]["states"] >= 3 * 4  # R2R paths have 4+ moves
+    assert sum(v["states"] for v in planner["by_direction"].values()) == tf["val_seen"]["states"]
+    assert planner["by_direction"]["stop"]["states"] == 6 and planner["first_step"]["states"] == 6
+    assert sum(planner["decisions_per_episode"].values()) == 6
+    assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
+
+    out, png = tmp_path / "confidence.json", tmp_path / "reliability.png"
+    assert main(["study", "confidence", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
+                 "--json", str(out), "--png", str(png), "--quiet"]) == 0
+    confidence = json.loads(out.read_text())
+    auc = confidence["auc_on_course"]
+    assert confidence["steps"] >= 6 and (auc is None or 0 <= auc <= 1)
+    assert sum(r["steps"] for r in confidence["reliability"]) == confidence["steps"]
+    assert png.read_bytes()[:4] == b"\x89PNG"
