@@ -1,9 +1,15 @@
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from stratxplore.data.connectivity import Connectivity
 from stratxplore.data.source import DataSource
 from stratxplore.env.graph import GraphStore, NavGraph
+from stratxplore.train.config import load_config
+
+TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -47,3 +53,29 @@ def minilm(tmp_path_factory):
     from stratxplore.features.embeddings import CachedEmbedder, MiniLMEmbedder
 
     return CachedEmbedder(MiniLMEmbedder(), tmp_path_factory.mktemp("embeddings"))
+
+
+@pytest.fixture(scope="session")
+def glove_obs(source, tmp_path_factory):
+    from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
+    from stratxplore.features.provider import ObjectObservations
+
+    return ObjectObservations(source, CachedEmbedder(GloVeEmbedder(), tmp_path_factory.mktemp("glove")))
+
+
+@pytest.fixture(scope="session")
+def val_seen(source, graphs):
+    from stratxplore.env.tasks import load_task
+
+    return load_task("r2r", "val_seen", source, graphs)
+
+
+def tiny_policy(views, graphs, **model):
+    """A NeuralPolicy on the tiny config (fields of ``model`` replaced), seeded."""
+    import torch
+
+    from stratxplore.agents.neural import NeuralPolicy
+    from stratxplore.model import StratXplorePlanner
+
+    torch.manual_seed(0)
+    return NeuralPolicy(StratXplorePlanner(replace(TINY.model, **model)), views, graphs)

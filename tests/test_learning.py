@@ -3,48 +3,24 @@ forward, the geometry inputs, the two confidence targets, the learning-rate sche
 
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from conftest import make_graph
-from stratxplore.agents.neural import NeuralPolicy
+from conftest import TINY, make_graph, tiny_policy
 from stratxplore.data.r2r import Episode
 from stratxplore.env.batch import BatchEnv
-from stratxplore.env.tasks import load_task
 from stratxplore.eval.runner import run_agent
-from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
-from stratxplore.features.provider import ObjectObservations
-from stratxplore.model import StratXplorePlanner
 from stratxplore.model.layers import CrossModalLayer
 from stratxplore.recovery.targets import confidence_targets, off_course, progress_targets, remaining_reference
 from stratxplore.train import imitation
-from stratxplore.train.config import load_config
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
 from stratxplore.train.trainer import lr_factor
 
-TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
 
-
-@pytest.fixture(scope="module")
-def glove_obs(source, tmp_path_factory):
-    return ObjectObservations(source, CachedEmbedder(GloVeEmbedder(), tmp_path_factory.mktemp("glove")))
-
-
-@pytest.fixture(scope="module")
-def episodes(source, graphs):
-    return load_task("r2r", "val_seen", source, graphs)
-
-
-def tiny_policy(views, graphs, **model):
-    torch.manual_seed(0)
-    return NeuralPolicy(StratXplorePlanner(replace(TINY.model, **model)), views, graphs)
-
-
-def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, graphs, episodes):
-    ep = next(e for e in episodes if len(graphs[e.scan].adjacent[graphs[e.scan].node(e.goal)]) >= 2)
+def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, graphs, val_seen):
+    ep = next(e for e in val_seen if len(graphs[e.scan].adjacent[graphs[e.scan].node(e.goal)]) >= 2)
     g = graphs[ep.scan]
     beyond = next(g.ids[j] for j in sorted(g.adjacent[g.node(ep.goal)]) if g.ids[j] not in ep.path)
     policy = tiny_policy(glove_obs.views, graphs)
@@ -70,7 +46,7 @@ def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, grap
     assert target not in (0, policy.maps[ep.instr_id].index[ep.goal] + 1)
 
 
-def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(glove_obs, graphs, episodes,
+def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(glove_obs, graphs, val_seen,
                                                                              monkeypatch):
     labels, moves = [], []
     real_targets, real_step = imitation.teacher_targets, BatchEnv.step
@@ -88,7 +64,7 @@ def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(gl
     monkeypatch.setattr(imitation, "teacher_targets", spy_targets)
     monkeypatch.setattr(BatchEnv, "step", spy_step)
     # Starts one step from the goal, so that samples of an untrained planner reach it in some episodes.
-    short = [replace(e, path=e.path[-2:]) for e in episodes[:24]]
+    short = [replace(e, path=e.path[-2:]) for e in val_seen[:24]]
     policy = tiny_policy(glove_obs.views, graphs)
     sampled(policy, short, graphs, max_steps=8, variant="progress", d_max=3.0, seed=0)
     at_goal = [t for here, t in labels if here]
@@ -98,13 +74,13 @@ def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(gl
     assert moves and all(a is None or a in {c.viewpoint_id for c in o.candidates} for o, a in moves)
 
 
-def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_obs, graphs, episodes):
+def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_obs, graphs, val_seen):
     config = replace(TINY, recipe="teacher_forced")
     policy = tiny_policy(glove_obs.views, graphs)
     policy.model.train()  # dropout is 0 in the tiny config: the two must agree exactly up to float error
-    batched, stats = imitation_loss(policy, episodes[:6], graphs, replace(config, batched_forward=True), seed=0)
+    batched, stats = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=True), seed=0)
     grads = torch.autograd.grad(batched, list(policy.model.global_score.parameters()))
-    stepwise, stats_step = imitation_loss(policy, episodes[:6], graphs, replace(config, batched_forward=False), seed=0)
+    stepwise, stats_step = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=False), seed=0)
     grads_step = torch.autograd.grad(stepwise, list(policy.model.global_score.parameters()))
     assert stats["steps"] == stats_step["steps"] > 6
     assert torch.allclose(batched, stepwise, atol=1e-5)
@@ -212,8 +188,8 @@ def test_learning_rate_schedules(schedule):
     assert halfway == pytest.approx(0.1 + 0.9 * (0.5 if schedule == "linear" else 0.5 * (1 + math.cos(math.pi / 2))))
 
 
-def test_duet_end_at_the_step_limit_goes_to_the_most_stop_worthy_visited_node(glove_obs, graphs, episodes):
-    sample = episodes[:12]
+def test_duet_end_at_the_step_limit_goes_to_the_most_stop_worthy_visited_node(glove_obs, graphs, val_seen):
+    sample = val_seen[:12]
     plain = tiny_policy(glove_obs.views, graphs)
     free = run_agent(_agent(plain), sample, graphs, max_steps=4, progress=False)
     ended = tiny_policy(glove_obs.views, graphs)

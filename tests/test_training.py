@@ -2,50 +2,27 @@
 
 import random
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 import torch
 
-from stratxplore.agents.neural import NeuralPolicy
+from conftest import TINY, tiny_policy
 from stratxplore.agents.policy import PolicyAgent
 from stratxplore.data.errors import DataError
 from stratxplore.env.batch import BatchEnv
-from stratxplore.env.tasks import load_task
 from stratxplore.eval.evaluate import evaluate
 from stratxplore.eval.runner import run_agent
-from stratxplore.features.embeddings import CachedEmbedder, GloVeEmbedder
-from stratxplore.features.provider import ObjectObservations
-from stratxplore.model import StratXplorePlanner
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
 from stratxplore.train.imitation import imitation_loss, teacher_targets
 from stratxplore.train.trainer import Trainer
 
-TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
-
-
-@pytest.fixture(scope="module")
-def glove_obs(source, tmp_path_factory):
-    return ObjectObservations(source, CachedEmbedder(GloVeEmbedder(), tmp_path_factory.mktemp("glove")))
-
-
-@pytest.fixture(scope="module")
-def episodes(source, graphs):
-    return load_task("r2r", "val_seen", source, graphs)
-
-
-def tiny_policy(glove_obs, graphs, **model):
-    torch.manual_seed(0)
-    model_ = StratXplorePlanner(replace(TINY.model, **model))
-    return NeuralPolicy(model_, glove_obs.views, graphs)
-
 
 @pytest.mark.parametrize("revisit", [True, False])
-def test_output_shapes_and_masks(glove_obs, graphs, episodes, revisit):
-    policy = tiny_policy(glove_obs, graphs, revisit=revisit)
+def test_output_shapes_and_masks(glove_obs, graphs, val_seen, revisit):
+    policy = tiny_policy(glove_obs.views, graphs, revisit=revisit)
     env = BatchEnv(graphs)
-    obs = env.reset(episodes[:3])
+    obs = env.reset(val_seen[:3])
     policy.reset(obs)
     policy.inputs(obs)  # step 0
     obs = env.step([o.candidates[0].viewpoint_id for o in obs])
@@ -70,13 +47,13 @@ def test_output_shapes_and_masks(glove_obs, graphs, episodes, revisit):
     assert torch.allclose(d, d.T) and not d.diagonal().any()
 
 
-def test_bev_local_branch_shapes(glove_obs, graphs, episodes, source):
+def test_bev_local_branch_shapes(glove_obs, graphs, val_seen, source):
     from stratxplore.features.scene import BEVContext, SceneObjects
 
-    policy = tiny_policy(glove_obs, graphs, local_branch="bev")
+    policy = tiny_policy(glove_obs.views, graphs, local_branch="bev")
     policy.bev = BEVContext(SceneObjects(source, graphs), glove_obs.embedder)
     env = BatchEnv(graphs)
-    obs = env.reset(episodes[:2])
+    obs = env.reset(val_seen[:2])
     policy.reset(obs)
     batch = policy.inputs(obs)
     assert batch["local_feats"].shape[1] == 1 + batch["cand_mask"].shape[1] + 441
@@ -84,11 +61,11 @@ def test_bev_local_branch_shapes(glove_obs, graphs, episodes, source):
     assert policy.model(batch)["logits"].shape[0] == 2
 
 
-def test_teacher_reaches_the_goal_from_any_node(glove_obs, graphs, episodes):
-    policy = tiny_policy(glove_obs, graphs)
+def test_teacher_reaches_the_goal_from_any_node(glove_obs, graphs, val_seen):
+    policy = tiny_policy(glove_obs.views, graphs)
     rng = random.Random(0)
     env = BatchEnv(graphs)
-    for ep in rng.sample(episodes, 12):
+    for ep in rng.sample(val_seen, 12):
         g = graphs[ep.scan]
         start = rng.choice(g.ids)
         ep = replace(ep, path=(start,) + ep.path[1:] if len(ep.path) > 1 else (start, ep.goal))
@@ -106,9 +83,9 @@ def test_teacher_reaches_the_goal_from_any_node(glove_obs, graphs, episodes):
         assert len(walked) - 1 <= 3 * len(g.path(start, ep.goal)) + 5
 
 
-def test_the_model_overfits_16_real_episodes(glove_obs, graphs, episodes):
-    policy = tiny_policy(glove_obs, graphs, hidden=64)
-    sample = episodes[:16]
+def test_the_model_overfits_16_real_episodes(glove_obs, graphs, val_seen):
+    policy = tiny_policy(glove_obs.views, graphs, hidden=64)
+    sample = val_seen[:16]
     opt = torch.optim.Adam([p for p in policy.model.parameters() if p.requires_grad], lr=3e-3)
     for _ in range(150):
         policy.model.train()

@@ -73,6 +73,18 @@ def confidence_labels(observations: Sequence[Observation], graphs: Mapping[str, 
     return out
 
 
+def confidence_loss(out: dict, batch: dict, conf_target: torch.Tensor, variant: str) -> torch.Tensor:
+    """The confidence loss summed over the rows (each row the mean over its candidates): MSE to the paper's
+    target, or BCE to the progress target."""
+    conf_target = conf_target.to(out["confidence"].device)
+    if variant == "paper":
+        per_slot = (out["confidence"].float() - conf_target) ** 2
+    else:
+        per_slot = F.binary_cross_entropy_with_logits(out["confidence_logits"].float(), conf_target, reduction="none")
+    mask = batch["cand_mask"].float()
+    return ((per_slot * mask).sum(1) / mask.sum(1).clamp(min=1)).sum()
+
+
 @dataclass
 class Supervision:
     """What one rollout contributes: summed losses over its agent-steps, and how many there were."""
@@ -84,21 +96,35 @@ class Supervision:
 
     @staticmethod
     def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str) -> "Supervision":
-        target, conf_target = target.to(out["logits"].device), conf_target.to(out["logits"].device)
+        target = target.to(out["logits"].device)
         ce = F.cross_entropy(out["logits"].float(), target, reduction="sum")
-        mask = batch["cand_mask"].float()
-        if variant == "paper":
-            per_slot = (out["confidence"].float() - conf_target) ** 2
-        else:
-            per_slot = F.binary_cross_entropy_with_logits(out["confidence_logits"].float(), conf_target,
-                                                          reduction="none")
-        conf = ((per_slot * mask).sum(1) / mask.sum(1).clamp(min=1)).sum()
+        conf = confidence_loss(out, batch, conf_target, variant)
         correct = int((out["logits"].detach().argmax(-1) == target).sum())
         return Supervision(ce, conf, len(target), correct)
 
     def __add__(self, other: "Supervision") -> "Supervision":
         return Supervision(self.ce + other.ce, self.conf + other.conf, self.steps + other.steps,
                            self.correct + other.correct)
+
+
+class Labeller:
+    """The labels of a rollout's states: called with a step's active observations, it updates the maps and returns
+    the planner's inputs, the teacher's actions and the confidence targets (``variant``) there."""
+
+    def __init__(self, policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                 variant: str, d_max: float):
+        self.policy, self.graphs, self.variant, self.d_max = policy, graphs, variant, d_max
+        self.refs = {ep.instr_id: [graphs[ep.scan].node(v) for v in ep.path] for ep in episodes}
+        self.visited: dict[str, set[int]] = {ep.instr_id: set() for ep in episodes}
+
+    def __call__(self, active: Sequence[Observation]) -> tuple[dict, torch.Tensor, torch.Tensor]:
+        for o in active:
+            self.visited[o.instr_id].add(o.node)
+        batch = self.policy.inputs(active)
+        target = teacher_targets(self.policy, active, batch, self.graphs)
+        conf = confidence_labels(active, self.graphs, self.refs, self.visited, batch["cand_mask"].shape[1],
+                                 self.variant, self.d_max)
+        return batch, target, conf
 
 
 def _route_action(policy: NeuralPolicy, o: Observation, k: int):
@@ -112,21 +138,15 @@ def _route_action(policy: NeuralPolicy, o: Observation, k: int):
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode."""
-    env = BatchEnv(graphs)
+    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
     obs = env.reset(episodes)
     policy.reset(obs)
-    refs = {ep.instr_id: [graphs[ep.scan].node(v) for v in ep.path] for ep in episodes}
-    visited: dict[str, set[int]] = {ep.instr_id: set() for ep in episodes}
     steps, total = [], None
     for _ in range(max_steps):
         active = [o for o in obs if not o.done]
         if not active:
             break
-        for o in active:
-            visited[o.instr_id].add(o.node)
-        batch = policy.inputs(active)
-        target = teacher_targets(policy, active, batch, graphs)
-        conf = confidence_labels(active, graphs, refs, visited, batch["cand_mask"].shape[1], variant, d_max)
+        batch, target, conf = label(active)
         if batched:
             steps.append((batch, target, conf))
         else:
@@ -149,22 +169,16 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
     process or batch row it is in."""
     generators = {ep.instr_id: torch.Generator().manual_seed(zlib.crc32(f"{seed}:{ep.instr_id}".encode()))
                   for ep in episodes}
-    env = BatchEnv(graphs)
+    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
     obs = env.reset(episodes)
     policy.reset(obs)
-    refs = {ep.instr_id: [graphs[ep.scan].node(v) for v in ep.path] for ep in episodes}
-    visited: dict[str, set[int]] = {ep.instr_id: set() for ep in episodes}
     total = None
     for _ in range(max_steps):
         active = [o for o in obs if not o.done]
         if not active:
             break
-        for o in active:
-            visited[o.instr_id].add(o.node)
-        batch = policy.inputs(active)
+        batch, target, conf = label(active)
         out = policy.model(batch)
-        target = teacher_targets(policy, active, batch, graphs)
-        conf = confidence_labels(active, graphs, refs, visited, batch["cand_mask"].shape[1], variant, d_max)
         part = Supervision.of(out, batch, target, conf, variant)
         total = part if total is None else total + part
         probs = torch.softmax(out["logits"].detach().float(), -1).cpu()

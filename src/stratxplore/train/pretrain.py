@@ -7,7 +7,7 @@
 - MRC, masked region classification: up to 3 panorama views with objects are hidden from the local branch; predict
   the distribution of object classes (area-weighted) each showed.
 - DP, deviation prediction: walk a perturbed reference path (``perturb.py``); label every visited node on track,
-  deviated or recovering.
+  deviated or recovering; where the walk ends (often off course), the recovery confidence learns its target too.
 - OG, object grounding (optional, REVERIE): walk a REVERIE path to its goal and pick the target among the objects
   annotated there, scored against the global output at the agent's node (needs ``model.og_dim``).
 Each batch draws one task with probability proportional to ``pretrain_tasks``.
@@ -23,6 +23,7 @@ from tqdm import tqdm
 from ..data.tokenizer import MASK_ID
 from ..env.batch import BatchEnv
 from .checkpoint import python_rng, restore_python_rng
+from .imitation import confidence_labels, confidence_loss
 from .perturb import kind_distribution, perturb_path
 from .trainer import Trainer
 
@@ -178,7 +179,13 @@ class Pretrainer(Trainer):
             for v, y in by_node.items():
                 logits.append(out["deviation"][i, m.index[v] + 1])
                 target.append(y)
-        return F.cross_entropy(torch.stack(logits), torch.tensor(target, device=self.device))
+        deviation = F.cross_entropy(torch.stack(logits), torch.tensor(target, device=self.device))
+        # Where the detour leaves the agent, often off course: what the recovery confidence must learn to see.
+        refs = {ep.instr_id: [self.graphs[ep.scan].node(v) for v in ep.path] for ep in episodes}
+        walked = {o.instr_id: set(r) for o, r in zip(obs, routes)}
+        conf_target = confidence_labels(obs, self.graphs, refs, walked, batch["cand_mask"].shape[1],
+                                        self.config.confidence_target, self.config.d_max)
+        return deviation + confidence_loss(out, batch, conf_target, self.config.confidence_target) / len(obs)
 
     def _og(self, episodes):
         if not hasattr(self, "_reverie"):

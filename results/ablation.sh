@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The learning levers at one equal budget: 150 updates of batch 32 (4,800 train instructions, the same ones and the
+# same seed in every run; a 30-update warm-up, then the cosine decay), validated on the fixed 300-episode subsets of
+# val_seen and val_unseen; the recovery confidence judged on the val_unseen subset. One run per lever, each changing
+# one thing from the base.
+# usage: bash results/ablation.sh [RUNS_DIR]   (writes results/ablation.md and results/ablation.json)
+set -euo pipefail
+runs=${1:-runs/ablation}
+budget="epochs=1 train_episodes=4800 warmup_steps=30 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+declare -A levers=(
+  [base]=""
+  [legacy_inputs]="model.geometry=false model.revisit=false model.confidence_input=local"
+  [paper_target]="confidence_target=paper"
+  [duet_recipe]="recipe=duet"
+)
+for name in base legacy_inputs paper_target duet_recipe; do
+  if [ ! -f "$runs/$name/val_history.json" ]; then
+    start=$(date +%s)
+    # shellcheck disable=SC2086
+    stratxplore train --config configs/default.yaml --out "$runs/$name" --force --quiet --set $budget ${levers[$name]}
+    echo $(( $(date +%s) - start )) > "$runs/$name/seconds"
+  fi
+  if [ ! -f "$runs/$name/confidence.json" ]; then
+    stratxplore study confidence --checkpoint "$runs/$name/last.pt" --split val_unseen --episodes 300 --quiet \
+      --json "$runs/$name/confidence.json" > /dev/null
+  fi
+done
+python - "$runs" <<'PY'
+import json, sys
+from pathlib import Path
+runs = Path(sys.argv[1])
+rows = {}
+for run in sorted(p for p in runs.iterdir() if (p / "val_history.json").is_file()):
+    last = json.loads((run / "val_history.json").read_text())[-1]
+    rows[run.name] = {**{k: round(v, 2) for k, v in last.items() if k != "epoch"},
+                      "auc_on_course": json.loads((run / "confidence.json").read_text())["auc_on_course"],
+                      "minutes": round(int((run / "seconds").read_text()) / 60, 1)}
+lines = ["| run | val_seen SR | val_seen SPL | val_unseen SR | val_unseen SPL | val_unseen TL | confidence AUC | minutes |",
+         "|---|---:|---:|---:|---:|---:|---:|---:|"]
+for name, r in rows.items():
+    lines.append(f"| {name} | {r['val_seen_sr']} | {r['val_seen_spl']} | {r['val_unseen_sr']} | {r['val_unseen_spl']} | "
+                 f"{r['val_unseen_tl']} | {r['auc_on_course']} | {r['minutes']} |")
+Path("results/ablation.md").write_text("\n".join(lines) + "\n")
+Path("results/ablation.json").write_text(json.dumps(rows, indent=2) + "\n")
+print("\n".join(lines))
+PY
