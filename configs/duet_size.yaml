@@ -1,4 +1,5 @@
-# DUET's size (hidden 768, 4 global + 4 local layers, 12 heads, MiniLM fine-tuned): for GPUs.
+# DUET's size (hidden 768, 4 global + 4 local layers, 12 heads, MiniLM fine-tuned) and recipe (a teacher-forced and
+# a sampled rollout per batch): for GPUs.
 model:
   hidden: 768
   heads: 12
@@ -14,3 +15,4 @@ warmup_steps: 1000
 epochs: 10
 max_steps: 15
 bf16: true
+recipe: duet

@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
-# The learning levers at one equal budget: 150 updates of batch 32 (4,800 train instructions, the same ones and the
-# same seed in every run; a 30-update warm-up, then the cosine decay), validated on the fixed 300-episode subsets of
+# The learning levers at one equal budget: 100 updates of batch 32 (3,200 train instructions, the same ones and the
+# same seed in every run; a 20-update warm-up, then the cosine decay), validated on the fixed 300-episode subsets of
 # val_seen and val_unseen; the recovery confidence judged on the val_unseen subset. One run per lever, each changing
 # one thing from the base.
 # usage: bash results/ablation.sh [RUNS_DIR]   (writes results/ablation.md and results/ablation.json)
 set -euo pipefail
 runs=${1:-runs/ablation}
-budget="epochs=1 train_episodes=4800 warmup_steps=30 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+budget="epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
 declare -A levers=(
   [base]=""
   [legacy_inputs]="model.geometry=false model.revisit=false model.confidence_input=local"

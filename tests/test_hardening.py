@@ -226,7 +226,7 @@ def test_spl_reference_matches_duet_on_request(source, graphs):
     from stratxplore.eval.evaluate import evaluate, load_predictions
 
     episodes = load_task("r2r", "val_unseen", source, graphs)
-    predictions = load_predictions(ROOT / "results" / "default" / "neural_val_unseen.json")
+    predictions = load_predictions(ROOT / "results" / "epoch1_b8" / "neural_val_unseen.json")
     standard = evaluate(predictions, episodes, graphs).summary
     duet = evaluate(predictions, episodes, graphs, spl_reference="path").summary
     assert round(standard["spl"], 4) == 19.0817 and round(duet["spl"], 4) == 19.1087

@@ -207,3 +207,27 @@ def _agent(policy):
     from stratxplore.agents.policy import PolicyAgent
 
     return PolicyAgent(policy)
+
+
+def test_a_checkpoint_from_before_the_geometry_inputs_loads_with_the_old_layout(tmp_path, glove_obs, graphs,
+                                                                               val_seen):
+    from stratxplore.model.config import LEGACY
+    from stratxplore.model.weights import load_planner
+    from stratxplore.train.checkpoint import save_weights
+
+    old = tiny_policy(glove_obs.views, graphs, **LEGACY)
+    path = save_weights(tmp_path / "old.weights.pt", replace(TINY, model=old.model.config), old.model)
+    state = torch.load(path, weights_only=True)
+    for key in LEGACY:  # what a file of that release holds: none of the newer fields, and a removed one
+        del state["config"]["model"][key]
+    state["config"]["teacher_prob"] = [1.0, 0.5]
+    torch.save(state, path)
+    model, _ = load_planner(path, "cpu")
+    assert {k: getattr(model.config, k) for k in LEGACY} == LEGACY
+    env = BatchEnv(graphs)
+    obs = env.reset(val_seen[:3])
+    old.reset(obs)
+    batch = old.inputs(obs)
+    old.model.eval(), model.eval()
+    with torch.no_grad():
+        assert torch.equal(old.model(batch)["logits"], model(batch)["logits"])

@@ -1,5 +1,6 @@
 """The neural planner and its training, on tiny configs and real episodes."""
 
+import json
 import random
 from dataclasses import replace
 
@@ -169,3 +170,18 @@ def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
     best = history["val_seen_sr"] + history["val_seen_spl"]
     assert load_checkpoint(tmp_path / "run" / "last.pt")["progress"]["best"] == best
     assert load_checkpoint(tmp_path / "run" / "best.pt")["progress"]["best"] == best
+
+
+def test_the_best_epoch_is_chosen_on_the_same_episodes_every_epoch(tmp_path, glove_obs, source):
+    # After the last epoch the whole splits are validated; the best checkpoint must still be chosen on the subset
+    # every earlier epoch was scored on (it used to compare the whole split's score with the subsets').
+    trainer = small_trainer(tmp_path / "run", glove_obs, source, epochs=2, val_episodes=3, val_full_at_end=True,
+                            val_splits=("val_seen",))
+    trainer.train()
+    first, last = trainer.state["history"]
+    assert "val_seen_subset_sr" not in first and "val_seen_subset_sr" in last
+    full = json.loads((tmp_path / "run" / "val_history.json").read_text())[-1]
+    assert full["val_seen_sr"] == last["val_seen_sr"]  # the whole split's, reported
+    scores = [h.get("val_seen_subset_sr", h["val_seen_sr"]) + h.get("val_seen_subset_spl", h["val_seen_spl"])
+              for h in (first, last)]
+    assert trainer.state["best"] == max(scores)

@@ -15,28 +15,40 @@ model:
   vocab_size: 30522
   mrc_classes: 0
   og_dim: 0
+  geometry: true
+  confidence_input: local+global
+  revisit: true
 embedding: minilm
-batch_size: 8
-lr: 0.0002
+batch_size: 32
+lr: 0.0003
 weight_decay: 0.01
 warmup_steps: 200
-epochs: 1
+lr_schedule: cosine
+lr_min: 0.05
+epochs: 4
 max_steps: 15
 loss_lambda: 0.4
 d_max: 3.0
-teacher_prob:
-- 1.0
-- 0.5
+recipe: teacher_forced
+sample_weight: 1.0
+confidence_target: progress
+batched_forward: true
+threads: null
+text_cache: true
 seed: 0
 train_split: train
 train_episodes: null
 val_splits:
 - val_seen
 - val_unseen
-val_episodes: null
-checkpoint_every: 200
+val_episodes: 300
+val_full_at_end: true
+select_on: val_seen
+checkpoint_every: 100
 log_every: 20
 bf16: false
+device: cpu
+features: null
 pretrain_tasks:
   mlm: 1.0
   sap: 1.0

@@ -77,6 +77,13 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def selection_score(metrics: dict, split: str) -> float:
+    """SR + SPL on ``split``'s validation subset (after the last epoch, when the whole split was run, the score
+    of the subset's episodes within it), so that every epoch is compared on the same episodes."""
+    key = f"{split}_subset" if f"{split}_subset_sr" in metrics else split
+    return metrics.get(f"{key}_sr", 0.0) + metrics.get(f"{key}_spl", 0.0)
+
+
 def lr_factor(config: TrainConfig, step: int, total_steps: int) -> float:
     """The learning rate at optimisation step ``step`` of a run of ``total_steps``, as a fraction of ``config.lr``:
     a linear warm-up, then constant or a linear or cosine decay to ``lr_min`` at the last step."""
@@ -263,7 +270,7 @@ class Trainer:
             self.state["batch"] = 0
             self.state["history"].append({"epoch": epoch, **metrics})
             # The best checkpoint is chosen on val_seen (SR + SPL): val_unseen is what it is reported on.
-            score = metrics.get(f"{cfg.select_on}_sr", 0.0) + metrics.get(f"{cfg.select_on}_spl", 0.0)
+            score = selection_score(metrics, cfg.select_on)
             improved = score > self.state["best"]
             if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
@@ -296,19 +303,23 @@ class Trainer:
         splits after the last (``final``, unless ``val_full_at_end`` is off)."""
         if self.rank != 0:
             return {}
-        metrics = {}
-        for split in self.config.val_splits:
+        metrics, cfg = {}, self.config
+        for split in cfg.val_splits:
             episodes = load_task("r2r", split, self.source, self.graphs)
-            if self.config.val_episodes and not (final and self.config.val_full_at_end):
-                episodes = validation_subset(episodes, self.config.val_episodes)
+            subset = validation_subset(episodes, cfg.val_episodes) if cfg.val_episodes else episodes
+            run = episodes if final and cfg.val_full_at_end else subset
             agent = PolicyAgent(NeuralPolicy(self.model, self.policy.views, self.graphs, bev=self.bev,
                                              coverage=self.policy.coverage))
-            summary = evaluate(run_agent(agent, episodes, self.graphs, max_steps=self.config.max_steps,
-                                         progress=self.progress), episodes, self.graphs).summary
+            trajectories = run_agent(agent, run, self.graphs, max_steps=cfg.max_steps, progress=self.progress)
+            summary = evaluate(trajectories, run, self.graphs).summary
             for k in ("sr", "spl", "ne", "tl", "ndtw"):
                 metrics[f"{split}_{k}"] = summary[k]
                 if self.writer:
                     self.writer.add_scalar(f"{split}/{k}", summary[k], self.state["step"])
+            if run is not subset:  # the best epoch is chosen on the episodes every epoch was scored on
+                ids = {ep.instr_id for ep in subset}
+                on_subset = evaluate([t for t in trajectories if t["instr_id"] in ids], subset, self.graphs).summary
+                metrics.update({f"{split}_subset_{k}": on_subset[k] for k in ("sr", "spl")})
         if metrics:
             write_json_atomic(self.out / "val_history.json", self.state["history"] + [metrics], indent=2)
         return metrics
