@@ -1,7 +1,7 @@
 # The default: sized for CPU training on 2 cores. Teacher-forced imitation learning, batch 32, the steps of each
-# rollout through the planner as one batch, a cosine learning-rate decay over 4 epochs (about 45 minutes here);
+# rollout through the planner as one batch, a cosine learning-rate decay over 4 epochs (about 15 minutes an epoch here);
 # a fixed 300-episode subset of each validation split after every epoch, the whole splits after the last.
-# DUET's two-rollout recipe is `--set recipe=duet` (about 3x the cost per episode, measured untrained).
+# DUET's two-rollout recipe is `--set recipe=duet` (2.7x the time at an equal budget: results/ablation.md).
 model:
   hidden: 256
   heads: 4

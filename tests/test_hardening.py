@@ -22,7 +22,7 @@ from stratxplore.features.store import FeatureStore, done_path, partial_path
 from stratxplore.model.weights import read_state
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import load_config, with_overrides
-from stratxplore.train.trainer import Trainer, rank_state_path, validation_subset
+from stratxplore.train.trainer import Trainer, rank_state_path
 
 ROOT = Path(__file__).resolve().parents[1]
 BUNDLED = ROOT / "src" / "stratxplore" / "data" / "bundled"
@@ -273,14 +273,14 @@ def test_a_cuda_device_without_cuda_is_a_clear_error(tmp_path, source):
 def _scans_of_tiny_run(config, source, graphs):
     import random
 
-    from stratxplore.env.tasks import load_task
+    from stratxplore.env.tasks import fixed_sample, load_task
 
     train = list(load_task("r2r", config.train_split, source, graphs))
     random.Random(config.seed * 1000).shuffle(train)
     scans = {ep.scan for ep in train[:config.train_episodes]}
     for split in config.val_splits:
         episodes = load_task("r2r", split, source, graphs)
-        scans |= {ep.scan for ep in validation_subset(episodes, config.val_episodes) + episodes[:2]}
+        scans |= {ep.scan for ep in fixed_sample(episodes, config.val_episodes) + episodes[:2]}
     return scans
 
 

@@ -130,7 +130,7 @@ class NeuralPolicy:
             scores = probs[i][cand_node[i, :n]] if n else np.zeros(0)
             scores = scores / scores.sum() if scores.sum() > 0 else np.full(n, 1.0 / max(n, 1))
             m = self.maps[o.instr_id]
-            choice = None if target == 0 else m.route(o.viewpoint, m.nodes[target - 1])
+            choice = m.action(o.viewpoint, target)
             stop_here = self.stop_probability[o.instr_id]
             stop_here[o.viewpoint] = float(probs[i, 0])
             if target != 0 and self.step_limit is not None and o.step >= self.step_limit - 1:

@@ -36,7 +36,6 @@ class TopoMap:
         self.edges: list[tuple[int, int, float]] = []
         self._edge_set: set[tuple[int, int]] = set()
         self._paths: tuple[np.ndarray, np.ndarray] | None = None  # all-pairs (distances, predecessors), per update
-        self._hops: np.ndarray | None = None  # all-pairs hop counts, per update
 
     def _add(self, v: str) -> int:
         if v not in self.index:
@@ -46,7 +45,7 @@ class TopoMap:
 
     def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
         """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
-        self._paths = self._hops = None
+        self._paths = None
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
@@ -90,9 +89,11 @@ class TopoMap:
 
     def hops(self, source: int) -> np.ndarray:
         """(N,) hop counts from ``source`` in the known graph (inf where unreachable)."""
-        if self._hops is None:
-            self._hops = shortest_path(self._graph(), method="D", directed=True, unweighted=True)
-        return self._hops[source]
+        return shortest_path(self._graph(), method="D", directed=True, unweighted=True, indices=source)
+
+    def action(self, source: str, k: int) -> list[str] | None:
+        """The env action for the planner's node ``k`` (0 = stop, else map node ``k - 1``): its known route."""
+        return None if k == 0 else self.route(source, self.nodes[k - 1])
 
     def route(self, source: str, target: str) -> list[str]:
         """The known shortest path source -> target, source excluded."""

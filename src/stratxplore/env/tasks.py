@@ -1,5 +1,6 @@
 """The episodes of a task split: R2R as released, R4R generated from R2R on the scans' graphs."""
 
+import random
 from collections.abc import Mapping
 
 from ..data.errors import DataError
@@ -9,6 +10,11 @@ from ..data.source import DataSource
 from .graph import NavGraph
 
 DATASETS = ("r2r", "r4r")
+
+
+def fixed_sample(pool: list[Episode], n: int | None) -> list[Episode]:
+    """A fixed random sample of ``n`` episodes of ``pool`` (the same in every run and study), or all of them."""
+    return pool if n is None or n >= len(pool) else random.Random(0).sample(pool, n)
 
 
 def load_task(dataset: str, split: str, source: DataSource, graphs: Mapping[str, NavGraph]) -> list[Episode]:

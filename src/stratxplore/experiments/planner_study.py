@@ -70,8 +70,8 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                                                        [i for i, _, _ in rows])
                 for (_, s, k), p in zip(rows, p_swapped):
                     states[s]["p_swapped"] = float(p[k])
-            actions = {o.instr_id: None if k == 0 else policy.maps[o.instr_id].route(
-                o.viewpoint, policy.maps[o.instr_id].nodes[k - 1]) for o, k in zip(active, target.tolist())}
+            actions = {o.instr_id: policy.maps[o.instr_id].action(o.viewpoint, k)
+                       for o, k in zip(active, target.tolist())}
             obs = env.step([actions.get(o.instr_id) for o in obs])
     return states
 

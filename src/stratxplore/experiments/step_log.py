@@ -1,7 +1,6 @@
 """Greedy rollouts of a policy that keep what each step looked like: where the agent stood, whether it was on
 course, what the policy scored. The planner and confidence studies read these."""
 
-import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -12,6 +11,7 @@ from ..agents.policy import Policy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
+from ..env.tasks import fixed_sample, load_task
 from ..recovery.targets import off_course, remaining_reference
 
 
@@ -29,11 +29,8 @@ class Step:
 
 
 def split_sample(source, graphs, split: str, n: int | None) -> list[Episode]:
-    """A split's episodes, or a fixed random sample of ``n`` of them (the same in every study)."""
-    from ..env.tasks import load_task
-
-    episodes = load_task("r2r", split, source, graphs)
-    return episodes if n is None or n >= len(episodes) else random.Random(0).sample(episodes, n)
+    """A split's episodes, or the fixed random sample of ``n`` of them the trainer validates on."""
+    return fixed_sample(load_task("r2r", split, source, graphs), n)
 
 
 def greedy_steps(policy: Policy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,

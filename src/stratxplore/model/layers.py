@@ -1,8 +1,8 @@
 """The cross-modal transformer layer both planners use: self-attention over the visual tokens (with an optional
 additive bias per head, e.g. GASA's learned function of graph distance), cross-attention to the instruction, FFN.
 
-Dropout is on the three residual branches only. Dropout on the attention probabilities and inside the FFN (the
-widest tensor) cost most of a CPU training step (drawing the masks) for regularisation the residual dropout
+Dropout is on the three residual branches only: drawing masks is slow on a CPU, and those on the attention
+probabilities and inside the FFN (the widest tensor) are the largest, for regularisation the residual dropout
 already gives.
 
 Several rows may share one instruction (the steps of a teacher-forced rollout in one batch): ``text`` holds each

@@ -39,11 +39,10 @@ class StratXplorePlanner(nn.Module):
         self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
         self.og = nn.Linear(config.og_dim, h) if config.og_dim else None
 
-    def forward(self, batch: dict, text: torch.Tensor | None = None) -> dict:
-        tmask, text_index = batch["text_mask"], None
-        if text is None:  # each distinct instruction encoded and attended to once (rows of one episode share it)
-            ids, tmask, text_index = distinct_rows(batch["text_ids"], tmask)
-            text = self.text(ids, tmask)  # (U, L, H)
+    def forward(self, batch: dict) -> dict:
+        # Each distinct instruction is encoded and attended to once (the rows of one episode share it).
+        ids, tmask, text_index = distinct_rows(batch["text_ids"], batch["text_mask"])
+        text = self.text(ids, tmask)  # (U, L, H)
         g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
                                 batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
         loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
@@ -62,8 +61,7 @@ class StratXplorePlanner(nn.Module):
         conf_logits = self.confidence(conf_in).squeeze(-1)  # (B, C)
         return {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
                 "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits,
-                "deviation": self.deviation(g), "global": g, "local": loc,
-                "text": text if text_index is None else text[text_index]}
+                "deviation": self.deviation(g), "global": g, "local": loc}
 
     def og_logits(self, node_state: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
         """Object grounding: score each object (its name embedding, (B, K, og_dim)) against the global output

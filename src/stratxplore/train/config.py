@@ -74,9 +74,8 @@ def from_dict(raw: dict, where: str = "config", saved: bool = False) -> TrainCon
         fields = raw.get("model", {})
         model = ModelConfig.saved(fields) if saved else ModelConfig(**fields)
         rest = {k: v for k, v in raw.items() if k != "model" and not (saved and k in REMOVED)}
-        for key in ("val_splits",):
-            if key in rest:
-                rest[key] = tuple(rest[key])
+        if "val_splits" in rest:
+            rest["val_splits"] = tuple(rest["val_splits"])
         return TrainConfig(model=model, **rest)
     except (TypeError, ValueError) as err:
         raise DataError(where, None, f"not a training configuration ({err})") from None
@@ -116,8 +115,8 @@ def dump_config(config: TrainConfig) -> str:
     return yaml.safe_dump(to_dict(config), sort_keys=False)
 
 
-# Fields that may change when a run resumes: they change neither what the weights mean nor the schedules (the
-# teacher-forcing and learning-rate schedules are fixed by ``epochs`` when the run starts, so it is not here).
+# Fields that may change when a run resumes: they change neither what the weights mean nor the schedule (the
+# learning-rate schedule is fixed by ``epochs`` when the run starts, so it is not here).
 RESUMABLE = {"checkpoint_every", "log_every", "val_episodes", "val_full_at_end", "val_splits", "device", "threads",
              "text_cache"}
 

@@ -127,14 +127,6 @@ class Labeller:
         return batch, target, conf
 
 
-def _route_action(policy: NeuralPolicy, o: Observation, k: int):
-    """The env action for map node ``k`` (0 = stop): the known route there."""
-    if k == 0:
-        return None
-    m = policy.maps[o.instr_id]
-    return m.route(o.viewpoint, m.nodes[k - 1])
-
-
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode."""
@@ -152,7 +144,7 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
         else:
             part = Supervision.of(policy.model(batch), batch, target, conf, variant)
             total = part if total is None else total + part
-        actions = {o.instr_id: _route_action(policy, o, int(k)) for o, k in zip(active, target)}
+        actions = {o.instr_id: policy.maps[o.instr_id].action(o.viewpoint, int(k)) for o, k in zip(active, target)}
         obs = env.step([actions.get(o.instr_id) for o in obs])
     if batched:
         batch = concat_batches([b for b, _, _ in steps])

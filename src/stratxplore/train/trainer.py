@@ -19,7 +19,7 @@ from ..data.errors import DataError
 from ..data.io import atomic_write, remove_stale_temp_files, write_json_atomic
 from ..data.source import DataSource
 from ..env.graph import GraphStore
-from ..env.tasks import load_task
+from ..env.tasks import fixed_sample, load_task
 from ..eval.evaluate import evaluate
 from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
@@ -62,11 +62,6 @@ def rank_state_path(checkpoint: Path, rank: int, step: int) -> Path:
     """Where rank ``rank`` > 0 keeps its random states for the checkpoint saved at ``step`` (rank 0's are inside
     the checkpoint itself)."""
     return checkpoint.with_name(f"{checkpoint.stem}.rank{rank}.step{step}.rng")
-
-
-def validation_subset(episodes: list, n: int) -> list:
-    """The fixed random subset of a split validated between epochs (the same in every run)."""
-    return random.Random(0).sample(episodes, min(n, len(episodes)))
 
 
 def available_cores() -> int:
@@ -306,7 +301,7 @@ class Trainer:
         metrics, cfg = {}, self.config
         for split in cfg.val_splits:
             episodes = load_task("r2r", split, self.source, self.graphs)
-            subset = validation_subset(episodes, cfg.val_episodes) if cfg.val_episodes else episodes
+            subset = fixed_sample(episodes, cfg.val_episodes)
             run = episodes if final and cfg.val_full_at_end else subset
             agent = PolicyAgent(NeuralPolicy(self.model, self.policy.views, self.graphs, bev=self.bev,
                                              coverage=self.policy.coverage))
