@@ -4,8 +4,10 @@ training landed: batch 8, one planner forward per step, dropout in every sublaye
 
     python benchmarks/bench_training.py [--config configs/default.yaml] [--episodes 256] [--baseline-rev REV]
 
-The baseline runs from a git worktree of REV in a subprocess; both time a second pass over the same episodes, so
-each has its instruction encodings cached as it would from the second epoch on.
+The baseline runs from a git worktree of REV in a subprocess. Each times two passes over the same episodes: the
+first as in a run's first epoch (nothing cached), the second as from the second epoch on (instruction encodings,
+and here the teacher-forced rows of each path, cached). In a first epoch over R2R train the rows of two of a path's
+three instructions are already cached, so it runs between the two figures.
 """
 
 import argparse
@@ -27,8 +29,8 @@ from stratxplore.env.graph import GraphStore
 from stratxplore.env.tasks import load_task
 from stratxplore.model import StratXplorePlanner
 from stratxplore.train.config import load_config
-from stratxplore.train.imitation import imitation_loss
-from stratxplore.train.trainer import available_cores, make_views
+from stratxplore.train.imitation import TeacherCache, imitation_loss
+from stratxplore.train.trainer import available_cores, fast_bfloat16, make_views
 
 BASELINE_REV = "f37058e"  # the last commit before issue 9's training changes
 REPO = Path(__file__).resolve().parents[1]
@@ -59,6 +61,7 @@ policy = NeuralPolicy(model, make_views(config, source).views, graphs)
 opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
 rng = random.Random(0)
 model.train()
+rates = []
 for _ in range(2):
     start = time.perf_counter()
     for b in range(n // config.batch_size):
@@ -68,7 +71,8 @@ for _ in range(2):
         opt.zero_grad()
         loss.backward()
         opt.step()
-print(json.dumps({"episodes_per_s": n // config.batch_size * config.batch_size / (time.perf_counter() - start),
+    rates.append(n // config.batch_size * config.batch_size / (time.perf_counter() - start))
+print(json.dumps({"episodes_per_s": rates[1], "first_pass": rates[0],
                   "batch_size": config.batch_size, "threads": torch.get_num_threads(),
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "code": stratxplore.__file__}))
 """
@@ -100,17 +104,20 @@ def episodes_per_second(config, n: int) -> tuple[float, int]:
     policy = NeuralPolicy(model, make_views(config, source).views, graphs)
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
     model.train()
-    for _ in range(2):  # the second pass is timed
+    bf16 = fast_bfloat16(torch.device("cpu")) if config.bf16 is None else config.bf16
+    cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None
+    rates = []
+    for _ in range(2):
         start = time.perf_counter()
         for b in range(n // config.batch_size):
             shard = episodes[b * config.batch_size:(b + 1) * config.batch_size]
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
-                loss, _ = imitation_loss(policy, shard, graphs, config, seed=b)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                loss, _ = imitation_loss(policy, shard, graphs, config, seed=b, cache=cache)
             opt.zero_grad()
             loss.backward()
             opt.step()
-    done = n // config.batch_size * config.batch_size
-    return done / (time.perf_counter() - start), sum(p.numel() for p in model.parameters() if p.requires_grad)
+        rates.append(n // config.batch_size * config.batch_size / (time.perf_counter() - start))
+    return rates, sum(p.numel() for p in model.parameters() if p.requires_grad), bf16
 
 
 def main():
@@ -121,14 +128,15 @@ def main():
     args = parser.parse_args()
     config = load_config(args.config)
     base = baseline(args.baseline_rev, args.episodes)
-    new, trainable = episodes_per_second(config, args.episodes)
+    (first, new), trainable, bf16 = episodes_per_second(config, args.episodes)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"baseline {args.baseline_rev} default (batch {base['batch_size']}, {base['threads']} threads): "
-          f"{base['episodes_per_s']:.1f} episodes/s, peak memory {base['peak_mb']:.0f} MB")
+          f"{base['episodes_per_s']:.1f} episodes/s (first pass {base['first_pass']:.1f}), peak memory "
+          f"{base['peak_mb']:.0f} MB")
     print(f"{args.config} (batch {config.batch_size}, recipe {config.recipe}, batched forward "
-          f"{config.batched_forward}, {config.threads or available_cores()} threads): {new:.1f} episodes/s, "
-          f"{new / base['episodes_per_s']:.2f}x the baseline; {trainable / 1e6:.2f} M trainable parameters; "
-          f"peak memory {peak:.0f} MB")
+          f"{config.batched_forward}, bfloat16 {bf16}, {config.threads or available_cores()} threads): "
+          f"{new:.1f} episodes/s, {new / base['episodes_per_s']:.2f}x the baseline; first pass {first:.1f}, "
+          f"{first / base['first_pass']:.2f}x; {trainable / 1e6:.2f} M trainable parameters; peak memory {peak:.0f} MB")
 
 
 if __name__ == "__main__":

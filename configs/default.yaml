@@ -1,7 +1,8 @@
 # The default: sized for CPU training on 2 cores. Teacher-forced imitation learning, batch 32, the steps of each
-# rollout through the planner as one batch, a cosine learning-rate decay over 4 epochs (about 15 minutes an epoch here);
-# a fixed 300-episode subset of each validation split after every epoch, the whole splits after the last.
-# DUET's two-rollout recipe is `--set recipe=duet` (2.7x the time at an equal budget: results/ablation.md).
+# rollout through the planner as one batch (in 4 groups of similar map size), the teacher-forced rows of each path
+# kept for the run, bfloat16 products where the CPU has them (AMX, AVX512-BF16), a cosine learning-rate decay over
+# 4 epochs; a fixed 300-episode subset of each validation split after every epoch, the whole splits after the last.
+# DUET's two-rollout recipe is `--set recipe=duet` (results/README.md: how the committed checkpoint was trained).
 model:
   hidden: 256
   heads: 4

@@ -12,7 +12,9 @@ from conftest import TINY, make_graph, tiny_policy
 from stratxplore.data.r2r import Episode
 from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
-from stratxplore.model.layers import CrossModalLayer
+from stratxplore.model.config import ModelConfig
+from stratxplore.model.global_planner import GlobalPlanner
+from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, grid_rows
 from stratxplore.recovery.targets import confidence_targets, off_course, progress_targets, remaining_reference
 from stratxplore.train import imitation
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
@@ -85,6 +87,119 @@ def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_ob
     assert stats["steps"] == stats_step["steps"] > 6
     assert torch.allclose(batched, stepwise, atol=1e-5)
     assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, grads_step))
+    # In groups of rows of similar graph size, each padded to its own largest: the same loss and gradients.
+    for buckets in (3, 100):
+        grouped, _ = imitation_loss(policy, val_seen[:6], graphs, replace(config, forward_buckets=buckets), seed=0)
+        grads_grouped = torch.autograd.grad(grouped, list(policy.model.global_score.parameters()))
+        assert torch.allclose(grouped, stepwise, atol=1e-5)
+        assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads_grouped, grads_step))
+
+
+def test_cached_teacher_rows_give_the_loss_of_a_fresh_rollout_for_every_instruction_of_a_path(glove_obs, graphs,
+                                                                                             val_seen):
+    config = replace(TINY, recipe="teacher_forced")
+    policy = tiny_policy(glove_obs.views, graphs)
+    policy.model.eval()
+    # Two instructions of one path (R2R has three per path), and other paths.
+    first = val_seen[0]
+    twin = next(e for e in val_seen[1:] if e.path == first.path and e.instr_id != first.instr_id)
+    episodes = [first, *val_seen[3:6]]
+    cache = imitation.TeacherCache(64)
+    fresh, _ = imitation_loss(policy, episodes, graphs, config, seed=0)
+    built, _ = imitation_loss(policy, episodes, graphs, config, seed=0, cache=cache)
+    assert len(cache.rows) == len({cache.key(e) for e in episodes}) and cache.bytes > 0
+    again, _ = imitation_loss(policy, episodes, graphs, config, seed=0, cache=cache)
+    assert torch.allclose(fresh, built, atol=1e-6) and torch.allclose(fresh, again, atol=1e-6)
+    # The twin's rows come from the cache, with its own instruction: the loss of its own fresh rollout.
+    swapped = [twin, *val_seen[3:6]]
+    assert torch.allclose(imitation_loss(policy, swapped, graphs, config, seed=0, cache=cache)[0],
+                          imitation_loss(policy, swapped, graphs, config, seed=0)[0], atol=1e-6)
+    assert len(cache.rows) == len({cache.key(e) for e in episodes})
+    # A full cache stops growing and keeps working.
+    small = imitation.TeacherCache(0)
+    imitation_loss(policy, episodes, graphs, config, seed=0, cache=small)
+    assert not small.rows and small.bytes == 0
+
+
+def test_size_buckets_cover_every_row_once_in_order_of_size_and_trim_cuts_only_padding():
+    sizes = torch.tensor([5, 2, 9, 2, 7, 3, 1])
+    buckets = imitation.size_buckets(sizes, 3)
+    rows = torch.cat(buckets)
+    assert sorted(rows.tolist()) == list(range(7)) and len(buckets) == 3
+    assert sizes[rows].tolist() == sorted(sizes.tolist())
+    assert len(imitation.size_buckets(sizes, 50)) == 7
+    mask = torch.zeros(2, 6, dtype=torch.bool)
+    mask[0, :3], mask[1, :2] = True, True
+    batch = {"node_mask": mask, "node_dist": torch.ones(2, 6, 6), "local_mask": torch.ones(2, 4, dtype=torch.bool),
+             "cand_mask": torch.zeros(2, 2, dtype=torch.bool), "text_mask": torch.ones(2, 5, dtype=torch.bool),
+             "local_step": torch.tensor([3, 4])}
+    batch.update({k: torch.zeros(2, 6) for k in imitation.PADDED["node"][1] if k not in batch})
+    batch.update({k: torch.zeros(2, 4) for k in imitation.PADDED["local"][1] if k not in batch})
+    batch.update({k: torch.zeros(2, 2) for k in imitation.PADDED["cand"][1] if k not in batch})
+    batch["text_ids"] = torch.zeros(2, 5)
+    cut = imitation.trim(batch)
+    assert cut["node_feats"].shape == (2, 3) and cut["node_dist"].shape == (2, 3, 3)
+    assert cut["local_feats"].shape == (2, 4) and cut["cand_node"].shape == (2, 1) and cut["text_ids"].shape == (2, 5)
+    assert torch.equal(cut["local_step"], batch["local_step"])
+
+
+def test_the_local_branch_updating_only_stop_and_candidates_gives_the_same_outputs(glove_obs, graphs, val_seen):
+    policy = tiny_policy(glove_obs.views, graphs)
+    model = policy.model.eval()
+    env = BatchEnv(graphs)
+    obs = env.reset(val_seen[:5])
+    policy.reset(obs)
+    batch = policy.inputs(obs)
+    with torch.no_grad():
+        full, fast = model(batch, context_states=True), model(batch)
+    width = 1 + batch["cand_mask"].shape[1]
+    assert full["local"].shape[1] == batch["local_mask"].shape[1] > width == fast["local"].shape[1]
+    assert torch.allclose(full["local"][:, :width], fast["local"], atol=1e-5)
+    for key in ("logits", "confidence", "deviation"):
+        assert torch.allclose(full[key], fast[key], atol=1e-5), key
+
+
+def test_the_graph_bias_is_gasa_applied_to_each_distance():
+    torch.manual_seed(0)
+    planner = GlobalPlanner(ModelConfig(hidden=32, heads=4, feature_dim=51))
+    dist = torch.rand(2, 5, 5) * 20
+    expected = planner.gasa(dist.unsqueeze(-1) / 10.0).permute(0, 3, 1, 2)
+    assert torch.allclose(planner.graph_bias(dist), expected, atol=1e-6)
+
+
+def test_padded_rows_change_no_value_and_keep_the_shapes_few():
+    assert [grid_rows(m) for m in (1, 15, 16, 17, 100, 1000, 1025)] == [1, 15, 16, 18, 104, 1024, 1152]
+    sizes = {grid_rows(m) for m in range(512, 8193)}
+    assert len(sizes) <= 4 * 8 + 1 and all(grid_rows(m) <= m * 1.125 for m in range(16, 5000))
+    torch.manual_seed(0)
+    lin = Linear(24, 40)
+    x = torch.randn(3, 37, 24, requires_grad=True)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        padded = lin(x)
+        plain = torch.nn.functional.linear(x, lin.weight, lin.bias)
+    assert padded.shape == (3, 37, 40) and torch.allclose(padded.float(), plain.float(), atol=1e-2)
+    grad, = torch.autograd.grad(padded.float().sum(), x)
+    assert torch.allclose(grad, lin.weight.sum(0).expand_as(x), atol=0.05)
+    assert torch.equal(lin(x), torch.nn.functional.linear(x, lin.weight, lin.bias))  # no autocast: plain
+
+
+def test_fast_dropout_keeps_each_element_with_probability_one_minus_p_and_preserves_the_mean():
+    torch.manual_seed(0)
+    drop = FastDropout(0.1).train()
+    x = torch.ones(200, 1000, requires_grad=True)
+    y = drop(x)
+    kept = (y != 0).float()
+    assert kept.mean().item() == pytest.approx(0.9, abs=0.003)
+    assert y.mean().item() == pytest.approx(1.0, abs=0.005)
+    assert torch.allclose(y[y != 0], torch.full_like(y[y != 0], 1 / 0.9))
+    # Every one of the four 15-bit lanes of a 64-bit draw drops at the same rate (a lane with a stuck bit would not).
+    for lane in range(4):
+        assert kept.flatten()[lane::4].mean().item() == pytest.approx(0.9, abs=0.005)
+    y.sum().backward()
+    assert torch.equal(x.grad, y.detach())  # the gradient is the mask, scaled
+    assert torch.equal(drop.eval()(x), x)
+    with pytest.raises(ValueError, match="dropout"):
+        FastDropout(1.0)
 
 
 def test_keys_and_values_per_instruction_equal_multihead_attention():
@@ -96,6 +211,30 @@ def test_keys_and_values_per_instruction_equal_multihead_attention():
     index = torch.tensor([0, 1, 1, 2, 0])
     expected = layer.cross_attn(x, text[index], text[index], key_padding_mask=~mask[index], need_weights=False)[0]
     assert torch.allclose(layer.attend_text(x, text, mask, index), expected, atol=1e-6)
+
+
+def test_the_gradients_through_shared_instructions_are_the_same_bits_every_time():
+    torch.manual_seed(0)
+    layer = CrossModalLayer(64, 4, 0.0).eval()
+    x, text = torch.randn(96, 9, 64), torch.randn(5, 30, 64, requires_grad=True)
+    mask = torch.ones(5, 30, dtype=torch.bool)
+    index = torch.randint(0, 5, (96,))
+    grads = [torch.autograd.grad(layer.attend_text(x, text, mask, index).square().sum(), text)[0] for _ in range(4)]
+    assert all(torch.equal(grads[0], g) for g in grads[1:])
+
+
+def test_self_attention_with_a_bias_equals_multihead_attention_and_runs_in_float32_under_autocast():
+    torch.manual_seed(0)
+    layer = CrossModalLayer(32, 4, 0.0).eval()
+    x, bias = torch.randn(3, 6, 32), torch.randn(3, 4, 6, 6)
+    mask = torch.ones(3, 6, dtype=torch.bool)
+    mask[2, 4:] = False
+    additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf")) + bias
+    expected = layer.self_attn(x[:, :2], x, x, attn_mask=additive[:, :, :2].reshape(12, 2, 6), need_weights=False)[0]
+    assert torch.allclose(layer.attend(layer.self_attn, x[:, :2], x, additive[:, :, :2]), expected, atol=1e-6)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        low = layer.attend(layer.self_attn, x[:, :2], x, additive[:, :, :2])
+    assert torch.allclose(low.float(), expected, atol=0.05)
 
 
 def junction_with_stairs():

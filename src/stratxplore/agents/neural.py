@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from ..data.errors import DataError
+from ..data.r2r import Episode
 from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
 from ..env.batch import Observation
@@ -97,8 +98,13 @@ class NeuralPolicy:
         self.maps = {o.instr_id: TopoMap(self.coverage) for o in observations}
         self.stop_probability = {o.instr_id: {} for o in observations}
         for o in observations:
-            if o.instr_id not in self._ids:
-                self._ids[o.instr_id] = self.tokenizer.encode(o.episode.instruction, MAX_TEXT)
+            self.text_ids(o.episode)
+
+    def text_ids(self, episode: Episode) -> list[int]:
+        """The instruction's token ids (encoded once per episode)."""
+        if episode.instr_id not in self._ids:
+            self._ids[episode.instr_id] = self.tokenizer.encode(episode.instruction, MAX_TEXT)
+        return self._ids[episode.instr_id]
 
     def observe(self, observations: Sequence[Observation]) -> list[np.ndarray]:
         """Add this step's observations to the maps; returns their view features."""

@@ -36,6 +36,7 @@ class TopoMap:
         self.edges: list[tuple[int, int, float]] = []
         self._edge_set: set[tuple[int, int]] = set()
         self._paths: tuple[np.ndarray, np.ndarray] | None = None  # all-pairs (distances, predecessors), per update
+        self._hops: np.ndarray | None = None  # all-pairs hop counts, per update
 
     def _add(self, v: str) -> int:
         if v not in self.index:
@@ -45,7 +46,7 @@ class TopoMap:
 
     def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
         """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
-        self._paths = None
+        self._paths = self._hops = None
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
@@ -88,8 +89,10 @@ class TopoMap:
         return dist, dist[source], pred[source]
 
     def hops(self, source: int) -> np.ndarray:
-        """(N,) hop counts from ``source`` in the known graph (inf where unreachable)."""
-        return shortest_path(self._graph(), method="D", directed=True, unweighted=True, indices=source)
+        """(N,) hop counts from ``source`` in the known graph (inf where unreachable); all pairs once per update."""
+        if self._hops is None:
+            self._hops = shortest_path(self._graph(), method="D", directed=True, unweighted=True)
+        return self._hops[source]
 
     def action(self, source: str, k: int) -> list[str] | None:
         """The env action for the planner's node ``k`` (0 = stop, else map node ``k - 1``): its known route."""
@@ -115,74 +118,84 @@ def collate(maps: Sequence[TopoMap], observations: Sequence[Observation], view_f
     ``local_context``: per agent (features (K, F), 4-d positions (K, 4)) to use instead of the 36 views (the BEV
     cells); by default the views and their angles relative to the agent. With ``config.geometry`` the positions
     get four more columns (zero for context tokens) and candidates their distance, height change and degree.
+    Filled as numpy arrays, then wrapped: writing tensors element by element costs microseconds a write.
     """
     feature_dim, geometry = config.feature_dim, config.geometry
-    pose_dim, angle_dim = config.pose_dim, config.angle_dim
     b = len(maps)
     n_max = 1 + max(len(m.nodes) for m in maps)
     c_max = max(1, max(len(o.candidates) for o in observations))
     ctx = [(v, _view_angles(o)) for v, o in zip(view_feats, observations)] if local_context is None else local_context
     t_max = 1 + c_max + max(len(f) for f, _ in ctx)
     l_max = max(len(ids) for ids in text_ids)
+    f32, i64 = np.float32, np.int64
     out = {
-        "text_ids": torch.zeros(b, l_max, dtype=torch.long), "text_mask": torch.zeros(b, l_max, dtype=torch.bool),
-        "node_feats": torch.zeros(b, n_max, feature_dim), "node_pose": torch.zeros(b, n_max, pose_dim),
-        "node_step": torch.zeros(b, n_max, dtype=torch.long), "node_kind": torch.zeros(b, n_max, dtype=torch.long),
-        "node_mask": torch.zeros(b, n_max, dtype=torch.bool), "node_dist": torch.zeros(b, n_max, n_max),
-        "node_allowed": torch.zeros(b, n_max, dtype=torch.bool), "first_hop": torch.zeros(b, n_max, dtype=torch.long),
-        "local_feats": torch.zeros(b, t_max, feature_dim), "local_angle": torch.zeros(b, t_max, angle_dim),
-        "local_step": torch.tensor([o.step for o in observations], dtype=torch.long),
-        "local_kind": torch.zeros(b, t_max, dtype=torch.long), "local_mask": torch.zeros(b, t_max, dtype=torch.bool),
-        "cand_token": torch.zeros(b, c_max, dtype=torch.long), "cand_mask": torch.zeros(b, c_max, dtype=torch.bool),
-        "cand_node": torch.zeros(b, c_max, dtype=torch.long),
+        "text_ids": np.zeros((b, l_max), i64), "text_mask": np.zeros((b, l_max), bool),
+        "node_feats": np.zeros((b, n_max, feature_dim), f32), "node_pose": np.zeros((b, n_max, config.pose_dim), f32),
+        "node_step": np.zeros((b, n_max), i64), "node_kind": np.zeros((b, n_max), i64),
+        "node_mask": np.zeros((b, n_max), bool), "node_dist": np.zeros((b, n_max, n_max), f32),
+        "node_allowed": np.zeros((b, n_max), bool), "first_hop": np.zeros((b, n_max), i64),
+        "local_feats": np.zeros((b, t_max, feature_dim), f32),
+        "local_angle": np.zeros((b, t_max, config.angle_dim), f32),
+        "local_step": np.array([o.step for o in observations], i64),
+        "local_kind": np.zeros((b, t_max), i64), "local_mask": np.zeros((b, t_max), bool),
+        "cand_token": np.zeros((b, c_max), i64), "cand_mask": np.zeros((b, c_max), bool),
+        "cand_node": np.zeros((b, c_max), i64),
     }
     for i, (m, o, views, ids) in enumerate(zip(maps, observations, view_feats, text_ids)):
-        out["text_ids"][i, :len(ids)] = torch.as_tensor(ids)
+        out["text_ids"][i, :len(ids)] = ids
         out["text_mask"][i, :len(ids)] = True
         n = len(m.nodes)
         here = m.index[o.viewpoint]
         all_dist, _, pred = m.shortest(here)
-        out["node_feats"][i, 1:n + 1] = torch.from_numpy(m.node_features(feature_dim))
+        out["node_feats"][i, 1:n + 1] = m.node_features(feature_dim)
         pose = _poses(m, o)
         if geometry:  # DUET's pose terms: known-route distance and hops from the agent, and where it stands
             pose = np.concatenate([pose, np.stack([np.minimum(all_dist[here], 100.0) / 10,
                                                    np.minimum(m.hops(here), 20.0) / 10,
                                                    (np.arange(n) == here).astype(float)], 1)], 1)
-        out["node_pose"][i, 1:n + 1] = torch.from_numpy(pose)
-        for k, v in enumerate(m.nodes, 1):
-            visited = v in m.visited_at
-            out["node_step"][i, k] = m.visited_at[v] + 1 if visited else 0
-            out["node_kind"][i, k] = VISITED if visited else FRONTIER
-            out["node_allowed"][i, k] = not visited or (config.revisit and k - 1 != here)
+        out["node_pose"][i, 1:n + 1] = pose
+        visited_at = np.array([m.visited_at.get(v, -1) for v in m.nodes])
+        visited = visited_at >= 0
+        out["node_step"][i, 1:n + 1] = visited_at + 1
+        out["node_kind"][i, 1:n + 1] = np.where(visited, VISITED, FRONTIER)
+        out["node_allowed"][i, 1:n + 1] = ~visited | (config.revisit & (np.arange(n) != here))
         out["node_mask"][i, :n + 1] = True
         out["node_allowed"][i, 0] = True
-        finite = np.where(np.isfinite(all_dist), all_dist, 100.0)
-        out["node_dist"][i, 1:n + 1, 1:n + 1] = torch.from_numpy(finite)
+        out["node_dist"][i, 1:n + 1, 1:n + 1] = np.where(np.isfinite(all_dist), all_dist, 100.0)
         # Candidate slots, and each node's first hop on its known route from here.
-        slot = {}
-        for k, c in enumerate(o.candidates):
-            j = m.index[c.viewpoint_id]
-            slot[j] = k + 1
-            out["cand_node"][i, k] = j + 1
-            out["cand_token"][i, k] = k + 1
-            out["cand_mask"][i, k] = True
-        for j in range(n):
-            hop = j
-            while hop >= 0 and int(pred[hop]) != here and hop != here:
-                hop = int(pred[hop])
-            out["first_hop"][i, j + 1] = slot.get(hop, 0)
+        nc = len(o.candidates)
+        cand = np.array([m.index[c.viewpoint_id] for c in o.candidates], i64)
+        out["cand_node"][i, :nc] = cand + 1
+        out["cand_token"][i, :nc] = np.arange(1, nc + 1)
+        out["cand_mask"][i, :nc] = True
+        slot = np.zeros(n, i64)
+        slot[cand] = np.arange(1, nc + 1)
+        hop = first_hops(pred, here)
+        out["first_hop"][i, 1:n + 1] = np.where(hop >= 0, slot[np.maximum(hop, 0)], 0)
         # Local tokens: stop, candidates, context.
         feats, pos = ctx[i]
-        nc = len(o.candidates)
         out["local_kind"][i, 1:1 + nc] = 1
         out["local_kind"][i, 1 + nc:1 + nc + len(feats)] = 2
         if nc:
-            out["local_feats"][i, 1:1 + nc] = torch.from_numpy(views[[c.view_index for c in o.candidates]])
-            out["local_angle"][i, 1:1 + nc] = torch.from_numpy(_candidate_angles(o, graphs[o.scan], geometry))
-        out["local_feats"][i, 1 + nc:1 + nc + len(feats)] = torch.from_numpy(np.asarray(feats, np.float32))
-        out["local_angle"][i, 1 + nc:1 + nc + len(feats), :4] = torch.from_numpy(np.asarray(pos, np.float32))
+            out["local_feats"][i, 1:1 + nc] = views[[c.view_index for c in o.candidates]]
+            out["local_angle"][i, 1:1 + nc] = _candidate_angles(o, graphs[o.scan], geometry)
+        out["local_feats"][i, 1 + nc:1 + nc + len(feats)] = feats
+        out["local_angle"][i, 1 + nc:1 + nc + len(feats), :4] = pos
         out["local_mask"][i, :1 + nc + len(feats)] = True
-    return out
+    return {k: torch.from_numpy(v) for k, v in out.items()}
+
+
+def first_hops(pred: np.ndarray, source: int) -> np.ndarray:
+    """(N,) the first node after ``source`` on the known route to each node, from the shortest-path predecessors
+    ``pred`` (N,) of ``source``: ``source`` for itself, negative where unreachable."""
+    hop = np.arange(len(pred))
+    for _ in range(len(pred)):
+        up = pred[np.maximum(hop, 0)]
+        walk = (hop >= 0) & (hop != source) & (up != source)
+        if not walk.any():
+            break
+        hop = np.where(walk, up, hop)
+    return hop
 
 
 def _candidate_angles(o: Observation, graph: NavGraph, geometry: bool) -> np.ndarray:

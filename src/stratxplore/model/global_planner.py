@@ -7,21 +7,22 @@ embedding (the step a node was visited at, 0 for frontiers) + a type embedding. 
 adds to the attention logits a learned function of the pairwise shortest-path distance in the agent's graph.
 """
 
+import torch
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer
+from .layers import CrossModalLayer, Linear
 
 
 class GlobalPlanner(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         h = config.hidden
-        self.feat = nn.Sequential(nn.Linear(config.feature_dim, h), nn.LayerNorm(h))
-        self.pose = nn.Sequential(nn.Linear(config.pose_dim, h), nn.LayerNorm(h))
+        self.feat = nn.Sequential(Linear(config.feature_dim, h), nn.LayerNorm(h))
+        self.pose = nn.Sequential(Linear(config.pose_dim, h), nn.LayerNorm(h))
         self.step = nn.Embedding(config.max_steps + 2, h)
         self.kind = nn.Embedding(3, h)  # stop, visited, frontier
-        self.gasa = nn.Sequential(nn.Linear(1, config.heads), nn.Tanh(), nn.Linear(config.heads, config.heads))
+        self.gasa = nn.Sequential(Linear(1, config.heads), nn.Tanh(), Linear(config.heads, config.heads))
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.global_layers))
         self.max_steps = config.max_steps
@@ -30,7 +31,16 @@ class GlobalPlanner(nn.Module):
         """feats (B, N, F), pose (B, N, 5 or 8), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
         text (B, L, H) -> G (B, N, H)."""
         x = self.feat(feats) + self.pose(pose) + self.step(step.clamp(max=self.max_steps + 1)) + self.kind(kind)
-        bias = self.gasa(dist.unsqueeze(-1) / 10.0).permute(0, 3, 1, 2)  # (B, heads, N, N)
+        bias = self.graph_bias(dist)  # (B, heads, N, N)
         for layer in self.layers:
             x = layer(x, mask, text, text_mask, bias, text_index)
         return x
+
+    def graph_bias(self, dist):
+        """GASA's bias, ``gasa`` applied to each pairwise distance (B, N, N) -> (B, heads, N, N). Computed in
+        float32 as a broadcast product: as a matrix product its inner size of 1 (and 4) is the slowest shape a
+        CPU's bfloat16 kernels meet, over B * N * N rows."""
+        first, _, second = self.gasa
+        with torch.autocast(dist.device.type, enabled=False):
+            h = torch.tanh(dist.float()[..., None] / 10.0 * first.weight[:, 0] + first.bias)  # (B, N, N, heads)
+            return (h @ second.weight.T + second.bias).permute(0, 3, 1, 2)

@@ -1,11 +1,13 @@
 import torch
 from torch import nn
 
+from .layers import FastDropout, Linear
+
 
 def ffn(hidden: int, out: int, dropout: float = 0.1, inputs: int | None = None) -> nn.Sequential:
     """The 2-layer FFN every head uses (``inputs`` features in, ``hidden`` by default)."""
-    return nn.Sequential(nn.Linear(inputs or hidden, hidden), nn.GELU(), nn.Dropout(dropout), nn.LayerNorm(hidden),
-                         nn.Linear(hidden, out))
+    return nn.Sequential(Linear(inputs or hidden, hidden), nn.GELU(), FastDropout(dropout), nn.LayerNorm(hidden),
+                         Linear(hidden, out))
 
 
 class DynamicFusion(nn.Module):
@@ -14,7 +16,7 @@ class DynamicFusion(nn.Module):
 
     def __init__(self, hidden: int):
         super().__init__()
-        self.gate = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.GELU(), nn.Linear(hidden, 1))
+        self.gate = nn.Sequential(Linear(2 * hidden, hidden), nn.GELU(), Linear(hidden, 1))
 
     def forward(self, g_stop, l_stop, global_logits, local_logits, first_hop):
         """g_stop, l_stop (B, H); global_logits (B, N) (index 0 = stop); local_logits (B, 1 + C) (index 0 = stop);

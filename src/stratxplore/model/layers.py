@@ -3,7 +3,11 @@ additive bias per head, e.g. GASA's learned function of graph distance), cross-a
 
 Dropout is on the three residual branches only: drawing masks is slow on a CPU, and those on the attention
 probabilities and inside the FFN (the widest tensor) are the largest, for regularisation the residual dropout
-already gives.
+already gives. ``FastDropout`` draws the masks it keeps four times faster than ``nn.Dropout`` on a CPU.
+
+Under bfloat16 autocast every linear map pads its rows to a coarse grid of sizes (``Linear``, ``padded_linear``):
+oneDNN compiles a kernel for each matrix shape it meets (about 5 ms each, ten times the product itself), and the
+row count of a batch of rollouts changes every batch.
 
 Several rows may share one instruction (the steps of a teacher-forced rollout in one batch): ``text`` holds each
 distinct instruction once and ``text_index`` (B,) says which one a row reads, so its keys and values are projected
@@ -22,38 +26,101 @@ class CrossModalLayer(nn.Module):
         self.self_attn = nn.MultiheadAttention(hidden, heads, batch_first=True)
         self.cross_attn = nn.MultiheadAttention(hidden, heads, batch_first=True)
         # Index 2 held the FFN's inner dropout: kept as an identity so saved weights keep their names.
-        self.ffn = nn.Sequential(nn.Linear(hidden, 4 * hidden), nn.GELU(), nn.Identity(), nn.Linear(4 * hidden, hidden))
+        self.ffn = nn.Sequential(Linear(hidden, 4 * hidden), nn.GELU(), nn.Identity(), Linear(4 * hidden, hidden))
         self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
-        self.drop = nn.Dropout(dropout)
+        self.drop = FastDropout(dropout)
 
-    def forward(self, x, mask, text, text_mask, bias=None, text_index=None):
+    def forward(self, x, mask, text, text_mask, bias=None, text_index=None, queries=None):
         """x (B, N, H), mask (B, N) True = real token, text (U, L, H), text_mask (U, L), bias (B, heads, N, N),
-        text_index (B,) into the U instructions (None: U = B, row i reads instruction i)."""
+        text_index (B,) into the U instructions (None: U = B, row i reads instruction i). ``queries``: update only
+        the first Q tokens (keys and values still from all N), -> (B, Q, H); the same outputs there as without."""
         b, n, _ = x.shape
-        attn_mask = (~mask)[:, None, None, :].expand(b, self.heads, n, n)  # (B, h, N, N) True = blocked
-        float_mask = torch.zeros(attn_mask.shape, dtype=x.dtype, device=x.device).masked_fill(attn_mask, float("-inf"))
+        q = n if queries is None else min(queries, n)
+        blocked = (~mask)[:, None, None, :].expand(b, self.heads, q, n)  # (B, h, Q, N)
+        float_mask = torch.zeros(blocked.shape, device=x.device).masked_fill(blocked, float("-inf"))
         if bias is not None:
-            float_mask = float_mask + bias
-        h = self.self_attn(x, x, x, attn_mask=float_mask.reshape(b * self.heads, n, n), need_weights=False)[0]
-        x = self.norms[0](x + self.drop(h))
+            float_mask = float_mask + bias[:, :, :q].float()
+        x_q = x if q == n else x[:, :q]
+        x = self.norms[0](x_q + self.drop(self.attend(self.self_attn, x_q, x, float_mask)))
         x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
         return self.norms[2](x + self.drop(self.ffn(x)))
 
     def attend_text(self, x, text, text_mask, text_index=None):
-        """``cross_attn`` (nn.MultiheadAttention's weights and arithmetic) with keys and values projected per
-        instruction. x (B, N, H), text (U, L, H) -> (B, N, H)."""
-        attn, (b, n, hidden) = self.cross_attn, x.shape
-        w, bias = attn.in_proj_weight, attn.in_proj_bias
-        q = F.linear(x, w[:hidden], bias[:hidden])  # (B, N, H)
-        kv = F.linear(text, w[hidden:], bias[hidden:])  # (U, L, 2H)
-        if text_index is not None:  # rows pick their instruction by a one-hot product: exact, and its backward
-            # sums in a fixed order (an index's backward accumulates in parallel, in any order)
-            pick = F.one_hot(text_index, len(text)).to(kv.dtype)  # (B, U)
-            kv, text_mask = (pick @ kv.flatten(1)).view(b, *kv.shape[1:]), text_mask[text_index]  # (B, L, 2H)
-        k, v = kv.chunk(2, -1)
+        """``cross_attn`` with keys and values projected once per instruction. x (B, N, H), text (U, L, H)."""
+        mask = text_mask if text_index is None else text_mask[text_index]
+        return self.attend(self.cross_attn, x, text, mask[:, None, None, :], text_index)
 
-        def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
-            return t.reshape(b, -1, self.heads, hidden // self.heads).transpose(1, 2)
+    def attend(self, attn: nn.MultiheadAttention, x, source, mask, index=None):
+        """``attn``'s weights and arithmetic (nn.MultiheadAttention's): queries from x (B, Q, H), keys and values
+        from ``source`` (U, S, H), row i reading ``source[index[i]]`` (None: U = B, row i its own), ``mask``
+        (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H).
 
-        out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=text_mask[:, None, None, :])
-        return attn.out_proj(out.transpose(1, 2).reshape(b, n, hidden))
+        The projections may run in bfloat16 (autocast); the attention itself always runs in float32, where a
+        CPU's fused kernel is several times faster in its backward than in bfloat16."""
+        (b, nq, hidden), w, bias = x.shape, attn.in_proj_weight, attn.in_proj_bias
+        if x is source:  # one product for all three (autocast casts the whole weight once per forward)
+            q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
+        else:
+            q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
+            kv = padded_linear(source, w[hidden:], bias[hidden:])  # (U, S, 2H)
+        with torch.autocast(x.device.type, enabled=False):
+            q, kv = q.float(), kv.float()
+            if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
+                # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
+                kv = kv.index_select(0, index)  # (B, S, 2H)
+            k, v = kv.chunk(2, -1)
+
+            def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
+                return t.reshape(b, -1, self.heads, hidden // self.heads).transpose(1, 2)
+
+            out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=mask)
+        out = out.transpose(1, 2).reshape(b, nq, hidden)
+        return padded_linear(out, attn.out_proj.weight, attn.out_proj.bias)
+
+
+class FastDropout(nn.Module):
+    """Dropout (inverted, as ``nn.Dropout``) whose mask comes from 64-bit random integers cut into four 15-bit
+    draws: one call of the generator per four elements, where ``nn.Dropout`` makes one per element, which is most
+    of its time on a CPU. ``p`` is rounded to a multiple of 1 / 32768."""
+
+    def __init__(self, p: float):
+        super().__init__()
+        if not 0.0 <= p < 1.0:
+            raise ValueError(f"dropout probability must be in [0, 1), got {p}")
+        self.p = p
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.training or self.p == 0.0:
+            return x
+        n = x.numel()
+        draws = torch.empty((n + 3) // 4, dtype=torch.int64, device=x.device).random_()
+        # random_() fills [0, 2^63): the sign bit of the top 16-bit lane is always 0, so each lane keeps 15 bits.
+        draws = draws.view(torch.int16)[:n].view(x.shape).bitwise_and_(0x7FFF)
+        keep = (draws >= round(self.p * 32768)).to(x.dtype)
+        return x * keep.mul_(1.0 / (1.0 - self.p))
+
+
+def grid_rows(m: int) -> int:
+    """The smallest size >= m of the form k * 2^j with 8 <= k < 16 (any m below 16): at most 1/8 more rows,
+    and 8 sizes per doubling."""
+    step = 1 << max(0, (m - 1).bit_length() - 4)
+    return -(-m // step) * step
+
+
+def padded_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+    """``F.linear``; under autocast, with the rows (every dim but the last, flattened) zero-padded to
+    ``grid_rows`` and cut back after: the same values, in few matrix shapes (the padded rows' gradients are 0)."""
+    if not torch.is_autocast_enabled(x.device.type):
+        return F.linear(x, weight, bias)
+    flat = x.reshape(-1, x.shape[-1])
+    m = flat.shape[0]
+    pad = grid_rows(m) - m
+    out = F.linear(F.pad(flat, (0, 0, 0, pad)) if pad else flat, weight, bias)[:m]
+    return out.reshape(*x.shape[:-1], weight.shape[0])
+
+
+class Linear(nn.Linear):
+    """``nn.Linear`` (the same parameters) through ``padded_linear``."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return padded_linear(x, self.weight, self.bias)

@@ -11,27 +11,29 @@ candidate tokens.
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer
+from .layers import CrossModalLayer, Linear
 
 
 class LocalPlanner(nn.Module):
     def __init__(self, config: ModelConfig):
         super().__init__()
         h = config.hidden
-        self.feat = nn.Sequential(nn.Linear(config.feature_dim, h), nn.LayerNorm(h))
-        self.angle = nn.Sequential(nn.Linear(config.angle_dim, h), nn.LayerNorm(h))
+        self.feat = nn.Sequential(Linear(config.feature_dim, h), nn.LayerNorm(h))
+        self.angle = nn.Sequential(Linear(config.angle_dim, h), nn.LayerNorm(h))
         self.kind = nn.Embedding(3, h)  # stop, candidate, context
         self.step = nn.Embedding(config.max_steps + 2, h) if config.geometry else None
         self.max_steps = config.max_steps
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.local_layers))
 
-    def forward(self, feats, angle, kind, mask, text, text_mask, step=None, text_index=None):
+    def forward(self, feats, angle, kind, mask, text, text_mask, step=None, text_index=None, queries=None):
         """feats (B, T, F), angle (B, T, 4 or 8) [cos h, sin h, cos e, sin e] or polar (then, with ``geometry``,
-        a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), step (B,) -> (B, T, H)."""
+        a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), step (B,) -> (B, T, H).
+        ``queries``: the last layer updates only the first Q tokens (stop and candidates), -> (B, Q, H)."""
         x = self.feat(feats) + self.angle(angle) + self.kind(kind)
         if self.step is not None:
             x = x + self.step(step.clamp(max=self.max_steps + 1))[:, None]
-        for layer in self.layers:
-            x = layer(x, mask, text, text_mask, text_index=text_index)
+        for i, layer in enumerate(self.layers):
+            x = layer(x, mask, text, text_mask, text_index=text_index,
+                      queries=queries if i == len(self.layers) - 1 else None)
         return x

@@ -5,7 +5,8 @@ Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); ou
 - ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate (``confidence_input``:
   C_t alone, the paper's, or with the global states of the candidate's node and of the stop token);
 - ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes);
-- ``global``, ``local`` hidden states for the pre-training heads.
+- ``global``, ``local`` hidden states for the pre-training heads (``local`` at the stop and candidate tokens
+  only, unless ``context_states``).
 """
 
 import torch
@@ -14,6 +15,7 @@ from torch import nn
 from .config import ModelConfig
 from .global_planner import GlobalPlanner
 from .heads import DynamicFusion, ffn
+from .layers import Linear
 from .local_planner import LocalPlanner
 from .text_encoder import TextEncoder
 
@@ -33,20 +35,25 @@ class StratXplorePlanner(nn.Module):
         self.deviation = ffn(h, 3, config.dropout)
         # Pre-training heads.
         # MLM decodes with the text encoder's word embeddings (tied, as in BERT): no 30522 x 384 matrix of its own.
-        self.mlm = nn.Sequential(nn.Linear(config.text_dim, config.text_dim), nn.GELU(), nn.LayerNorm(config.text_dim))
+        self.mlm = nn.Sequential(Linear(config.text_dim, config.text_dim), nn.GELU(), nn.LayerNorm(config.text_dim))
         self.mlm_bias = nn.Parameter(torch.zeros(config.vocab_size))
         self.mlm_fuse = nn.MultiheadAttention(config.text_dim, 4, batch_first=True, kdim=h, vdim=h)
         self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
-        self.og = nn.Linear(config.og_dim, h) if config.og_dim else None
+        self.og = Linear(config.og_dim, h) if config.og_dim else None
 
-    def forward(self, batch: dict) -> dict:
+    def forward(self, batch: dict, context_states: bool = False) -> dict:
+        """``context_states``: the local branch's outputs at its context tokens too (MRC reads them). The policy's
+        heads read only the stop and candidate tokens (the first 1 + C), so by default the last local layer
+        updates only those: the same outputs, at a fraction of the cost (36 context tokens to about 5)."""
         # Each distinct instruction is encoded and attended to once (the rows of one episode share it).
         ids, tmask, text_index = distinct_rows(batch["text_ids"], batch["text_mask"])
         text = self.text(ids, tmask)  # (U, L, H)
         g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
                                 batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
+        queries = None if context_states else 1 + batch["cand_mask"].shape[1]
         loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
-                                 batch["local_mask"], text, tmask, batch.get("local_step"), text_index)  # (B, T, H)
+                                 batch["local_mask"], text, tmask, batch.get("local_step"), text_index,
+                                 queries)  # (B, T or 1 + C, H)
         cand = torch.gather(loc, 1, batch["cand_token"].unsqueeze(-1).expand(-1, -1, loc.shape[-1]))  # (B, C, H)
         global_logits = self.global_score(g).squeeze(-1)  # (B, N)
         local_logits = torch.cat([self.local_score(loc[:, :1]), self.local_score(cand)], 1).squeeze(-1)  # (B, 1+C)

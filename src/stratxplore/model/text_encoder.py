@@ -14,6 +14,7 @@ from torch import nn
 
 from ..data.io import atomic_write
 from .config import ModelConfig
+from .layers import Linear
 
 
 class TextEncoder(nn.Module):
@@ -39,7 +40,7 @@ class TextEncoder(nn.Module):
         self.frozen = config.freeze_text
         if self.frozen:
             self.bert.requires_grad_(False)
-        self.proj = nn.Linear(self.bert.config.hidden_size, config.hidden)
+        self.proj = Linear(self.bert.config.hidden_size, config.hidden)
         self._cache: dict[str, torch.Tensor] = {}  # sha1 of the token ids -> (length, text_dim) float16
         self._saved = 0
 

@@ -33,6 +33,7 @@ class TrainConfig:
     sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
     confidence_target: Literal["progress", "paper"] = "progress"  # see train/imitation.py
     batched_forward: bool = True  # one planner forward over all steps of a teacher-forced rollout
+    forward_buckets: int = 4  # ... split into this many groups of rows of similar graph size (less padding)
     threads: int | None = None  # torch threads; None: the cores this process may use
     text_cache: bool = True  # keep a frozen text encoder's outputs on disk ($STRATXPLORE_CACHE/text/)
     seed: int = 0
@@ -44,7 +45,10 @@ class TrainConfig:
     select_on: str = "val_seen"  # the split whose SR + SPL picks best.pt
     checkpoint_every: int = 200  # batches
     log_every: int = 20
-    bf16: bool = False  # autocast (on the device's type) for training on hardware where it helps
+    # Train under bfloat16 autocast (the attention itself stays in float32). None: where the device has fast
+    # bfloat16 products (a CPU with AMX or AVX512-BF16, a GPU that supports it), where it trains 1.3x faster.
+    bf16: bool | None = None
+    teacher_cache_mb: int = 4096  # keep the teacher-forced rows of each path (0: rebuild them every batch)
     device: str = "cpu"  # "cuda" or "cuda:1": the model and every batch tensor go there
     features: str | None = None  # an HDF5 store of (36, D) view features in the DUET layout, instead of objects
     # Pre-training task mix: relative weights of MLM, SAP, MRC, DP, and OG (REVERIE object grounding).
@@ -118,7 +122,7 @@ def dump_config(config: TrainConfig) -> str:
 # Fields that may change when a run resumes: they change neither what the weights mean nor the schedule (the
 # learning-rate schedule is fixed by ``epochs`` when the run starts, so it is not here).
 RESUMABLE = {"checkpoint_every", "log_every", "val_episodes", "val_full_at_end", "val_splits", "device", "threads",
-             "text_cache"}
+             "text_cache", "forward_buckets", "teacher_cache_mb"}
 
 
 def config_differences(saved: TrainConfig, current: TrainConfig) -> list[str]:

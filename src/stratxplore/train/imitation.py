@@ -127,52 +127,164 @@ class Labeller:
         return batch, target, conf
 
 
+class TeacherCache:
+    """The teacher-forced rows of each reference path, kept for the run: the teacher's route, the planner's inputs
+    along it and their labels depend on the path alone (not on the instruction nor on the weights), so they are
+    built once, and the other instructions of the path (R2R has three) and every later epoch reuse them. Holds at
+    most ``max_mb`` megabytes (about 100 kB a row; R2R train has about 28,000 rows)."""
+
+    def __init__(self, max_mb: int):
+        self.rows: dict[tuple, tuple] = {}
+        self.bytes, self.max_bytes = 0, max_mb * 2 ** 20
+
+    @staticmethod
+    def key(ep: Episode) -> tuple:
+        return ep.scan, tuple(ep.path), ep.heading
+
+    def get(self, ep: Episode) -> tuple | None:
+        return self.rows.get(self.key(ep))
+
+    def put(self, ep: Episode, rows: tuple) -> None:
+        inputs, target, conf = rows
+        size = sum(t.numel() * t.element_size() for t in (*inputs.values(), target, conf))
+        if self.key(ep) not in self.rows and self.bytes + size <= self.max_bytes:
+            self.rows[self.key(ep)] = rows
+            self.bytes += size
+
+
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
-                   max_steps: int, variant: str, d_max: float, batched: bool = True) -> Supervision:
-    """Follow the teacher; with ``batched`` the planner runs once over every step of every episode."""
+                   max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
+                   cache: TeacherCache | None = None) -> Supervision:
+    """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
+    times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it."""
+    if not batched:
+        total = None
+        for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max):
+            part = Supervision.of(policy.model(batch), batch, target, conf, variant)
+            total = part if total is None else total + part
+        return total
+    known = {ep.instr_id: cache.get(ep) for ep in episodes} if cache is not None else {}
+    missing = [ep for ep in episodes if known.get(ep.instr_id) is None]
+    if missing:
+        fresh = episode_rows(teacher_rollout(policy, missing, graphs, max_steps, variant, d_max), missing)
+        for ep in missing:
+            known[ep.instr_id] = fresh[ep.instr_id]
+            if cache is not None:
+                cache.put(ep, fresh[ep.instr_id])
+    # Episode-major, whether the rows are fresh or cached, so that a resumed run sums them in the same order.
+    batch = concat_batches([with_text(known[ep.instr_id][0], policy.text_ids(ep)) for ep in episodes])
+    target = torch.cat([known[ep.instr_id][1] for ep in episodes])
+    conf = concat_padded([known[ep.instr_id][2] for ep in episodes])
+    return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant)
+
+
+def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
+              variant: str) -> Supervision:
+    """The planner's losses over the rows of ``batch`` (states of one or more steps), in ``buckets`` forwards
+    over rows of similar graph size."""
+    total = None
+    for group in size_buckets(batch["node_mask"].sum(1).cpu(), buckets):
+        part, t, c = trim(take(batch, group.to(policy.device))), target[group], conf[group]
+        part_sup = Supervision.of(policy.model(part), part, t, c[:, :part["cand_mask"].shape[1]], variant)
+        total = part_sup if total is None else total + part_sup
+    return total
+
+
+def teacher_rollout(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                    max_steps: int, variant: str, d_max: float):
+    """Yield (inputs, teacher's actions, confidence targets) of each step of the teacher-forced rollout of
+    ``episodes``, the agent following the teacher."""
     env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
     obs = env.reset(episodes)
     policy.reset(obs)
-    steps, total = [], None
     for _ in range(max_steps):
         active = [o for o in obs if not o.done]
         if not active:
             break
         batch, target, conf = label(active)
-        if batched:
-            steps.append((batch, target, conf))
-        else:
-            part = Supervision.of(policy.model(batch), batch, target, conf, variant)
-            total = part if total is None else total + part
+        yield batch, target, conf, [o.instr_id for o in active]
         actions = {o.instr_id: policy.maps[o.instr_id].action(o.viewpoint, int(k)) for o, k in zip(active, target)}
         obs = env.step([actions.get(o.instr_id) for o in obs])
-    if batched:
-        batch = concat_batches([b for b, _, _ in steps])
-        target = torch.cat([t for _, t, _ in steps])
-        conf = concat_padded([c for _, _, c in steps])
-        total = Supervision.of(policy.model(batch), batch, target, conf, variant)
-    return total
+
+
+def episode_rows(steps, episodes: Sequence[Episode]) -> dict[str, tuple[dict, torch.Tensor, torch.Tensor]]:
+    """A rollout's step batches regrouped per episode: its steps' inputs (text left out: it belongs to the
+    instruction, the rest to the path) padded to its own largest, teacher's actions and confidence targets. On
+    the CPU."""
+    rows = {ep.instr_id: [] for ep in episodes}
+    for batch, target, conf, ids in steps:
+        cpu = {k: v.cpu() for k, v in batch.items() if not k.startswith("text_")}
+        for i, instr_id in enumerate(ids):
+            rows[instr_id].append(({k: v[i:i + 1] for k, v in cpu.items()}, target[i:i + 1], conf[i:i + 1]))
+    out = {}
+    for instr_id, steps_of in rows.items():
+        inputs = trim(concat_batches([r for r, _, _ in steps_of]))
+        width = inputs["cand_mask"].shape[1]
+        out[instr_id] = (inputs, torch.cat([t for _, t, _ in steps_of]),
+                         concat_padded([c for _, _, c in steps_of])[:, :width].clone())
+    return out
+
+
+def with_text(rows: dict, ids: Sequence[int]) -> dict:
+    """An episode's input rows with its instruction on each."""
+    n = len(rows["node_mask"])
+    return {**rows, "text_ids": torch.tensor([ids], dtype=torch.long).expand(n, -1),
+            "text_mask": torch.ones(n, len(ids), dtype=torch.bool)}
+
+
+def size_buckets(sizes: torch.Tensor, buckets: int) -> list[torch.Tensor]:
+    """The rows in ``buckets`` groups of about equal count, by increasing ``sizes`` (each row's node count), so
+    each group is padded to its own largest graph: a rollout's late steps have 2 to 3 times the nodes of its first."""
+    order = torch.argsort(sizes, stable=True)
+    return [rows for rows in torch.tensor_split(order, min(buckets, len(order))) if len(rows)]
+
+
+def take(batch: dict, rows: torch.Tensor) -> dict:
+    return {k: v[rows] for k, v in batch.items()}
+
+
+# Which dims of each planner input are padded, and the mask that says how far: what ``trim`` may cut.
+PADDED = {"node": ("node_mask", ("node_feats", "node_pose", "node_step", "node_kind", "node_mask", "node_allowed",
+                                 "first_hop", "node_dist")),
+          "local": ("local_mask", ("local_feats", "local_angle", "local_kind", "local_mask")),
+          "cand": ("cand_mask", ("cand_token", "cand_mask", "cand_node")),
+          "text": ("text_mask", ("text_ids", "text_mask"))}
+
+
+def trim(batch: dict) -> dict:
+    """``batch`` with its padding cut to the largest row it holds (node_dist in both of its node dims); groups of
+    inputs it does not hold (the text of a cached row) are skipped."""
+    out = dict(batch)
+    for mask_key, keys in PADDED.values():
+        if mask_key not in batch:
+            continue
+        width = max(1, int(batch[mask_key].sum(1).max()))
+        for k in keys:
+            out[k] = out[k][:, :width]
+    out["node_dist"] = out["node_dist"][:, :, :out["node_mask"].shape[1]]
+    return out
 
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
-            variant: str, d_max: float, seed: int) -> Supervision:
+            variant: str, d_max: float, seed: int, buckets: int = 1) -> Supervision:
     """Act by samples over stop and the current candidates; the teacher labels every state reached. Each episode
     draws from its own generator, seeded by ``seed`` and its instr_id, so the samples do not depend on which
-    process or batch row it is in."""
+    process or batch row it is in. The rollout runs without gradients; the states it reached are then
+    supervised in one batched forward (as the teacher-forced ones): cheaper than a graph kept over every step."""
     generators = {ep.instr_id: torch.Generator().manual_seed(zlib.crc32(f"{seed}:{ep.instr_id}".encode()))
                   for ep in episodes}
     env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
     obs = env.reset(episodes)
     policy.reset(obs)
-    total = None
+    steps = []
     for _ in range(max_steps):
         active = [o for o in obs if not o.done]
         if not active:
             break
         batch, target, conf = label(active)
-        out = policy.model(batch)
-        part = Supervision.of(out, batch, target, conf, variant)
-        total = part if total is None else total + part
+        with torch.no_grad():
+            out = policy.model(batch)
+        steps.append((batch, target, conf))
         probs = torch.softmax(out["logits"].detach().float(), -1).cpu()
         cand_node = batch["cand_node"].cpu()
         actions = {}
@@ -182,23 +294,27 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
             k = int(options[torch.multinomial(p / p.sum(), 1, generator=generators[o.instr_id])])
             actions[o.instr_id] = None if k == 0 else policy.maps[o.instr_id].nodes[k - 1]
         obs = env.step([actions.get(o.instr_id) for o in obs])
-    return total
+    batch = concat_batches([b for b, _, _ in steps])
+    target = torch.cat([t for _, t, _ in steps])
+    return supervise(policy, batch, target, concat_padded([c for _, _, c in steps]), buckets, variant)
 
 
 def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
-                   config: TrainConfig, seed: int, world: int = 1) -> tuple[torch.Tensor, dict]:
+                   config: TrainConfig, seed: int, world: int = 1,
+                   cache: TeacherCache | None = None) -> tuple[torch.Tensor, dict]:
     """The loss of one batch (this process's shard of it when ``world`` > 1) and its statistics; ``seed`` fixes
-    the sampled rollout (the trainer derives it from the run's seed and step).
+    the sampled rollout (the trainer derives it from the run's seed and step); ``cache`` keeps the teacher-forced
+    rows of the paths seen.
 
     The averages over agent-steps divide by the steps of every process, and gradients are averaged over the
     processes afterwards, so the update is the one of the whole batch in one process."""
     kind = config.confidence_target
     tf = teacher_forced(policy, episodes, graphs, max_steps=config.max_steps, variant=kind, d_max=config.d_max,
-                        batched=config.batched_forward)
+                        batched=config.batched_forward, buckets=config.forward_buckets, cache=cache)
     parts = [(tf, 1.0)]
     if config.recipe == "duet":
         parts.append((sampled(policy, episodes, graphs, max_steps=config.max_steps, variant=kind,
-                              d_max=config.d_max, seed=seed), config.sample_weight))
+                              d_max=config.d_max, seed=seed, buckets=config.forward_buckets), config.sample_weight))
     weighted_steps = torch.tensor([float(sum(w * p.steps for p, w in parts))])
     if world > 1:
         torch.distributed.all_reduce(weighted_steps)

@@ -153,7 +153,7 @@ class Pretrainer(Trainer):
                 targets.append(hist[v] / hist[v].sum())
         if not tokens:
             return self._sap(episodes)
-        out = self.model(batch)
+        out = self.model(batch, context_states=True)
         idx = torch.tensor(tokens, device=self.device)
         logits = self.model.mrc(out["local"][idx[:, 0], idx[:, 1]])
         target = torch.from_numpy(np.array(targets, np.float32)).to(self.device)

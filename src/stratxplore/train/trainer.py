@@ -34,7 +34,7 @@ from .checkpoint import (
     set_rng_state,
 )
 from .config import TrainConfig, dump_config
-from .imitation import imitation_loss
+from .imitation import TeacherCache, imitation_loss
 
 # What a run folder holds: a new run refuses to start over these unless told to (``force``).
 RUN_FILES = ("last.pt", "last.yaml", "best.pt", "best.yaml", "best.weights.pt", "config.yaml", "val_history.json")
@@ -89,6 +89,17 @@ def lr_factor(config: TrainConfig, step: int, total_steps: int) -> float:
     progress = min(1.0, (step - warmup) / (total - warmup))
     decay = 1 - progress if config.lr_schedule == "linear" else 0.5 * (1 + math.cos(math.pi * progress))
     return config.lr_min + (1 - config.lr_min) * decay
+
+
+def fast_bfloat16(device: torch.device) -> bool:
+    """Whether ``device`` multiplies bfloat16 matrices in hardware (AMX or AVX512-BF16 on a CPU)."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return " amx_bf16" in flags or " avx512_bf16" in flags
 
 
 def seed_everything(seed: int) -> None:
@@ -166,6 +177,8 @@ class Trainer:
         self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": [],
                       "total_steps": self.total_steps()}
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, self.lr_factor)
+        self.bf16 = fast_bfloat16(self.device) if config.bf16 is None else config.bf16
+        self.teacher_cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None
         self.text_cache, self.resumed_own_rng = None, {}
         if config.text_cache and self.model.text.frozen:
             from ..features.build import cache_root
@@ -278,9 +291,10 @@ class Trainer:
 
     def train_step(self, episodes) -> dict:
         self.model.train()
-        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.config.bf16):
+        with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
             loss, stats = imitation_loss(self.policy, episodes, self.graphs, self.config,
-                                         self.config.seed * 1_000_003 + self.state["step"], self.world)
+                                         self.config.seed * 1_000_003 + self.state["step"], self.world,
+                                         self.teacher_cache)
         self.update(loss)
         return stats
 
