@@ -151,12 +151,13 @@ def test_the_local_branch_updating_only_stop_and_candidates_gives_the_same_outpu
     policy.reset(obs)
     batch = policy.inputs(obs)
     with torch.no_grad():
-        full, fast = model(batch, context_states=True), model(batch)
+        full, fast = model(batch, pretraining=True), model(batch)
     width = 1 + batch["cand_mask"].shape[1]
     assert full["local"].shape[1] == batch["local_mask"].shape[1] > width == fast["local"].shape[1]
     assert torch.allclose(full["local"][:, :width], fast["local"], atol=1e-5)
-    for key in ("logits", "confidence", "deviation"):
+    for key in ("logits", "confidence"):
         assert torch.allclose(full[key], fast[key], atol=1e-5), key
+    assert "deviation" in full and "deviation" not in fast
 
 
 def test_the_graph_bias_is_gasa_applied_to_each_distance():

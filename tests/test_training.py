@@ -28,7 +28,7 @@ def test_output_shapes_and_masks(glove_obs, graphs, val_seen, revisit):
     policy.inputs(obs)  # step 0
     obs = env.step([o.candidates[0].viewpoint_id for o in obs])
     batch = policy.inputs(obs)
-    out = policy.model(batch)
+    out = policy.model(batch, pretraining=True)
     b, n = batch["node_mask"].shape
     c = batch["cand_mask"].shape[1]
     assert out["logits"].shape == (b, n) and out["confidence"].shape == (b, c) and out["deviation"].shape == (b, n, 3)

@@ -20,19 +20,20 @@ model:
   revisit: true
 embedding: minilm
 batch_size: 32
-lr: 0.0003
+lr: 0.00015
 weight_decay: 0.01
-warmup_steps: 200
+warmup_steps: 100
 lr_schedule: cosine
 lr_min: 0.05
-epochs: 4
+epochs: 3
 max_steps: 15
 loss_lambda: 0.4
 d_max: 3.0
-recipe: teacher_forced
+recipe: duet
 sample_weight: 1.0
 confidence_target: progress
 batched_forward: true
+forward_buckets: 4
 threads: null
 text_cache: true
 seed: 0
@@ -46,7 +47,8 @@ val_full_at_end: true
 select_on: val_seen
 checkpoint_every: 100
 log_every: 20
-bf16: false
+bf16: null
+teacher_cache_mb: 4096
 device: cpu
 features: null
 pretrain_tasks:

@@ -4,9 +4,10 @@ Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); ou
 - ``logits`` (B, N): fused scores over the agent's graph nodes, index 0 = stop, -inf where not allowed;
 - ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate (``confidence_input``:
   C_t alone, the paper's, or with the global states of the candidate's node and of the stop token);
-- ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes);
+- ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes; with
+  ``pretraining`` only);
 - ``global``, ``local`` hidden states for the pre-training heads (``local`` at the stop and candidate tokens
-  only, unless ``context_states``).
+  only, unless ``pretraining``).
 """
 
 import torch
@@ -41,16 +42,17 @@ class StratXplorePlanner(nn.Module):
         self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
         self.og = Linear(config.og_dim, h) if config.og_dim else None
 
-    def forward(self, batch: dict, context_states: bool = False) -> dict:
-        """``context_states``: the local branch's outputs at its context tokens too (MRC reads them). The policy's
-        heads read only the stop and candidate tokens (the first 1 + C), so by default the last local layer
-        updates only those: the same outputs, at a fraction of the cost (36 context tokens to about 5)."""
+    def forward(self, batch: dict, pretraining: bool = False) -> dict:
+        """``pretraining``: also what only pre-training reads, the local branch's states at its context tokens
+        (MRC) and the deviation logits (DP). The policy's heads read only the stop and candidate tokens (the first
+        1 + C), so otherwise the last local layer updates only those: the same outputs, at a fraction of the cost
+        (about 5 tokens instead of 41)."""
         # Each distinct instruction is encoded and attended to once (the rows of one episode share it).
         ids, tmask, text_index = distinct_rows(batch["text_ids"], batch["text_mask"])
         text = self.text(ids, tmask)  # (U, L, H)
         g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
                                 batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
-        queries = None if context_states else 1 + batch["cand_mask"].shape[1]
+        queries = None if pretraining else 1 + batch["cand_mask"].shape[1]
         loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
                                  batch["local_mask"], text, tmask, batch.get("local_step"), text_index,
                                  queries)  # (B, T or 1 + C, H)
@@ -66,9 +68,11 @@ class StratXplorePlanner(nn.Module):
             at_node = torch.gather(g, 1, batch["cand_node"].unsqueeze(-1).expand(-1, -1, g.shape[-1]))  # (B, C, H)
             conf_in = torch.cat([cand, at_node, g[:, :1].expand_as(cand)], -1)  # (B, C, 3H)
         conf_logits = self.confidence(conf_in).squeeze(-1)  # (B, C)
-        return {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
-                "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits,
-                "deviation": self.deviation(g), "global": g, "local": loc}
+        out = {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
+               "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits, "global": g, "local": loc}
+        if pretraining:
+            out["deviation"] = self.deviation(g)
+        return out
 
     def og_logits(self, node_state: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
         """Object grounding: score each object (its name embedding, (B, K, og_dim)) against the global output

@@ -113,7 +113,7 @@ class Pretrainer(Trainer):
     def _sap(self, episodes):
         routes, nexts = self._prefixes(episodes)
         obs, batch = self._walk(episodes, routes)
-        out = self.model(batch)
+        out = self.model(batch, pretraining=True)
         index = [self.policy.maps[o.instr_id].index for o in obs]
         target = torch.tensor([0 if nxt is None else index[i][self.graphs[o.scan].ids[nxt]] + 1
                                for i, (o, nxt) in enumerate(zip(obs, nexts))], device=self.device)
@@ -122,7 +122,7 @@ class Pretrainer(Trainer):
     def _mlm(self, episodes):
         routes, _ = self._prefixes(episodes)
         obs, batch = self._walk(episodes, routes)
-        out = self.model(batch)
+        out = self.model(batch, pretraining=True)
         ids, mask = batch["text_ids"], batch["text_mask"]
         special = (ids == 101) | (ids == 102) | ~mask
         ids, mask, special = ids.cpu(), mask.cpu(), special.cpu()  # masking draws from a CPU generator
@@ -153,7 +153,7 @@ class Pretrainer(Trainer):
                 targets.append(hist[v] / hist[v].sum())
         if not tokens:
             return self._sap(episodes)
-        out = self.model(batch, context_states=True)
+        out = self.model(batch, pretraining=True)
         idx = torch.tensor(tokens, device=self.device)
         logits = self.model.mrc(out["local"][idx[:, 0], idx[:, 1]])
         target = torch.from_numpy(np.array(targets, np.float32)).to(self.device)
@@ -169,7 +169,7 @@ class Pretrainer(Trainer):
             routes.append(p.route if p else path)
             labels.append(p.labels if p else [0] * len(path))
         obs, batch = self._walk(episodes, routes)
-        out = self.model(batch)
+        out = self.model(batch, pretraining=True)
         logits, target = [], []
         for i, (o, r, lab) in enumerate(zip(obs, routes, labels)):
             m = self.policy.maps[o.instr_id]
@@ -200,7 +200,7 @@ class Pretrainer(Trainer):
         eps = [r.episode for r in picked]
         routes = [[self.graphs[e.scan].node(v) for v in e.path] for e in eps]
         obs, batch = self._walk(eps, routes)
-        out = self.model(batch)
+        out = self.model(batch, pretraining=True)
         vocab = self.observations.vocab
         losses = []
         for i, (o, r) in enumerate(zip(obs, picked)):

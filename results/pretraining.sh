@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Pre-training, measured: the pre-training tasks (MLM, SAP, MRC, DP) for PRETRAIN_STEPS batches of 32, then the
+# ablation's fine-tuning budget (100 updates of batch 32 on the same 3,200 train instructions, same seed) from its
+# weights, against the same budget from scratch at the same commit. Metrics on the fixed 300-episode subsets.
+# usage: bash results/pretraining.sh [RUNS_DIR] [PRETRAIN_STEPS]   (writes results/pretraining.md and .json)
+set -euo pipefail
+runs=${1:-runs/pretraining}
+steps=${2:-300}
+budget="epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+if [ ! -f "$runs/pretrain/seconds" ]; then
+  start=$(date +%s)
+  stratxplore pretrain --config configs/default.yaml --out "$runs/pretrain" --force --quiet \
+    --set pretrain_steps="$steps" checkpoint_every=100 > "$runs/pretrain.json"
+  echo $(( $(date +%s) - start )) > "$runs/pretrain/seconds"
+fi
+for name in scratch pretrained; do
+  if [ ! -f "$runs/$name/val_history.json" ]; then
+    init=()
+    [ "$name" = pretrained ] && init=(--init "$runs/pretrain/last.pt")
+    start=$(date +%s)
+    # shellcheck disable=SC2086
+    stratxplore train --config configs/default.yaml --out "$runs/$name" --force --quiet "${init[@]}" --set $budget
+    echo $(( $(date +%s) - start )) > "$runs/$name/seconds"
+  fi
+  if [ ! -f "$runs/$name/confidence.json" ]; then
+    stratxplore study confidence --checkpoint "$runs/$name/last.pt" --split val_unseen --episodes 300 --quiet \
+      --json "$runs/$name/confidence.json" > /dev/null
+  fi
+done
+python - "$runs" "$steps" <<'PY'
+import json, sys
+from pathlib import Path
+runs, steps = Path(sys.argv[1]), int(sys.argv[2])
+pre_minutes = round(int((runs / "pretrain" / "seconds").read_text()) / 60, 1)
+rows = {}
+for name in ("scratch", "pretrained"):
+    last = json.loads((runs / name / "val_history.json").read_text())[-1]
+    rows[name] = {**{k: round(v, 2) for k, v in last.items() if k != "epoch"},
+                  "auc_on_course": json.loads((runs / name / "confidence.json").read_text())["auc_on_course"],
+                  "fine_tune_minutes": round(int((runs / name / "seconds").read_text()) / 60, 1),
+                  "pretrain_steps": steps if name == "pretrained" else 0,
+                  "pretrain_minutes": pre_minutes if name == "pretrained" else 0.0}
+lines = ["| run | pre-training | val_seen SR | val_seen SPL | val_unseen SR | val_unseen SPL | confidence AUC |",
+         "|---|---|---:|---:|---:|---:|---:|"]
+for name, r in rows.items():
+    pre = f"{r['pretrain_steps']} batches, {r['pretrain_minutes']} min" if r["pretrain_steps"] else "none"
+    lines.append(f"| {name} | {pre} | {r['val_seen_sr']} | {r['val_seen_spl']} | {r['val_unseen_sr']} | "
+                 f"{r['val_unseen_spl']} | {r['auc_on_course']} |")
+Path("results/pretraining.md").write_text("\n".join(lines) + "\n")
+Path("results/pretraining.json").write_text(json.dumps(rows, indent=2) + "\n")
+print("\n".join(lines))
+PY
