@@ -7,10 +7,11 @@ set -euo pipefail
 runs=${1:-runs/pretraining}
 steps=${2:-300}
 budget="epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+mkdir -p "$runs"
 if [ ! -f "$runs/pretrain/seconds" ]; then
   start=$(date +%s)
   stratxplore pretrain --config configs/default.yaml --out "$runs/pretrain" --force --quiet \
-    --set pretrain_steps="$steps" checkpoint_every=100 > "$runs/pretrain.json"
+    --set pretrain_steps="$steps" checkpoint_every=100 model.mrc_classes=1091 > "$runs/pretrain.json"
   echo $(( $(date +%s) - start )) > "$runs/pretrain/seconds"
 fi
 for name in scratch pretrained; do
