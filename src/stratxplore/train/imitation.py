@@ -172,10 +172,15 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
             if cache is not None:
                 cache.put(ep, fresh[ep.instr_id])
     # Episode-major, whether the rows are fresh or cached, so that a resumed run sums them in the same order.
-    batch = concat_batches([with_text(known[ep.instr_id][0], policy.text_ids(ep)) for ep in episodes])
-    target = torch.cat([known[ep.instr_id][1] for ep in episodes])
-    conf = concat_padded([known[ep.instr_id][2] for ep in episodes])
+    batch, target, conf = stack([(with_text(known[ep.instr_id][0], policy.text_ids(ep)), *known[ep.instr_id][1:])
+                                 for ep in episodes])
     return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant)
+
+
+def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict, torch.Tensor, torch.Tensor]:
+    """(inputs, teacher's actions, confidence targets) of several batches as one, padded to the largest."""
+    return (concat_batches([r for r, _, _ in rows]), torch.cat([t for _, t, _ in rows]),
+            concat_padded([c for _, _, c in rows]))
 
 
 def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
@@ -218,10 +223,9 @@ def episode_rows(steps, episodes: Sequence[Episode]) -> dict[str, tuple[dict, to
             rows[instr_id].append(({k: v[i:i + 1] for k, v in cpu.items()}, target[i:i + 1], conf[i:i + 1]))
     out = {}
     for instr_id, steps_of in rows.items():
-        inputs = trim(concat_batches([r for r, _, _ in steps_of]))
-        width = inputs["cand_mask"].shape[1]
-        out[instr_id] = (inputs, torch.cat([t for _, t, _ in steps_of]),
-                         concat_padded([c for _, _, c in steps_of])[:, :width].clone())
+        inputs, target, conf = stack(steps_of)
+        inputs = trim(inputs)
+        out[instr_id] = (inputs, target, conf[:, :inputs["cand_mask"].shape[1]].clone())
     return out
 
 
@@ -285,7 +289,7 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
         with torch.no_grad():
             out = policy.model(batch)
         steps.append((batch, target, conf))
-        probs = torch.softmax(out["logits"].detach().float(), -1).cpu()
+        probs = torch.softmax(out["logits"].float(), -1).cpu()
         cand_node = batch["cand_node"].cpu()
         actions = {}
         for i, o in enumerate(active):
@@ -294,9 +298,7 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
             k = int(options[torch.multinomial(p / p.sum(), 1, generator=generators[o.instr_id])])
             actions[o.instr_id] = None if k == 0 else policy.maps[o.instr_id].nodes[k - 1]
         obs = env.step([actions.get(o.instr_id) for o in obs])
-    batch = concat_batches([b for b, _, _ in steps])
-    target = torch.cat([t for _, t, _ in steps])
-    return supervise(policy, batch, target, concat_padded([c for _, _, c in steps]), buckets, variant)
+    return supervise(policy, *stack(steps), buckets, variant)
 
 
 def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
