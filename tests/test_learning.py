@@ -15,7 +15,13 @@ from stratxplore.eval.runner import run_agent
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
 from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, grid_rows
-from stratxplore.recovery.targets import confidence_targets, off_course, progress_targets, remaining_reference
+from stratxplore.recovery.targets import (
+    confidence_targets,
+    off_course,
+    progress_targets,
+    remaining_reference,
+    remaining_targets,
+)
 from stratxplore.train import imitation
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
 from stratxplore.train.trainer import lr_factor
@@ -299,6 +305,29 @@ def test_the_two_confidence_targets_on_a_hand_made_path():
     assert not off_course(d[3, remaining].min()) and off_course(d[4, remaining].min())
 
 
+def test_the_remaining_path_target_falls_where_the_progress_target_cannot():
+    # v0 - v1 - v2 - v3 on a line, v4 seven metres past v3, v5 a dead end 4 m off v1; the reference v0 v1 v2.
+    graph = make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0), (1, 4, 0)],
+                       [(0, 1), (1, 2), (2, 3), (3, 4), (1, 5)])
+    d, reference = graph.distances, [0, 1, 2]
+    # At v1 (v0 and v1 passed): back to v0 is 2 m from the remaining v2, on to v2 is on it, v5 is 5 m away.
+    remaining = remaining_reference(reference, {0, 1})
+    np.testing.assert_allclose(remaining_targets(d[[0, 2, 5]][:, remaining].min(1), 3.0), [1 / 3, 1, 0])
+    # The paper's target scores walking back as highly as going on.
+    np.testing.assert_allclose(confidence_targets(d[[0, 2]][:, reference].min(1), 3.0), [1, 1])
+    # Lost at v5 (v0, v1 passed): its only candidate v1 leads back onto the path, so the progress target is 1
+    # there, as from every node but the goal; the remaining-path target says how far the way back is.
+    here, cands = 5, [1]
+    assert off_course(d[here, remaining].min())
+    assert progress_targets(d[here, cands], d[cands, 2], d[here, 2], d[cands][:, remaining].min(1)).max() == 1
+    np.testing.assert_allclose(remaining_targets(d[cands][:, remaining].min(1), 3.0), [2 / 3])
+    # Deeper in the dead end (a node 6 m off v1): still 1 for progress, 0 for the remaining path.
+    deeper = make_graph([(1, 0, 0), (2, 0, 0), (1, 4, 0), (1, 6, 0)], [(0, 1), (0, 2), (2, 3)])
+    dd = deeper.distances
+    assert progress_targets(dd[3, [2]], dd[[2], 1], dd[3, 1], dd[[2]][:, [1]].min(1)).max() == 1
+    np.testing.assert_allclose(remaining_targets(dd[[2]][:, [1]].min(1), 3.0), [0])
+
+
 def test_confidence_labels_follow_the_chosen_variant():
     graph = make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
     graphs = {"toy": graph}
@@ -309,8 +338,10 @@ def test_confidence_labels_follow_the_chosen_variant():
     refs, visited = {"toy_0": [0, 1, 2]}, {"toy_0": {0, 1}}
     paper = confidence_labels(obs, graphs, refs, visited, 3, "paper", 3.0)
     progress = confidence_labels(obs, graphs, refs, visited, 3, "progress", 3.0)
+    remaining = confidence_labels(obs, graphs, refs, visited, 3, "remaining", 3.0)
     assert [c.viewpoint_id for c in obs[0].candidates] == ["v0", "v2"]
     assert paper[0].tolist() == [1, 1, 0] and progress[0].tolist() == [0, 1, 0]
+    np.testing.assert_allclose(remaining[0].tolist(), [1 / 3, 1, 0], rtol=1e-6)
 
 
 @pytest.mark.parametrize("schedule", ["linear", "cosine", "constant"])

@@ -226,3 +226,43 @@ def test_other_frontier_choices_pick_among_the_same_frontiers():
     randoms = [explore(RecoveryConfig(frontier_choice="random", seed=s)).selection.target for s in range(12)]
     assert set(randoms) == {"c", "e"}
     assert randoms == [explore(RecoveryConfig(frontier_choice="random", seed=s)).selection.target for s in range(12)]
+
+
+def test_the_confidence_choice_takes_the_frontier_the_planner_was_surest_of_when_it_last_saw_it():
+    def explore(config, confidences_at_b):
+        """a sees b, c, e; from b the agent sees c again (a second S_conf for it); at d nobody is confident."""
+        module = RecoveryModule(np.zeros((0, 2)), 2, config)
+        module.step(StepInput("a", ["b", "c", "e"], [0.3, 0.6, 0.1], [0.9, 0.3, 0.7], lengths=[1.0, 4.0, 2.0]))
+        module.step(StepInput("b", ["a", "c", "d"], [0.2, 0.4, 0.4], [0.9, confidences_at_b, 0.9],
+                              lengths=[1.0, 3.0, 1.0]))
+        return module.step(StepInput("d", ["b"], [1.0], [0.1], lengths=[1.0]))
+
+    config = RecoveryConfig(frontier_choice="confidence")
+    first = explore(config, 0.2)
+    assert first.selection.target == "e" and first.route == ["b", "a", "e"]  # 0.7 against c's latest 0.2
+    again = explore(config, 0.8)
+    assert again.selection.target == "c" and again.route == ["b", "c"]  # c's latest S_conf is now the highest
+    assert explore(RecoveryConfig(), 0.2).selection.target == "c"  # the paper's S picks by the action scores
+    with pytest.raises(ValueError, match="frontier_choice"):
+        RecoveryConfig(frontier_choice="best")
+
+
+def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(monkeypatch):
+    from stratxplore.experiments import recovery_study
+
+    # SPL of the planner alone 35; c 0.5 has the best SR but loses 12 SPL, c 0.2 loses 0.5, c 0.3 loses 3.
+    metrics = {0.0: (38.9, 35.0), 0.2: (40.7, 34.5), 0.3: (40.7, 32.0), 0.5: (41.4, 23.0)}
+
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress):
+        sr, spl = metrics[config.confidence_threshold]  # the planner alone runs at 0 with every candidate tested
+        return {"sr": sr, "spl": spl, "fired_pct": 0.0, "explorations_per_episode": 0.0}
+
+    monkeypatch.setattr(recovery_study, "wrapped_run", fake_run)
+    config = RecoveryConfig(switch_candidates="unvisited")
+    calibrate = recovery_study.calibrate_threshold
+    assert calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5))["chosen"] == 0.2
+    wide = calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5), spl_tolerance=5)
+    assert wide["chosen"] == 0.2  # 0.2 and 0.3 tie on SR; the higher SPL wins
+    assert calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5), spl_tolerance=None)["chosen"] == 0.5
+    assert calibrate(None, None, config, [], {}, (0.3, 0.5), spl_tolerance=1)["chosen"] == 0.3  # none close: best SPL
+    assert "at most 2 below the planner alone's" in calibrate(None, None, config, [], {}, (0.2,))["by"]

@@ -15,7 +15,7 @@ from stratxplore.eval.evaluate import evaluate
 from stratxplore.eval.runner import run_agent
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
-from stratxplore.train.imitation import imitation_loss, teacher_targets
+from stratxplore.train.imitation import imitation_loss, sampled, teacher_targets
 from stratxplore.train.trainer import Trainer
 
 
@@ -233,3 +233,47 @@ def test_training_on_r4r_reads_r4r_episodes(tmp_path, glove_obs, source):
     assert trainer.state["step"] == 1 and "val_seen_sr" in trainer.state["history"][0]
     with pytest.raises(ValueError, match="dataset must be one of"):
         replace(TINY, dataset="rxr")
+
+
+def test_training_the_confidence_head_alone_leaves_the_planner_as_it_was(tmp_path, glove_obs, source, graphs,
+                                                                         val_seen):
+    """``trainable=confidence`` on ``on_policy`` rollouts: every weight but the head's is bit-equal afterwards, so
+    the planner acts exactly as before; the head moved; the last epoch is the one kept."""
+    trainer = small_trainer(tmp_path / "run", glove_obs, source, recipe="on_policy", trainable="confidence",
+                            confidence_target="remaining", lr=0.01, warmup_steps=0, epochs=2,
+                            val_splits=("val_seen",))
+    before = {k: v.clone() for k, v in trainer.model.state_dict().items()}
+    trainer.train()
+    after = trainer.model.state_dict()
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("confidence.") for k in moved)
+    first, last = trainer.state["history"]
+    assert first["val_seen_sr"] == last["val_seen_sr"] and first["val_seen_spl"] == last["val_seen_spl"]
+    kept = torch.load(tmp_path / "run" / "best.weights.pt", weights_only=True)
+    assert all(torch.equal(kept["model"][k], after[k]) for k in moved)
+
+
+def test_the_greedy_rollout_acts_as_the_deployed_planner(glove_obs, graphs, val_seen, monkeypatch):
+    """The on-policy rollout's greedy half goes where ``PolicyAgent`` goes, route moves to far frontiers included."""
+    policy = tiny_policy(glove_obs.views, graphs)
+    episodes = val_seen[:12]
+    walked = []
+    real_step = BatchEnv.step
+
+    def spy(env, actions):
+        walked.append(list(actions))
+        return real_step(env, actions)
+
+    policy.model.eval()
+    with monkeypatch.context() as patch:
+        patch.setattr(BatchEnv, "step", spy)
+        sampled(policy, episodes, graphs, max_steps=6, variant="remaining", d_max=3.0, seed=0, greedy=True,
+                head_only=True)
+    trajectories = run_agent(PolicyAgent(policy), episodes, graphs, max_steps=6, progress=False)
+    paths = {ep.instr_id: [ep.path[0]] for ep in episodes}
+    for actions in walked:
+        for ep, a in zip(episodes, actions):
+            if a is not None:
+                paths[ep.instr_id] += [a] if isinstance(a, str) else list(a)
+    for t in trajectories:
+        assert [p[0] for p in t["trajectory"]] == paths[t["instr_id"]]

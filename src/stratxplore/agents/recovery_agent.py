@@ -81,7 +81,8 @@ class RecoveryAgent:
 
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
-SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes")
+SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
+                 "frontier_choice")
 
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:

@@ -154,6 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the planner of --checkpoint wrapped by recovery: pick c_thresh on val_seen (a grid; by SR, "
                         "then SPL), report val_unseen at it, and save it beside the checkpoint for `run`")
     p.add_argument("--thresholds", type=float, nargs="+", help="the calibration grid (default: 0, 0.1, ..., 0.9)")
+    p.add_argument("--spl-tolerance", default="2", metavar="X|none",
+                   help="choose only among thresholds whose val_seen SPL is at most X below the planner alone's "
+                        "(default 2; none: by SR alone)")
     p.add_argument("--episodes", type=int, help="calibrate on the first N val_seen episodes only (a quick look; "
                                                 "nothing is saved)")
     p.add_argument("--unseen-episodes", type=int, help="report val_unseen on a fixed random sample of N episodes "
@@ -329,6 +332,9 @@ def _switch_args(p):
     g.add_argument("--cooldown", type=int, help="steps after an exploration in which the switch does not fire")
     g.add_argument("--free-routes", action=argparse.BooleanOptionalAction, default=None,
                    help="routes to frontiers are not charged to the policy's move budget")
+    g.add_argument("--frontier-choice", choices=("score", "random", "nearest", "confidence"),
+                   help="where to explore: the paper's best S (score), or the frontier given the highest S_conf "
+                        "when it was last a candidate (confidence); random and nearest are ablations")
 
 
 def _switch_overrides(args) -> dict:
@@ -528,7 +534,8 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     base = factory.recovery_config(saved=False)
     seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
     result = calibrate_threshold(policy, policy.observations, base, seen, graphs, args.thresholds or CALIBRATION_GRID,
-                                 args.max_steps, progress=not args.quiet)
+                                 args.max_steps, progress=not args.quiet,
+                                 spl_tolerance=None if args.spl_tolerance == "none" else float(args.spl_tolerance))
     chosen = replace(base, confidence_threshold=result["chosen"])
     switch = {name: getattr(chosen, name) for name in SWITCH_FIELDS}
     unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)

@@ -80,14 +80,29 @@ def wrapped_run(policy: Policy, observations: ObjectObservations, config: Recove
 
 def calibrate_threshold(policy: Policy, observations: ObjectObservations, config: RecoveryConfig,
                         episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
-                        grid: Sequence[float] = CALIBRATION_GRID, max_steps: int = 15, progress: bool = True) -> dict:
+                        grid: Sequence[float] = CALIBRATION_GRID, max_steps: int = 15, progress: bool = True,
+                        spl_tolerance: float | None = 2.0) -> dict:
     """Run the wrapped policy at each ``c_thresh`` of ``grid``; choose by SR, then SPL (two decimals), then the lower
-    threshold (the switch that fires less)."""
+    threshold (the switch that fires less), among the thresholds whose SPL is at most ``spl_tolerance`` below the
+    planner alone's on the same episodes (all of them when None; the best SPL when none is that close).
+
+    Why the tolerance: SR alone picks a switch that explores in most episodes for a gain within the noise (a better
+    confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2."""
     rows = [{"confidence_threshold": c,
              **wrapped_run(policy, observations, replace(config, confidence_threshold=c), episodes, graphs,
                            max_steps, progress)} for c in sorted(grid)]
-    best = max(rows, key=lambda r: (round(r["sr"], 2), round(r["spl"], 2)))  # max keeps the first of equals
-    return {"grid": rows, "chosen": best["confidence_threshold"], "by": "SR, then SPL, then the lower threshold"}
+    by = "SR, then SPL, then the lower threshold"
+    result = {"grid": rows, "by": by}
+    allowed = rows
+    if spl_tolerance is not None:
+        alone = wrapped_run(policy, observations, replace(config, confidence_threshold=0.0, switch_candidates="all"),
+                            episodes, graphs, max_steps, progress)
+        floor = alone["spl"] - spl_tolerance
+        allowed = [r for r in rows if r["spl"] >= floor] or [max(rows, key=lambda r: r["spl"])]
+        result.update(alone=alone, spl_tolerance=spl_tolerance,
+                      by=f"{by}, among those with SPL at most {spl_tolerance:g} below the planner alone's")
+    best = max(allowed, key=lambda r: (round(r["sr"], 2), round(r["spl"], 2)))  # max keeps the first of equals
+    return {**result, "chosen": best["confidence_threshold"]}
 
 
 def calibration_markdown(result: Mapping) -> str:
@@ -98,6 +113,8 @@ def calibration_markdown(result: Mapping) -> str:
              "| split | c_thresh | TL | NE | SR | SPL | nDTW | switch fired (episodes) | explorations per episode |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     rows = [(result["chosen_on"], r) for r in result["grid"]]
+    if "alone" in result:
+        rows.append((f"{result['chosen_on']}, the planner alone", {"confidence_threshold": 0.0, **result["alone"]}))
     rows += [(f"{result['reported_on']}, {r['row']}", r) for r in result["report"]]
     for split, r in rows:
         lines.append(f"| {split} | {r['confidence_threshold']} | {r['tl']:.2f} | {r['ne']:.2f} | {r['sr']:.2f} | "

@@ -3,7 +3,8 @@
 Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); outputs:
 - ``logits`` (B, N): fused scores over the agent's graph nodes, index 0 = stop, -inf where not allowed;
 - ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate (``confidence_input``:
-  C_t alone, the paper's, or with the global states of the candidate's node and of the stop token);
+  C_t alone, the paper's, or with the global states of the candidate's node and of the stop token; what the head
+  read is ``confidence_input`` (B, C, H or 3H), so that the head can be trained alone on a frozen planner);
 - ``deviation`` (B, N, 3): on track / deviated / recovering, per node (meaningful on visited nodes; with
   ``pretraining`` only);
 - ``global``, ``local`` hidden states for the pre-training heads (``local`` at the stop and candidate tokens
@@ -69,7 +70,8 @@ class StratXplorePlanner(nn.Module):
             conf_in = torch.cat([cand, at_node, g[:, :1].expand_as(cand)], -1)  # (B, C, 3H)
         conf_logits = self.confidence(conf_in).squeeze(-1)  # (B, C)
         out = {"logits": fused, "global_logits": global_logits, "local_logits": local_logits, "fusion": sigma,
-               "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits, "global": g, "local": loc}
+               "confidence": torch.sigmoid(conf_logits), "confidence_logits": conf_logits,
+               "confidence_input": conf_in, "global": g, "local": loc}
         if pretraining:
             out["deviation"] = self.deviation(g)
         return out

@@ -20,6 +20,7 @@ class MemoryNode:
     visited: bool
     order: int  # discovery order, the last tie-break of frontier selection
     knowledge: np.ndarray | None = None  # a visited node's own knowledge vector
+    confidence: float = 0.0  # S_conf the planner gave it when it was last a candidate (at t_obs)
     seen_from: dict[str, np.ndarray] = field(default_factory=dict)  # observer -> direction knowledge (frontier)
 
     def frontier_knowledge(self, dim: int) -> np.ndarray:
@@ -39,8 +40,9 @@ class ActionMemory:
 
     def observe(self, t: int, node: str, candidates: Sequence[str], action_scores: Sequence[float],
                 lengths: Sequence[float] | None = None, knowledge: np.ndarray | None = None,
-                candidate_knowledge: np.ndarray | None = None) -> None:
-        """The agent stands at ``node`` at step ``t`` and its planner scores ``candidates``."""
+                candidate_knowledge: np.ndarray | None = None, confidences: Sequence[float] | None = None) -> None:
+        """The agent stands at ``node`` at step ``t`` and its planner scores ``candidates`` (``confidences``: its
+        S_conf per candidate, kept for ``frontier_choice="confidence"``)."""
         me = self._node(node, t)
         me.t_obs, me.visited = t, True
         if knowledge is not None:
@@ -54,6 +56,8 @@ class ActionMemory:
         for i, c in enumerate(candidates):
             cand = self._node(c, t)
             cand.t_obs = t
+            if confidences is not None:
+                cand.confidence = float(confidences[i])
             self._set_score(node, c, 0.0 if cand.visited else float(scores[i]))
             length = 1.0 if lengths is None else float(lengths[i])
             self.lengths.setdefault(node, {})[c] = self.lengths.setdefault(c, {})[node] = length

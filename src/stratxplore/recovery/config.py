@@ -33,9 +33,10 @@ class RecoveryConfig:
     novelty_reference: Literal["memory", "current"] = "memory"  # S_novel against sum M, or the current viewpoint's K
 
     # Ablations: scores left out of S (S_act and S_recency become 1, S_novel and S_align 0), and other ways to pick
-    # the target among the same frontiers (RecoveryModule also takes an oracle).
+    # the target among the same frontiers (RecoveryModule also takes an oracle): best S, uniform (seeded), fewest
+    # metres, or the highest S_conf the planner gave the frontier when it was last a candidate (not the paper's).
     dropped_scores: tuple[str, ...] = ()  # any of "action", "recency", "novelty", "alignment"
-    frontier_choice: Literal["score", "random", "nearest"] = "score"  # best S, uniform (seeded), fewest metres
+    frontier_choice: Literal["score", "random", "nearest", "confidence"] = "score"
     seed: int = 0  # of frontier_choice="random", mixed with the episode's start
 
     def __post_init__(self):
@@ -50,7 +51,7 @@ class RecoveryConfig:
                               ("dtw_denominator", ("product", "product_plus_one", "warping_path")),
                               ("novelty_measure", ("inverse_cosine", "l2")),
                               ("alignment_gate", ("action", "decayed_action")),
-                              ("frontier_choice", ("score", "random", "nearest"))):
+                              ("frontier_choice", ("score", "random", "nearest", "confidence"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         unknown = set(self.dropped_scores) - set(SCORES)

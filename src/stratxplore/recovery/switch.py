@@ -62,7 +62,7 @@ class RecoveryModule:
         if self.start is None:
             self.start = inp.node
         self.memory.observe(self.t, inp.node, inp.candidates, inp.action_scores, inp.lengths, inp.knowledge,
-                            inp.candidate_knowledge)
+                            inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
         decision = Decision(False)
@@ -87,6 +87,9 @@ class RecoveryModule:
         elif self.config.frontier_choice == "random":
             rng = np.random.default_rng([self.config.seed, zlib.crc32(self.start.encode()), self.t])
             target = nodes[int(rng.integers(len(nodes)))]
+        elif self.config.frontier_choice == "confidence":  # ties: the scores' order
+            conf = self.memory.nodes
+            target = max(nodes, key=lambda f: (conf[f].confidence, -nodes.index(f)))
         else:  # nearest: the fewest metres along the known graph
             dist = self.memory.shortest_paths(here)[0]
             target = min(nodes, key=lambda f: (dist[f], nodes.index(f)))

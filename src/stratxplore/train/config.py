@@ -28,11 +28,16 @@ class TrainConfig:
     max_steps: int = 15  # actions per episode
     loss_lambda: float = 0.4  # L = lambda * CE(action) + (1 - lambda) * confidence loss
     d_max: float = 3.0
-    # "duet": a teacher-forced and a sampled rollout per batch; "teacher_forced": the first only.
-    recipe: Literal["duet", "teacher_forced"] = "teacher_forced"
+    # "duet": a teacher-forced and a sampled rollout per batch; "teacher_forced": the first only; "on_policy": a
+    # greedy rollout (the deployed planner's states) and a sampled one.
+    recipe: Literal["duet", "teacher_forced", "on_policy"] = "teacher_forced"
     sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
-    # "progress" (BCE), the paper's 1 - d_c / d_max (MSE), or the released code's softmax over -d_c (MSE).
-    confidence_target: Literal["progress", "paper", "softmax"] = "progress"
+    # "progress" (BCE), "remaining" (1 - d_c / d_max to the reference not yet passed, BCE), the paper's
+    # 1 - d_c / d_max (MSE), or the released code's softmax over -d_c (MSE).
+    confidence_target: Literal["progress", "remaining", "paper", "softmax"] = "progress"
+    # "all", or "confidence": the planner frozen, only the recovery-confidence head learns (its loss alone), so
+    # the planner acts exactly as before; with a frozen planner every epoch validates the same, the last is kept.
+    trainable: Literal["all", "confidence"] = "all"
     deviation_labels: Literal["paper", "swapped"] = "paper"  # DP's classes; the released code swaps 1 and 2
     batched_forward: bool = True  # one planner forward over all steps of a teacher-forced rollout
     forward_buckets: int = 4  # ... split into this many groups of rows of similar graph size (less padding)
@@ -59,9 +64,9 @@ class TrainConfig:
     pretrain_steps: int = 1000
 
     def __post_init__(self):
-        for name, allowed in (("dataset", ("r2r", "r4r")), ("recipe", ("duet", "teacher_forced")),
-                              ("deviation_labels", ("paper", "swapped")),
-                              ("confidence_target", ("progress", "paper", "softmax"))):
+        for name, allowed in (("dataset", ("r2r", "r4r")), ("recipe", ("duet", "teacher_forced", "on_policy")),
+                              ("deviation_labels", ("paper", "swapped")), ("trainable", ("all", "confidence")),
+                              ("confidence_target", ("progress", "remaining", "paper", "softmax"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.embedding not in EMBEDDING_DIMS:

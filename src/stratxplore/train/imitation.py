@@ -10,12 +10,16 @@ Per batch (``recipe="duet"``, DUET's recipe) two rollouts:
   go through it as one batch (``batched_forward``; step by step gives the same loss);
 - sampled: the agent takes a sample of the planner's distribution over stopping and its current candidates (never
   a far frontier), and every state it reaches is labelled by the teacher. This is where it sees being off course.
-``recipe="teacher_forced"`` keeps the first only.
+``recipe="teacher_forced"`` keeps the first only; ``recipe="on_policy"`` replaces it with a greedy rollout, the
+states the deployed planner reaches (where its confidence is judged).
 
 Loss: ``lambda * CE(action) + (1 - lambda) * confidence loss``, each averaged over agent-steps, the sampled steps
 weighted by ``sample_weight``. The confidence target is ``"progress"`` (``recovery.targets.progress_targets``,
-binary cross-entropy) or ``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference
-node, mean squared error).
+binary cross-entropy), ``"remaining"`` (``recovery.targets.remaining_targets``: the paper's target measured to
+the reference not yet passed, binary cross-entropy) or
+``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference node, mean squared error).
+With ``trainable="confidence"`` the planner is frozen and the loss is the confidence loss alone: the head learns
+on the planner's own states, and the planner's actions do not change.
 """
 
 import zlib
@@ -30,7 +34,7 @@ from ..agents.neural import NeuralPolicy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
-from ..recovery.targets import confidence_targets, progress_targets, remaining_reference
+from ..recovery.targets import confidence_targets, progress_targets, remaining_reference, remaining_targets
 from .config import TrainConfig
 
 
@@ -66,6 +70,8 @@ def confidence_labels(observations: Sequence[Observation], graphs: Mapping[str, 
         if variant in ("paper", "softmax"):
             variant_name = "softmax" if variant == "softmax" else "one_minus_distance"
             y = confidence_targets(d[cands][:, ref].min(axis=1), d_max, variant_name)
+        elif variant == "remaining":
+            y = remaining_targets(d[cands][:, remaining_reference(ref, visited[o.instr_id])].min(axis=1), d_max)
         else:
             goal = ref[-1]
             remaining = remaining_reference(ref, visited[o.instr_id])
@@ -76,7 +82,7 @@ def confidence_labels(observations: Sequence[Observation], graphs: Mapping[str, 
 
 def confidence_loss(out: dict, batch: dict, conf_target: torch.Tensor, variant: str) -> torch.Tensor:
     """The confidence loss summed over the rows (each row the mean over its candidates): MSE to the paper's
-    target (and to the released code's softmax), or BCE to the progress target."""
+    target (and to the released code's softmax), or BCE to the progress and remaining-path targets."""
     conf_target = conf_target.to(out["confidence"].device)
     if variant in ("paper", "softmax"):
         per_slot = (out["confidence"].float() - conf_target) ** 2
@@ -271,17 +277,20 @@ def trim(batch: dict) -> dict:
 
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
-            variant: str, d_max: float, seed: int, buckets: int = 1) -> Supervision:
-    """Act by samples over stop and the current candidates; the teacher labels every state reached. Each episode
-    draws from its own generator, seeded by ``seed`` and its instr_id, so the samples do not depend on which
-    process or batch row it is in. The rollout runs without gradients; the states it reached are then
-    supervised in one batched forward (as the teacher-forced ones): cheaper than a graph kept over every step."""
+            variant: str, d_max: float, seed: int, buckets: int = 1, greedy: bool = False,
+            head_only: bool = False) -> Supervision:
+    """Act by samples over stop and the current candidates (``greedy``: act as the deployed planner does, its best
+    node anywhere on the map); the teacher labels every state reached. Each episode draws from its own generator,
+    seeded by ``seed`` and its instr_id, so the samples do not depend on which process or batch row it is in. The
+    rollout runs without gradients; the states it reached are then supervised in one batched forward (as the
+    teacher-forced ones): cheaper than a graph kept over every step. ``head_only`` (the planner frozen): only the
+    confidence head is trained, on the inputs it read during the rollout, with no second forward."""
     generators = {ep.instr_id: torch.Generator().manual_seed(zlib.crc32(f"{seed}:{ep.instr_id}".encode()))
                   for ep in episodes}
     env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
     obs = env.reset(episodes)
     policy.reset(obs)
-    steps = []
+    steps, head_inputs, correct = [], [], 0
     for _ in range(max_steps):
         active = [o for o in obs if not o.done]
         if not active:
@@ -289,17 +298,46 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
         batch, target, conf = label(active)
         with torch.no_grad():
             out = policy.model(batch)
-        steps.append((batch, target, conf))
-        probs = torch.softmax(out["logits"].float(), -1).cpu()
-        cand_node = batch["cand_node"].cpu()
-        actions = {}
-        for i, o in enumerate(active):
-            options = torch.cat([torch.zeros(1, dtype=torch.long), cand_node[i, :len(o.candidates)]])
-            p = probs[i, options]
-            k = int(options[torch.multinomial(p / p.sum(), 1, generator=generators[o.instr_id])])
-            actions[o.instr_id] = None if k == 0 else policy.maps[o.instr_id].nodes[k - 1]
+        correct += int((out["logits"].argmax(-1).cpu() == target).sum())
+        if head_only:
+            head_inputs.append((out["confidence_input"].float(), batch["cand_mask"], conf))
+        else:
+            steps.append((batch, target, conf))
+        if greedy:
+            actions = {o.instr_id: p.action(o) for o, p in zip(active, policy.decode(active, batch, out))}
+        else:
+            actions = sample_candidates(policy, active, batch, out, generators)
         obs = env.step([actions.get(o.instr_id) for o in obs])
-    return supervise(policy, *stack(steps), buckets, variant)
+    if head_only:
+        features, mask, conf = (concat_padded(list(t)) for t in zip(*head_inputs))
+        total = head_supervision(policy.model, features, mask, conf, variant)
+    else:
+        total = supervise(policy, *stack(steps), buckets, variant)
+    return Supervision(total.ce, total.conf, total.steps, correct)
+
+
+def sample_candidates(policy: NeuralPolicy, active: Sequence[Observation], batch: dict, out: dict,
+                      generators: dict) -> dict:
+    """Each agent's move drawn from the planner's distribution restricted to stopping and its candidates."""
+    probs = torch.softmax(out["logits"].float(), -1).cpu()
+    cand_node = batch["cand_node"].cpu()
+    actions = {}
+    for i, o in enumerate(active):
+        options = torch.cat([torch.zeros(1, dtype=torch.long), cand_node[i, :len(o.candidates)]])
+        p = probs[i, options]
+        k = int(options[torch.multinomial(p / p.sum(), 1, generator=generators[o.instr_id])])
+        actions[o.instr_id] = None if k == 0 else policy.maps[o.instr_id].nodes[k - 1]
+    return actions
+
+
+def head_supervision(model, features: torch.Tensor, mask: torch.Tensor, conf_target: torch.Tensor,
+                     variant: str) -> Supervision:
+    """The confidence loss alone, from what the confidence head read ((S, C, F) ``features``, (S, C) ``mask``):
+    with the planner frozen, nothing before the head needs a forward again."""
+    logits = model.confidence(features).squeeze(-1)
+    out = {"confidence": torch.sigmoid(logits), "confidence_logits": logits}
+    return Supervision(torch.zeros(()), confidence_loss(out, {"cand_mask": mask.to(logits.device)}, conf_target,
+                                                        variant), len(mask))
 
 
 def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
@@ -311,22 +349,28 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
 
     The averages over agent-steps divide by the steps of every process, and gradients are averaged over the
     processes afterwards, so the update is the one of the whole batch in one process."""
-    kind = config.confidence_target
-    tf = teacher_forced(policy, episodes, graphs, max_steps=config.max_steps, variant=kind, d_max=config.d_max,
-                        batched=config.batched_forward, buckets=config.forward_buckets, cache=cache)
-    parts = [(tf, 1.0)]
-    if config.recipe == "duet":
-        parts.append((sampled(policy, episodes, graphs, max_steps=config.max_steps, variant=kind,
-                              d_max=config.d_max, seed=seed, buckets=config.forward_buckets), config.sample_weight))
+    kind, head_only = config.confidence_target, config.trainable == "confidence"
+    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, buckets=config.forward_buckets)
+    parts = []
+    if config.recipe in ("teacher_forced", "duet"):
+        parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
+                                     **rollout), 1.0))
+    if config.recipe == "on_policy":
+        parts.append((sampled(policy, episodes, graphs, seed=seed, greedy=True, head_only=head_only, **rollout), 1.0))
+    if config.recipe in ("duet", "on_policy"):
+        parts.append((sampled(policy, episodes, graphs, seed=seed, head_only=head_only, **rollout),
+                      config.sample_weight))
     weighted_steps = torch.tensor([float(sum(w * p.steps for p, w in parts))])
     if world > 1:
         torch.distributed.all_reduce(weighted_steps)
     denominator = float(weighted_steps) / world
     ce = sum(w * p.ce for p, w in parts) / denominator
     conf = sum(w * p.conf for p, w in parts) / denominator
-    loss = config.loss_lambda * ce + (1 - config.loss_lambda) * conf
+    # Only the confidence head learns under ``head_only``: the action loss has no gradient to give it.
+    loss = conf if head_only else config.loss_lambda * ce + (1 - config.loss_lambda) * conf
+    first = parts[0][0]
     stats = {"loss": loss.item(), "ce": ce.item(), "confidence_loss": conf.item(),
-             "accuracy": tf.correct / max(tf.steps, 1), "steps": tf.steps}
+             "accuracy": first.correct / max(first.steps, 1), "steps": first.steps}
     if len(parts) > 1:
         stats.update(sampled_steps=parts[1][0].steps, sampled_accuracy=parts[1][0].correct / max(parts[1][0].steps, 1))
     return loss, stats

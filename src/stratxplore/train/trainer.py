@@ -166,6 +166,9 @@ class Trainer:
         self.observations = observations or make_views(config, self.source)
         torch.set_num_threads(config.threads or available_cores())
         self.model = StratXplorePlanner(config.model).to(self.device)
+        if config.trainable == "confidence":
+            for name, p in self.model.named_parameters():
+                p.requires_grad_(name.startswith("confidence."))
         trainable = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = torch.optim.AdamW(trainable, lr=config.lr, weight_decay=config.weight_decay)
         self.context = local_context(config.model, self.source, self.graphs, self.observations)
@@ -280,7 +283,7 @@ class Trainer:
             self.state["history"].append({"epoch": epoch, **metrics})
             # The best checkpoint is chosen on val_seen (SR + SPL): val_unseen is what it is reported on.
             score = selection_score(metrics, cfg.select_on)
-            improved = score > self.state["best"]
+            improved = score > self.state["best"] or cfg.trainable == "confidence"
             if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
             self.save("last.pt")
@@ -292,6 +295,9 @@ class Trainer:
 
     def train_step(self, episodes) -> dict:
         self.model.train()
+        if self.config.trainable == "confidence":  # the frozen planner acts as it will when deployed
+            self.model.eval()
+            self.model.confidence.train()
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
             loss, stats = imitation_loss(self.policy, episodes, self.graphs, self.config,
                                          self.config.seed * 1_000_003 + self.state["step"], self.world,
