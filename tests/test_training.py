@@ -275,5 +275,6 @@ def test_the_greedy_rollout_acts_as_the_deployed_planner(glove_obs, graphs, val_
         for ep, a in zip(episodes, actions):
             if a is not None:
                 paths[ep.instr_id] += [a] if isinstance(a, str) else list(a)
+    assert any(len(p) > 2 for p in paths.values())  # the policy did walk, not stop at once
     for t in trajectories:
         assert [p[0] for p in t["trajectory"]] == paths[t["instr_id"]]

@@ -13,15 +13,13 @@ import numpy as np
 
 from stratxplore.agents.neural import NeuralPolicy
 from stratxplore.data.source import DataSource
-from stratxplore.env.batch import BatchEnv
 from stratxplore.env.graph import GraphStore
 from stratxplore.experiments.confidence_study import roc_auc
-from stratxplore.experiments.step_log import split_sample
+from stratxplore.experiments.step_log import greedy_decisions, split_sample
 from stratxplore.recovery.targets import (
     confidence_targets,
     off_course,
     progress_targets,
-    remaining_reference,
     remaining_targets,
 )
 
@@ -36,33 +34,16 @@ def main() -> None:
     graphs = GraphStore(source)
     policy = NeuralPolicy.from_checkpoint(args.checkpoint, source, graphs)
     episodes = split_sample(source, graphs, args.split, args.episodes)
-    env, rows = BatchEnv(graphs), []
-    for start in range(0, len(episodes), 64):
-        obs = env.reset(episodes[start:start + 64])
-        policy.reset(obs)
-        refs = {o.instr_id: [graphs[o.scan].node(v) for v in o.episode.path] for o in obs}
-        visited = {o.instr_id: set() for o in obs}
-        for _ in range(15):
-            if env.done:
-                break
-            actions = []
-            for o, out in zip(obs, policy.evaluate(obs)):
-                if o.done:
-                    actions.append(None)
-                    continue
-                visited[o.instr_id].add(o.node)
-                ref, d = refs[o.instr_id], graphs[o.scan].distances
-                remaining = remaining_reference(ref, visited[o.instr_id])
-                cands = [c.ix for c in o.candidates]
-                if cands:
-                    to_remaining = d[cands][:, remaining].min(1)
-                    rows.append((not off_course(d[o.node, remaining].min()),
-                                 progress_targets(d[o.node, cands], d[cands, ref[-1]], d[o.node, ref[-1]],
-                                                  to_remaining).max(),
-                                 confidence_targets(d[cands][:, ref].min(1)).max(),
-                                 remaining_targets(to_remaining).max(), out.confidences.max()))
-                actions.append(out.action(o))
-            obs = env.step(actions)
+    rows = []
+    for o, out, ref, remaining in greedy_decisions(policy, episodes, graphs, progress=False):
+        d, cands = graphs[o.scan].distances, [c.ix for c in o.candidates]
+        if not cands:
+            continue
+        to_remaining = d[cands][:, remaining].min(1)
+        rows.append((not off_course(d[o.node, remaining].min()),
+                     progress_targets(d[o.node, cands], d[cands, ref[-1]], d[o.node, ref[-1]], to_remaining).max(),
+                     confidence_targets(d[cands][:, ref].min(1)).max(), remaining_targets(to_remaining).max(),
+                     out.confidences.max()))
     table = np.array(rows, float)
     on = table[:, 0] > 0
     print(f"{args.split}: {len(table)} steps, {100 * (1 - on.mean()):.1f}% off course")

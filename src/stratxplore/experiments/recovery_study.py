@@ -95,8 +95,10 @@ def calibrate_threshold(policy: Policy, observations: ObjectObservations, config
     result = {"grid": rows, "by": by}
     allowed = rows
     if spl_tolerance is not None:
-        alone = wrapped_run(policy, observations, replace(config, confidence_threshold=0.0, switch_candidates="all"),
-                            episodes, graphs, max_steps, progress)
+        # The planner alone: the paper's switch at 0 never fires; the grid holds that run when it tests every candidate.
+        never = replace(config, confidence_threshold=0.0, switch_candidates="all")
+        alone = next((r for r in rows if replace(config, confidence_threshold=r["confidence_threshold"]) == never),
+                     None) or wrapped_run(policy, observations, never, episodes, graphs, max_steps, progress)
         floor = alone["spl"] - spl_tolerance
         allowed = [r for r in rows if r["spl"] >= floor] or [max(rows, key=lambda r: r["spl"])]
         result.update(alone=alone, spl_tolerance=spl_tolerance,

@@ -33,10 +33,10 @@ def split_sample(source, graphs, split: str, n: int | None) -> list[Episode]:
     return fixed_sample(load_task("r2r", split, source, graphs), n)
 
 
-def greedy_steps(policy: Policy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                 batch_size: int = 64, progress: bool = True) -> list[Step]:
-    """Every decision of the policy acting greedily (as ``PolicyAgent``) on ``episodes``."""
-    out: list[Step] = []
+def greedy_decisions(policy: Policy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
+                     batch_size: int = 64, progress: bool = True):
+    """Yield (observation, the policy's output, the reference path's node indices, the part not yet passed) at every
+    decision of the policy acting greedily (as ``PolicyAgent``) on ``episodes``."""
     env = BatchEnv(graphs)
     for start in tqdm(range(0, len(episodes), batch_size), desc="rollouts", unit="batch", disable=not progress):
         obs = env.reset(episodes[start:start + batch_size])
@@ -46,18 +46,23 @@ def greedy_steps(policy: Policy, episodes: Sequence[Episode], graphs: Mapping[st
         for _ in range(max_steps):
             if env.done:
                 break
-            outputs = policy.evaluate(obs)
             actions = []
-            for o, p in zip(obs, outputs):
+            for o, p in zip(obs, policy.evaluate(obs)):
                 if o.done:
                     actions.append(None)
                     continue
                 visited[o.instr_id].add(o.node)
-                remaining = remaining_reference(refs[o.instr_id], visited[o.instr_id])
-                action = p.action(o)
-                conf = float(np.max(p.confidences)) if len(p.confidences) else float("nan")
-                to_remaining = float(graphs[o.scan].distances[o.node, remaining].min())
-                out.append(Step(o.instr_id, o.step, to_remaining, conf, action is None))
-                actions.append(action)
+                yield o, p, refs[o.instr_id], remaining_reference(refs[o.instr_id], visited[o.instr_id])
+                actions.append(p.action(o))
             obs = env.step(actions)
+
+
+def greedy_steps(policy: Policy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
+                 batch_size: int = 64, progress: bool = True) -> list[Step]:
+    """Every decision of the policy acting greedily (as ``PolicyAgent``) on ``episodes``."""
+    out: list[Step] = []
+    for o, p, _, remaining in greedy_decisions(policy, episodes, graphs, max_steps, batch_size, progress):
+        conf = float(np.max(p.confidences)) if len(p.confidences) else float("nan")
+        to_remaining = float(graphs[o.scan].distances[o.node, remaining].min())
+        out.append(Step(o.instr_id, o.step, to_remaining, conf, p.action(o) is None))
     return out

@@ -57,7 +57,7 @@ def remaining_targets(candidate_to_remaining: np.ndarray, d_max: float = 3.0) ->
     candidate, so the progress target's largest value is 1 wherever the agent is (on the committed planner's
     val_seen steps, 99% of them): a head that learns it says nothing about being lost. As a detector of being on
     course, the largest target over the candidates reaches a ROC AUC of 0.86 on those steps; the progress
-    target's 0.49 and the paper's 0.74."""
+    target's 0.49 and the paper's 0.74 (``tools/confidence_target_bound.py``)."""
     return np.clip(1.0 - np.asarray(candidate_to_remaining, dtype=float) / d_max, 0.0, 1.0).astype(np.float32)
 
 
