@@ -32,3 +32,20 @@ def test_random_walk_is_seeded_and_independent_of_batching(source, graphs):
     assert all(len(t["trajectory"]) == 6 for t in a)  # start + 5 moves
     report = evaluate(a, episodes, graphs)  # every move is between neighbours: passes the strict check
     assert 0 <= report.summary["sr"] < 50
+
+
+def test_the_neural_policy_scores_every_node_of_its_map(glove_obs, graphs, val_seen):
+    """``node_scores`` (read by ``frontier_choice="planner"``): the planner's probability of every node of its map,
+    the current one and each candidate after the first step, and they share one softmax with the stop token."""
+    from conftest import tiny_policy
+    from stratxplore.env.batch import BatchEnv
+
+    policy = tiny_policy(glove_obs.views, graphs)
+    env = BatchEnv(graphs)
+    observations = env.reset(val_seen[:3])
+    policy.reset(observations)
+    for o, out in zip(observations, policy.evaluate(observations)):
+        assert set(out.node_scores) == {o.viewpoint} | {c.viewpoint_id for c in o.candidates}
+        assert 0 < sum(out.node_scores.values()) < 1  # the stop token has the rest
+        if not out.stop:  # the policy's own move goes to the node it scores highest
+            assert out.choice[-1] == max(out.node_scores, key=out.node_scores.get)

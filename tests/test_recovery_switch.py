@@ -134,6 +134,29 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert not (tmp_path / "default.recovery.json").exists()
 
 
+def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_path, capsys):
+    from pathlib import Path
+
+    from stratxplore.cli.main import main
+    from stratxplore.recovery.config import LEARNED_FEATURES
+
+    checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
+    out = tmp_path / "calibration"
+    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--episodes", "6",
+                 "--thresholds", "0.5", "--frontier-choice", "learned", "--frontier-train-episodes", "24",
+                 "--out", str(out), "--quiet"]) == 0
+    result = json.loads(out.with_suffix(".json").read_text())
+    scorer = result["frontier_scorer"]
+    assert scorer["train"]["decisions"] > 0 and scorer["train_episodes"] == 24
+    assert result["switch"]["frontier_choice"] == "learned"
+    assert result["switch"]["frontier_weights"] == pytest.approx(scorer["weights"], abs=1e-6)
+    assert len(scorer["weights"]) == len(LEARNED_FEATURES)
+    # The fit picks the frontier closest to the goal on its own decisions at least as often as the paper's S does.
+    assert scorer["train"]["learned"]["picks_closest"] >= scorer["train"]["score"]["picks_closest"]
+    assert "frontier scorer: picks the frontier closest to the goal" in capsys.readouterr().out
+    assert "The learned frontier choice" in out.with_suffix(".md").read_text()
+
+
 def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
     from pathlib import Path
 
@@ -247,6 +270,24 @@ def test_the_confidence_choice_takes_the_frontier_the_planner_was_surest_of_when
         RecoveryConfig(frontier_choice="best")
 
 
+def test_the_planner_choice_takes_the_frontier_the_whole_graph_planner_scores_highest_now():
+    def explore(config, now):
+        """a sees b, c, e; the agent walks a -> b -> d; at d nobody is confident and the planner scores its map."""
+        module = RecoveryModule(np.zeros((0, 2)), 2, config)
+        module.step(StepInput("a", ["b", "c", "e"], [0.3, 0.6, 0.1], [0.9, 0.9, 0.9], lengths=[1.0, 4.0, 2.0]))
+        module.step(StepInput("b", ["a", "d"], [0.5, 0.5], [0.9, 0.9], lengths=[1.0, 1.0]))
+        return module.step(StepInput("d", ["b"], [1.0], [0.1], lengths=[1.0], frontier_scores=now))
+
+    planner = RecoveryConfig(frontier_choice="planner")
+    chosen = explore(planner, {"a": 0.1, "b": 0.2, "c": 0.1, "e": 0.3, "d": 0.3})
+    assert chosen.selection.target == "e" and chosen.route == ["b", "a", "e"]  # S_act alone would pick c
+    assert explore(RecoveryConfig(), {"e": 0.9}).selection.target == "c"  # the paper's S ignores these scores
+    assert explore(planner, {"e": 0.2, "c": 0.2}).selection.target == "c"  # a tie: the scores' order
+    assert explore(planner, {"c": 0.4}).selection.target == "c"  # a frontier the planner does not score counts 0
+    with pytest.raises(ValueError, match="scores its whole map"):
+        explore(planner, None)
+
+
 def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(monkeypatch):
     from stratxplore.experiments import recovery_study
 
@@ -266,3 +307,8 @@ def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(mon
     assert calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5), spl_tolerance=None)["chosen"] == 0.5
     assert calibrate(None, None, config, [], {}, (0.3, 0.5), spl_tolerance=1)["chosen"] == 0.3  # none close: best SPL
     assert "at most 2 below the planner alone's" in calibrate(None, None, config, [], {}, (0.2,))["by"]
+    assert not calibrate(None, None, config, [], {}, (0.2,))["off"]
+    metrics[0.0] = (42.0, 35.0)  # the planner alone beats every threshold on SR: the switch is turned off
+    for tolerance in (2.0, None):
+        off = calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5), spl_tolerance=tolerance)
+        assert off["off"] and off["chosen"] == 0.0 and off["alone"]["sr"] == 42.0

@@ -148,7 +148,8 @@ class NeuralPolicy:
             if target != 0 and self.step_limit is not None and o.step >= self.step_limit - 1:
                 best = max(stop_here, key=stop_here.get)
                 target, choice = (0, None) if best == o.viewpoint else (target, m.route(o.viewpoint, best))
-            results.append(PolicyOutput(scores, conf[i, :n].astype(float), target == 0, choice))
+            nodes = {v: float(probs[i, k + 1]) for k, v in enumerate(m.nodes)}
+            results.append(PolicyOutput(scores, conf[i, :n].astype(float), target == 0, choice, nodes))
         return results
 
     def evaluate(self, observations: Sequence[Observation]) -> list[PolicyOutput]:

@@ -1,7 +1,7 @@
 """The planner interface of the recovery module: per step, action scores over the candidates, a recovery
 confidence per candidate, and whether to stop. ``PolicyAgent`` acts on a policy greedily (exploit only)."""
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -17,6 +17,8 @@ class PolicyOutput:
     stop: bool
     choice: str | list[str] | None = None  # the policy's own move when it is not its best candidate
     # (a planner over the whole graph may pick a frontier further away: a route to walk)
+    node_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its probability of each node
+    # of its map, far frontiers included (``frontier_choice="planner"`` explores the one it rates highest)
 
     def action(self, observation: Observation):
         """What the policy wants done: None to stop, else a viewpoint or a route."""

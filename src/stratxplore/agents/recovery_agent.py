@@ -67,7 +67,8 @@ class RecoveryAgent:
                 node=o.viewpoint, candidates=[c.viewpoint_id for c in o.candidates],
                 action_scores=out.action_scores, confidences=out.confidences,
                 lengths=[c.rel_distance for c in o.candidates],
-                knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views]))
+                knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views],
+                frontier_scores=out.node_scores))
             if decision.explore:
                 log = self.logs[o.instr_id]
                 log.explorations += 1
@@ -82,7 +83,7 @@ class RecoveryAgent:
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
-                 "frontier_choice")
+                 "frontier_choice", "frontier_weights")
 
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:

@@ -19,6 +19,7 @@ from ..env.graph import GraphStore
 from ..env.tasks import DATASETS, load_task
 from ..eval.metrics import SPL_REFERENCES
 from ..features.embeddings import EMBEDDINGS
+from ..recovery.config import FRONTIER_CHOICES
 
 AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
 
@@ -161,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                 "nothing is saved)")
     p.add_argument("--unseen-episodes", type=int, help="report val_unseen on a fixed random sample of N episodes "
                                                        "(default: all of it; R4R val_unseen has 45,234)")
+    p.add_argument("--frontier-train-episodes", type=int, default=3000, metavar="N",
+                   help="with --frontier-choice learned: fit the frontier scorer on the explorations of a fixed "
+                        "sample of N train instructions (checked on 300 val_seen ones), then calibrate with it")
     p.add_argument("--dataset", choices=DATASETS, default="r2r")
     _planner_args(p)
     _switch_args(p)
@@ -332,9 +336,11 @@ def _switch_args(p):
     g.add_argument("--cooldown", type=int, help="steps after an exploration in which the switch does not fire")
     g.add_argument("--free-routes", action=argparse.BooleanOptionalAction, default=None,
                    help="routes to frontiers are not charged to the policy's move budget")
-    g.add_argument("--frontier-choice", choices=("score", "random", "nearest", "confidence"),
-                   help="where to explore: the paper's best S (score), or the frontier given the highest S_conf "
-                        "when it was last a candidate (confidence); random and nearest are ablations")
+    g.add_argument("--frontier-choice", choices=FRONTIER_CHOICES,
+                   help="where to explore: the paper's best S (score), the frontier given the highest S_conf "
+                        "when it was last a candidate (confidence), the one the planner scores highest over its "
+                        "whole map when the switch fires (planner), or a learned score (learned: `study recovery "
+                        "--calibrate` fits it); random and nearest are ablations")
 
 
 def _switch_overrides(args) -> dict:
@@ -533,10 +539,24 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     policy = factory.neural_policy()
     base = factory.recovery_config(saved=False)
     seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
+    scorer = None
+    if base.frontier_choice == "learned" and base.frontier_weights is None:
+        from ..experiments.frontier_learning import fit_frontier_scorer
+
+        train = fixed_sample(load_task(args.dataset, "train", source, graphs), args.frontier_train_episodes)
+        base, scorer = fit_frontier_scorer(policy, policy.observations, base, train, fixed_sample(seen, 300), graphs,
+                                           args.max_steps, progress=not args.quiet)
+        held = scorer["held_out"]
+        print(f"frontier scorer: picks the frontier closest to the goal in {held['learned']['picks_closest']:.1%} of "
+              f"{held['decisions']} held-out val_seen explorations (the paper's S {held['score']['picks_closest']:.1%}"
+              f", the nearest {held['nearest']['picks_closest']:.1%}, the planner "
+              f"{held['planner']['picks_closest']:.1%})")
     result = calibrate_threshold(policy, policy.observations, base, seen, graphs, args.thresholds or CALIBRATION_GRID,
                                  args.max_steps, progress=not args.quiet,
                                  spl_tolerance=None if args.spl_tolerance == "none" else float(args.spl_tolerance))
     chosen = replace(base, confidence_threshold=result["chosen"])
+    if result["off"]:
+        chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
     switch = {name: getattr(chosen, name) for name in SWITCH_FIELDS}
     unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)
     alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all")  # never fires
@@ -546,7 +566,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
               for label, config in (("the planner alone", alone), ("chosen", chosen))]
     result.update(dataset=args.dataset, chosen_on="val_seen", reported_on="val_unseen", report=report, switch=switch,
                   checkpoint=str(args.checkpoint), episodes=args.episodes, unseen_episodes=len(unseen),
-                  max_steps=args.max_steps)
+                  max_steps=args.max_steps, **({"frontier_scorer": scorer} if scorer else {}))
     table = calibration_markdown(result)
     print(table)
     out = args.out or Path("results/recovery_calibration")
@@ -554,7 +574,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     atomic_write(out.with_suffix(".md"), lambda f: f.write(table + "\n"))
     if args.episodes is None:
         saved = save_recovery_settings(args.checkpoint, chosen, chosen_on="val_seen", by=result["by"],
-                                       grid=result["grid"])
+                                       grid=result["grid"], **({"frontier_scorer": scorer} if scorer else {}))
         print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
     return 0
 
@@ -633,7 +653,8 @@ def _study_ablations(args) -> int:
             observations, base = factory.observations(), factory.recovery_config(saved=False)
         bases[name] = asdict(base)
         results[name] = {split: run_ablations(policy, observations, base, eps, graphs, args.max_steps,
-                                              progress=not args.quiet) for split, eps in episodes.items()}
+                                              progress=not args.quiet, whole_map=name == "neural")
+                         for split, eps in episodes.items()}
     table = ablations_markdown(results, {split: len(eps) for split, eps in episodes.items()})
     print(table)
     write_json_atomic(args.out.with_suffix(".json"), {"checkpoint": str(args.checkpoint), "episodes": args.episodes,

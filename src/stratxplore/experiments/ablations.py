@@ -1,8 +1,8 @@
 """Upper bounds and ablations of the recovery module around one policy (the neural planner, the heuristic), on the
 same episodes: the switch never / always / with a ground-truth confidence / with the policy's own; each score left
-out; random, nearest and ideal (closest to the goal) frontiers; sweeps of gamma, the novelty gate, the ``S_act``
-gate and the exploration cap; the switch's options; the frontier-score options; the paper against the released
-code.
+out; random, nearest, the planner's own (for a planner over the whole map) and ideal (closest to the goal)
+frontiers; sweeps of gamma, the novelty gate, the ``S_act`` gate and the exploration cap; the switch's options; the
+frontier-score options; the paper against the released code.
 
 Every row: SR, SPL, TL, nDTW, the share of episodes where the switch fired, explorations per episode, episodes
 helped and hurt against the policy alone (the "never" row), and the AUC of the confidence the switch read.
@@ -39,8 +39,9 @@ class Ablation:
     ideal_frontier: bool = False  # the target is the candidate frontier closest to the goal
 
 
-def ablations(base: RecoveryConfig) -> list[Ablation]:
-    """The rows, around ``base`` (the settings the agent runs with)."""
+def ablations(base: RecoveryConfig, whole_map: bool = False) -> list[Ablation]:
+    """The rows, around ``base`` (the settings the agent runs with); ``whole_map``: the policy scores every node of
+    its map (``PolicyOutput.node_scores``), so the planner's own choice of frontier is a row too."""
     r = replace
     # c_thresh 0 over every candidate never fires (over the unvisited ones it still would, once all are visited).
     rows = [Ablation("never (the policy alone)", "switch", r(base, confidence_threshold=0.0, switch_candidates="all")),
@@ -50,6 +51,8 @@ def ablations(base: RecoveryConfig) -> list[Ablation]:
     rows += [Ablation(f"without {SYMBOLS[s]}", "scores", r(base, dropped_scores=(s,))) for s in SCORES]
     rows += [Ablation("random frontier", "choice", r(base, frontier_choice="random")),
              Ablation("nearest frontier", "choice", r(base, frontier_choice="nearest")),
+             *([Ablation("the planner's frontier (its scores over the map now)", "choice",
+                         r(base, frontier_choice="planner"))] if whole_map else []),
              Ablation("ideal frontier (closest to the goal)", "choice", base, ideal_frontier=True),
              Ablation("ground-truth confidence and ideal frontier", "choice", base, True, True)]
     rows += [Ablation(f"gamma {g}", "gamma", r(base, gamma=g)) for g in (0.0, 0.05, 0.1, 0.2, 0.5)]
@@ -107,13 +110,14 @@ def closest_to_goal(graphs: Mapping[str, NavGraph]):
 
 def run_ablations(policy: Policy, observations: ObjectObservations, base: RecoveryConfig,
                   episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                  progress: bool = True) -> list[dict]:
-    """One row per ablation on ``episodes``; rows with the same settings are run once."""
+                  progress: bool = True, whole_map: bool = False) -> list[dict]:
+    """One row per ablation on ``episodes`` (``whole_map`` as in ``ablations``); rows with the same settings are run
+    once."""
     auc = confidence_study(greedy_steps(policy, episodes, graphs, max_steps, progress=progress))["auc_on_course"]
     done: dict[tuple, dict] = {}
     baseline: dict[str, float] | None = None
     out = []
-    for row in ablations(base):
+    for row in ablations(base, whole_map):
         key = (row.config, row.true_confidence, row.ideal_frontier)
         if key not in done:
             wrapped = TrueConfidence(policy, graphs) if row.true_confidence else policy

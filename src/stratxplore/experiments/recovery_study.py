@@ -84,41 +84,64 @@ def calibrate_threshold(policy: Policy, observations: ObjectObservations, config
                         spl_tolerance: float | None = 2.0) -> dict:
     """Run the wrapped policy at each ``c_thresh`` of ``grid``; choose by SR, then SPL (two decimals), then the lower
     threshold (the switch that fires less), among the thresholds whose SPL is at most ``spl_tolerance`` below the
-    planner alone's on the same episodes (all of them when None; the best SPL when none is that close).
+    planner alone's on the same episodes (all of them when None; the best SPL when none is that close). When the
+    planner alone has a higher SR than the chosen threshold, the switch is turned off (``"off"``: c_thresh 0 over
+    every candidate, which never fires).
 
     Why the tolerance: SR alone picks a switch that explores in most episodes for a gain within the noise (a better
-    confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2."""
+    confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2.
+    Why "off": with ``switch_candidates="unvisited"`` even c_thresh 0 fires (once every candidate is visited), so
+    without it the grid cannot say that recovery does not pay (on R4R val_seen every threshold lost SR)."""
     rows = [{"confidence_threshold": c,
              **wrapped_run(policy, observations, replace(config, confidence_threshold=c), episodes, graphs,
                            max_steps, progress)} for c in sorted(grid)]
     by = "SR, then SPL, then the lower threshold"
-    result = {"grid": rows, "by": by}
+    # The planner alone: the paper's switch at 0 never fires; the grid holds that run when it tests every candidate.
+    never = replace(config, confidence_threshold=0.0, switch_candidates="all")
+    alone = next((r for r in rows if replace(config, confidence_threshold=r["confidence_threshold"]) == never),
+                 None) or wrapped_run(policy, observations, never, episodes, graphs, max_steps, progress)
+    result = {"grid": rows, "by": by, "alone": alone}
     allowed = rows
     if spl_tolerance is not None:
-        # The planner alone: the paper's switch at 0 never fires; the grid holds that run when it tests every candidate.
-        never = replace(config, confidence_threshold=0.0, switch_candidates="all")
-        alone = next((r for r in rows if replace(config, confidence_threshold=r["confidence_threshold"]) == never),
-                     None) or wrapped_run(policy, observations, never, episodes, graphs, max_steps, progress)
         floor = alone["spl"] - spl_tolerance
         allowed = [r for r in rows if r["spl"] >= floor] or [max(rows, key=lambda r: r["spl"])]
-        result.update(alone=alone, spl_tolerance=spl_tolerance,
+        result.update(spl_tolerance=spl_tolerance,
                       by=f"{by}, among those with SPL at most {spl_tolerance:g} below the planner alone's")
+    result["by"] += "; off where the planner alone has the higher SR"
     best = max(allowed, key=lambda r: (round(r["sr"], 2), round(r["spl"], 2)))  # max keeps the first of equals
-    return {**result, "chosen": best["confidence_threshold"]}
+    off = round(alone["sr"], 2) > round(best["sr"], 2)
+    return {**result, "chosen": 0.0 if off else best["confidence_threshold"], "off": off}
 
 
 def calibration_markdown(result: Mapping) -> str:
     task = result["dataset"].upper()
+    chosen = "the switch off (the planner alone)" if result["off"] else f"`c_thresh = {result['chosen']}`"
     lines = [f"Chosen on {task} {result['chosen_on']} ({len(result['grid'])} thresholds; {result['by']}): "
-             f"`c_thresh = {result['chosen']}`. Switch settings: {result['switch']}. Reported on {task} "
+             f"{chosen}. Switch settings: {result['switch']}. Reported on {task} "
              f"{result['reported_on']} ({result['unseen_episodes']} episodes).", "",
              "| split | c_thresh | TL | NE | SR | SPL | nDTW | switch fired (episodes) | explorations per episode |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     rows = [(result["chosen_on"], r) for r in result["grid"]]
-    if "alone" in result:
-        rows.append((f"{result['chosen_on']}, the planner alone", {"confidence_threshold": 0.0, **result["alone"]}))
+    rows.append((f"{result['chosen_on']}, the planner alone", {"confidence_threshold": 0.0, **result["alone"]}))
     rows += [(f"{result['reported_on']}, {r['row']}", r) for r in result["report"]]
     for split, r in rows:
         lines.append(f"| {split} | {r['confidence_threshold']} | {r['tl']:.2f} | {r['ne']:.2f} | {r['sr']:.2f} | "
                      f"{r['spl']:.2f} | {r['ndtw']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+    if "frontier_scorer" in result:
+        lines += ["", _scorer_markdown(result["frontier_scorer"])]
+    return "\n".join(lines)
+
+
+def _scorer_markdown(scorer: Mapping) -> str:
+    rules = ("score", "nearest", "planner", "learned")
+    lines = [f"The learned frontier choice: fit on the explorations of {scorer['train_episodes']} train instructions "
+             f"(the paper's choice at c_thresh {scorer['collected_at']}), checked on {scorer['held_out_episodes']} "
+             "val_seen ones. Share of explorations where each rule picks the frontier closest to the goal (metres "
+             "its pick leaves beyond that one's):", "",
+             "| explorations | " + " | ".join(rules) + " |", "|---|" + "---:|" * len(rules)]
+    for part in ("train", "held_out"):
+        row = scorer[part]
+        cells = [f"{row[r]['picks_closest']:.1%} ({row[r]['extra_metres']:.2f} m)" for r in rules]
+        lines.append(f"| {part.replace('_', '-')} ({row['decisions']}) | " + " | ".join(cells) + " |")
+    lines += ["", "Weights: " + ", ".join(f"{n} {w:+.3f}" for n, w in zip(scorer["features"], scorer["weights"]))]
     return "\n".join(lines)

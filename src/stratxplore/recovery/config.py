@@ -5,6 +5,10 @@ from dataclasses import dataclass
 from typing import Literal
 
 SCORES = ("action", "recency", "novelty", "alignment")  # S_act, S_recency, S_novel, S_align
+FRONTIER_CHOICES = ("score", "random", "nearest", "confidence", "planner", "learned")
+# What frontier_choice="learned" weighs, per frontier (recovery.frontier_scorer.frontier_features).
+LEARNED_FEATURES = ("S_act", "S_recency", "log S_novel", "S_align", "S normalised", "log(1 + metres)", "S_conf",
+                    "log planner score")
 
 
 @dataclass(frozen=True)
@@ -34,9 +38,13 @@ class RecoveryConfig:
 
     # Ablations: scores left out of S (S_act and S_recency become 1, S_novel and S_align 0), and other ways to pick
     # the target among the same frontiers (RecoveryModule also takes an oracle): best S, uniform (seeded), fewest
-    # metres, or the highest S_conf the planner gave the frontier when it was last a candidate (not the paper's).
+    # metres, the highest S_conf the planner gave the frontier when it was last a candidate, the highest score a
+    # planner over the whole graph gives it now, at the step the switch fires, or the best of a linear score of
+    # LEARNED_FEATURES with ``frontier_weights`` (fit by `study recovery --calibrate --frontier-choice learned`).
+    # Only "score" is the paper's.
     dropped_scores: tuple[str, ...] = ()  # any of "action", "recency", "novelty", "alignment"
-    frontier_choice: Literal["score", "random", "nearest", "confidence"] = "score"
+    frontier_choice: Literal["score", "random", "nearest", "confidence", "planner", "learned"] = "score"
+    frontier_weights: tuple[float, ...] | None = None  # one per LEARNED_FEATURES
     seed: int = 0  # of frontier_choice="random", mixed with the episode's start
 
     def __post_init__(self):
@@ -51,9 +59,14 @@ class RecoveryConfig:
                               ("dtw_denominator", ("product", "product_plus_one", "warping_path")),
                               ("novelty_measure", ("inverse_cosine", "l2")),
                               ("alignment_gate", ("action", "decayed_action")),
-                              ("frontier_choice", ("score", "random", "nearest", "confidence"))):
+                              ("frontier_choice", FRONTIER_CHOICES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.frontier_weights is not None:  # a JSON list becomes a tuple, so that the config stays hashable
+            object.__setattr__(self, "frontier_weights", tuple(float(w) for w in self.frontier_weights))
+            if len(self.frontier_weights) != len(LEARNED_FEATURES):
+                raise ValueError(f"frontier_weights: {len(self.frontier_weights)} weights, one per feature expected "
+                                 f"({', '.join(LEARNED_FEATURES)})")
         unknown = set(self.dropped_scores) - set(SCORES)
         if unknown:
             raise ValueError(f"dropped_scores: unknown scores {sorted(unknown)} (known: {', '.join(SCORES)})")

@@ -11,6 +11,7 @@
 Ties go to the larger ``S_act * S_recency``, then the more recent, then the earlier discovered frontier.
 """
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +44,10 @@ class FrontierScore:
     alignment: float  # S_align (0 when not aligned)
     score: float  # S
     probability: float  # S normalised over the candidates
+    # What else the module knows of the frontier, for frontier_choice="learned" (not in the paper's S):
+    distance: float = 0.0  # metres from the current node along the known graph
+    confidence: float = 0.0  # S_conf the planner gave it when it was last a candidate
+    planner: float = 0.0  # a whole-map planner's score of it now (StepInput.frontier_scores; 0 when none)
 
 
 @dataclass(frozen=True)
@@ -53,12 +58,14 @@ class FrontierSelection:
 
 
 def select_frontier(memory: ActionMemory, scene: SceneObjectMemory, entities: np.ndarray, t: int, start: str,
-                    current: str, config: RecoveryConfig = RecoveryConfig()) -> FrontierSelection:
-    """``entities``: (m, D) embeddings of the instruction's landmarks, in order (m may be 0)."""
+                    current: str, config: RecoveryConfig = RecoveryConfig(),
+                    frontier_scores: Mapping[str, float] | None = None) -> FrontierSelection:
+    """``entities``: (m, D) embeddings of the instruction's landmarks, in order (m may be 0); ``frontier_scores``:
+    a whole-map planner's scores now (kept in ``FrontierScore.planner``)."""
     nodes = memory.nodes
     # Only frontiers the agent can walk to in its known graph: after a relocation (a kidnapping) the part it came
     # from may be cut off.
-    reachable = memory.shortest_paths(current)[1]
+    metres, reachable = memory.shortest_paths(current)
     candidates = [f for f in memory.frontiers() if nodes[f].t_obs < t and f in reachable]
     if not candidates:
         return FrontierSelection([], None, [])
@@ -88,8 +95,11 @@ def select_frontier(memory: ActionMemory, scene: SceneObjectMemory, entities: np
     prob = normalise(score)
     order = sorted(range(len(candidates)), key=lambda i: (-score[i], -action[i] * recency[i],
                                                           -nodes[candidates[i]].t_obs, nodes[candidates[i]].order))
+    now = frontier_scores or {}
     ranked = [FrontierScore(candidates[i], nodes[candidates[i]].t_obs, float(action[i]), float(recency[i]),
-                            float(novelty[i]), float(alignment[i]), float(score[i]), float(prob[i])) for i in order]
+                            float(novelty[i]), float(alignment[i]), float(score[i]), float(prob[i]),
+                            float(metres[candidates[i]]), nodes[candidates[i]].confidence,
+                            float(now.get(candidates[i], 0.0))) for i in order]
     target = ranked[0].node
     path = memory.path(current, target, reachable)
     return FrontierSelection(ranked, target, path)

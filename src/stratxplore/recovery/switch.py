@@ -6,7 +6,7 @@ chosen frontier, one action), otherwise act as the policy wanted.
 """
 
 import zlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -14,6 +14,7 @@ import numpy as np
 from .action_memory import ActionMemory
 from .config import RecoveryConfig
 from .frontier import FrontierSelection, select_frontier
+from .frontier_scorer import learned_choice
 from .scene_memory import SceneObjectMemory
 
 
@@ -33,6 +34,8 @@ class StepInput:
     lengths: Sequence[float] | None = None  # metres to each candidate (1 each when unknown)
     knowledge: np.ndarray | None = None  # (D,) the current viewpoint's knowledge vector
     candidate_knowledge: np.ndarray | None = None  # (n, D) the direction knowledge toward each candidate
+    frontier_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its score of each node
+    # now, far frontiers included (read by ``frontier_choice="planner"`` and ``"learned"``)
 
 
 @dataclass(frozen=True)
@@ -68,7 +71,7 @@ class RecoveryModule:
         decision = Decision(False)
         if self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold):
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
-                                                     inp.node, self.config), inp.node)
+                                                     inp.node, self.config, inp.frontier_scores), inp)
             # No frontier left: nothing to explore, the planner acts.
             decision = Decision(selection.target is not None, selection.path[1:], selection)
             if decision.explore:
@@ -77,9 +80,9 @@ class RecoveryModule:
         self.t += 1
         return decision
 
-    def _choose(self, selection: FrontierSelection, here: str) -> FrontierSelection:
+    def _choose(self, selection: FrontierSelection, inp: StepInput) -> FrontierSelection:
         """The scores' target, or another choice among the same frontiers (ablations and bounds)."""
-        nodes = [f.node for f in selection.ranked]
+        nodes, here = [f.node for f in selection.ranked], inp.node
         if not nodes or (self.oracle is None and self.config.frontier_choice == "score"):
             return selection
         if self.oracle is not None:
@@ -90,6 +93,16 @@ class RecoveryModule:
         elif self.config.frontier_choice == "confidence":  # ties: the scores' order
             conf = self.memory.nodes
             target = max(nodes, key=lambda f: (conf[f].confidence, -nodes.index(f)))
+        elif self.config.frontier_choice == "learned":
+            if self.config.frontier_weights is None:
+                raise ValueError("frontier_choice='learned' needs frontier_weights (`stratxplore study recovery "
+                                 "--calibrate --frontier-choice learned` fits them and saves them with the switch)")
+            target = nodes[learned_choice(selection.ranked, self.config.frontier_weights)]
+        elif self.config.frontier_choice == "planner":  # ties: the scores' order
+            if inp.frontier_scores is None:
+                raise ValueError("frontier_choice='planner' needs a planner that scores its whole map "
+                                 "(StepInput.frontier_scores); this one gives only its candidates' scores")
+            target = max(nodes, key=lambda f: (inp.frontier_scores.get(f, 0.0), -nodes.index(f)))
         else:  # nearest: the fewest metres along the known graph
             dist = self.memory.shortest_paths(here)[0]
             target = min(nodes, key=lambda f: (dist[f], nodes.index(f)))
