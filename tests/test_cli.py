@@ -108,6 +108,18 @@ def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
     assert "| val_seen | yes |" in study.with_suffix(".md").read_text()
 
 
+def test_the_recovery_study_runs_with_the_switch_flags_given(tmp_path, monkeypatch):
+    """`study recovery --confidence-threshold ...` once ran the paper's switch whatever the flags said."""
+    from stratxplore.experiments import recovery_study
+
+    seen = []
+    monkeypatch.setattr(recovery_study, "recovery_study", lambda *args, **kw: seen.append(args[4]) or {})
+    monkeypatch.setattr(recovery_study, "study_markdown", lambda results: "")
+    assert main(["study", "recovery", "--splits", "val_seen", "--embedding", "glove", "--confidence-threshold", "0.3",
+                 "--switch-candidates", "unvisited", "--out", str(tmp_path / "study"), "--quiet"]) == 0
+    assert seen[0].confidence_threshold == 0.3 and seen[0].switch_candidates == "unvisited"
+
+
 def test_compare_is_the_quick_start_job(tmp_path, capsys):
     table = tmp_path / "table.json"
     assert main(["compare", "--split", "val_seen", "--embedding", "glove", "--quiet", "--json", str(table)]) == 0

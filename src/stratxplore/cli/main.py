@@ -513,8 +513,9 @@ def _study_recovery(args) -> int:
         return _calibrate_recovery(args, source, graphs, factory)
     args.out = args.out or Path("results/recovery_study")
     observations, heuristic = factory.observations(), factory.heuristic_config()
+    config = factory.recovery_config(saved=False)  # the paper's switch, with the flags given
     results = {split: recovery_study(load_task(args.dataset, split, source, graphs), graphs, observations, heuristic,
-                                     factory.options.recovery_config, args.max_steps, progress=not args.quiet)
+                                     config, args.max_steps, progress=not args.quiet)
                for split in args.splits}
     table = study_markdown(results)
     print(table)
