@@ -2,8 +2,9 @@
 module knows of each frontier, ``w . x_f``, fit on a planner's own recovery decisions so that the best-scored
 frontier is the one closest to the goal.
 
-Why: with the planner's own confidence, exploring to the frontier closest to the goal would add 10.5 SR on R2R
-val_unseen while the paper's ``S`` picks no better than the nearest frontier (`study ablations`). The fit is a
+Why: with the planner's own confidence, exploring to the frontier closest to the goal would add 10.5 SR on the
+400-episode R2R val_unseen sample of `study ablations`, where the paper's ``S`` picks no better than the nearest
+frontier. The fit is a
 conditional logit (McFadden): ``P(f) = softmax_f(w . x_f)`` over the frontiers of one decision, maximising the
 log-probability of the frontier closest to the goal, with an L2 penalty, by Newton's method (the objective is
 concave; numpy only, as the rest of the module). A per-decision constant drops out of the softmax, so only

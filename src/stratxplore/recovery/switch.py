@@ -90,19 +90,16 @@ class RecoveryModule:
         elif self.config.frontier_choice == "random":
             rng = np.random.default_rng([self.config.seed, zlib.crc32(self.start.encode()), self.t])
             target = nodes[int(rng.integers(len(nodes)))]
-        elif self.config.frontier_choice == "confidence":  # ties: the scores' order
-            conf = self.memory.nodes
-            target = max(nodes, key=lambda f: (conf[f].confidence, -nodes.index(f)))
         elif self.config.frontier_choice == "learned":
             if self.config.frontier_weights is None:
                 raise ValueError("frontier_choice='learned' needs frontier_weights (`stratxplore study recovery "
                                  "--calibrate --frontier-choice learned` fits them and saves them with the switch)")
             target = nodes[learned_choice(selection.ranked, self.config.frontier_weights)]
-        elif self.config.frontier_choice == "planner":  # ties: the scores' order
-            if inp.frontier_scores is None:
+        elif self.config.frontier_choice in ("confidence", "planner"):  # the largest field; ties: the scores' order
+            if self.config.frontier_choice == "planner" and inp.frontier_scores is None:
                 raise ValueError("frontier_choice='planner' needs a planner that scores its whole map "
                                  "(StepInput.frontier_scores); this one gives only its candidates' scores")
-            target = max(nodes, key=lambda f: (inp.frontier_scores.get(f, 0.0), -nodes.index(f)))
+            target = nodes[int(np.argmax([getattr(f, self.config.frontier_choice) for f in selection.ranked]))]
         else:  # nearest: the fewest metres along the known graph
             dist = self.memory.shortest_paths(here)[0]
             target = min(nodes, key=lambda f: (dist[f], nodes.index(f)))

@@ -70,12 +70,11 @@ def confidence_labels(observations: Sequence[Observation], graphs: Mapping[str, 
         if variant in ("paper", "softmax"):
             variant_name = "softmax" if variant == "softmax" else "one_minus_distance"
             y = confidence_targets(d[cands][:, ref].min(axis=1), d_max, variant_name)
-        elif variant == "remaining":
-            y = remaining_targets(d[cands][:, remaining_reference(ref, visited[o.instr_id])].min(axis=1), d_max)
-        else:
+        else:  # both measure each candidate against the part of the reference not yet passed
+            to_remaining = d[cands][:, remaining_reference(ref, visited[o.instr_id])].min(axis=1)
             goal = ref[-1]
-            remaining = remaining_reference(ref, visited[o.instr_id])
-            y = progress_targets(d[o.node, cands], d[cands, goal], d[o.node, goal], d[cands][:, remaining].min(axis=1))
+            y = (remaining_targets(to_remaining, d_max) if variant == "remaining"
+                 else progress_targets(d[o.node, cands], d[cands, goal], d[o.node, goal], to_remaining))
         out[i, :len(cands)] = torch.from_numpy(np.asarray(y, np.float32))
     return out
 
