@@ -14,7 +14,7 @@ from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
-from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, grid_rows
+from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, grid_rows, on_grid_rows
 from stratxplore.recovery.targets import (
     confidence_targets,
     off_course,
@@ -188,6 +188,20 @@ def test_padded_rows_change_no_value_and_keep_the_shapes_few():
     grad, = torch.autograd.grad(padded.float().sum(), x)
     assert torch.allclose(grad, lin.weight.sum(0).expand_as(x), atol=0.05)
     assert torch.equal(lin(x), torch.nn.functional.linear(x, lin.weight, lin.bias))  # no autocast: plain
+
+
+def test_a_chain_of_maps_on_padded_rows_gives_the_values_and_gradients_of_each_map_padded_alone():
+    torch.manual_seed(0)
+    ffn = torch.nn.Sequential(Linear(24, 96), torch.nn.GELU(), Linear(96, 24))
+    x = torch.randn(3, 37, 24, requires_grad=True)  # 111 rows: padded to 112
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        once = on_grid_rows(ffn, x)  # one pad and one cut for the three maps
+        each = ffn(x)  # each Linear pads and cuts its own rows
+    assert once.shape == each.shape == (3, 37, 24) and once.dtype == each.dtype == torch.bfloat16
+    assert torch.equal(once, each)
+    grads = [torch.autograd.grad(out.float().square().sum(), [x, ffn[0].weight]) for out in (once, each)]
+    assert all(torch.equal(a, b) for a, b in zip(*grads))
+    assert torch.equal(on_grid_rows(ffn, x), ffn(x))  # no autocast: the map itself
 
 
 def test_fast_dropout_keeps_each_element_with_probability_one_minus_p_and_preserves_the_mean():

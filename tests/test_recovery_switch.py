@@ -1,6 +1,7 @@
 """The switch's open questions as options: whose confidence it reads, a cap, a cooldown, free routes."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -87,6 +88,7 @@ def test_free_actions_are_not_charged_to_the_budget(val_seen, graphs, free, move
 # The calibrated threshold, saved beside the checkpoint.
 def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, source, graphs):
     from stratxplore.agents.factory import AgentFactory, AgentOptions
+    from stratxplore.agents.heuristic import HEURISTIC_SWITCH
     from stratxplore.agents.recovery_agent import (
         load_recovery_settings,
         recovery_settings_path,
@@ -100,11 +102,21 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
     save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.3, max_explorations=1), chosen_on="x")
     assert load_recovery_settings(checkpoint)["confidence_threshold"] == 0.3
     factory = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint))
-    assert factory.recovery_config(saved=True) == RecoveryConfig(confidence_threshold=0.3, max_explorations=1)
-    assert factory.recovery_config(saved=False) == RecoveryConfig()  # heuristic+recovery ignores the planner's file
+    assert factory.recovery_config("neural") == RecoveryConfig(confidence_threshold=0.3, max_explorations=1)
+    # heuristic+recovery ignores the planner's file: it runs the switch chosen for it; None is the paper's
+    assert factory.recovery_config("heuristic") == RecoveryConfig(**HEURISTIC_SWITCH["r2r"]) != RecoveryConfig()
+    r4r = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, dataset="r4r"))
+    assert r4r.recovery_config("heuristic") == RecoveryConfig(**HEURISTIC_SWITCH["r4r"])
+    assert factory.recovery_config(None) == RecoveryConfig()
     given = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, recovery_overrides={
         "confidence_threshold": 0.7}))
-    assert given.recovery_config(saved=True) == RecoveryConfig(confidence_threshold=0.7, max_explorations=1)
+    assert given.recovery_config("neural") == RecoveryConfig(confidence_threshold=0.7, max_explorations=1)
+    assert given.recovery_config("heuristic") == RecoveryConfig(**{**HEURISTIC_SWITCH["r2r"],
+                                                                   "confidence_threshold": 0.7})
+    paper = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, chosen_switch=False))
+    assert paper.recovery_config("neural") == paper.recovery_config("heuristic") == RecoveryConfig()
+    with pytest.raises(ValueError, match="no chosen switch"):
+        factory.recovery_config("random")
     recovery_settings_path(checkpoint).write_text('{"recovery": {"confidence_threshold": 3}}')
     with pytest.raises(DataError, match="run.recovery.json"):
         load_recovery_settings(checkpoint)
@@ -132,6 +144,24 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert "c_thresh" in out.with_suffix(".md").read_text()
     assert "saved the switch settings" not in capsys.readouterr().out  # a quick look (--episodes) saves nothing
     assert not (tmp_path / "default.recovery.json").exists()
+
+
+def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_path, capsys):
+    from stratxplore.cli.main import main
+
+    out = tmp_path / "heuristic"
+    assert main(["study", "recovery", "--calibrate", "--episodes", "8", "--thresholds", "0", "0.4", "--out", str(out),
+                 "--quiet"]) == 0
+    result = json.loads(out.with_suffix(".json").read_text())
+    # 2 candidate sets x 3 choices x 2 budgets x 2 thresholds, less the 6 that never fire (every candidate, 0)
+    assert len(result["grid"]) == 18 and result["policy"] == "heuristic"
+    assert {r["frontier_choice"] for r in result["grid"]} == {"score", "nearest", "confidence"}
+    assert set(result["switch"]) == {"switch_candidates", "frontier_choice", "free_routes", "confidence_threshold"}
+    assert [r["row"] for r in result["report"]] == ["the policy alone", "chosen"]
+    assert all(r["episodes"] == 8 for r in result["grid"] + result["report"])
+    assert result["report"][0]["fired_pct"] == 0.0  # the policy alone never explores
+    printed = capsys.readouterr().out
+    assert "HEURISTIC_SWITCH" in printed and "| val_unseen, chosen |" in out.with_suffix(".md").read_text()
 
 
 def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_path, capsys):
@@ -312,3 +342,28 @@ def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(mon
     for tolerance in (2.0, None):
         off = calibrate(None, None, config, [], {}, (0.2, 0.3, 0.5), spl_tolerance=tolerance)
         assert off["off"] and off["chosen"] == 0.0 and off["alone"]["sr"] == 42.0
+
+
+def test_a_switch_calibration_over_several_fields_chooses_a_row_and_keeps_its_order(monkeypatch):
+    from stratxplore.experiments import recovery_study
+
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress):
+        # unvisited + nearest is best on SR; at equal SR and SPL the earlier row (the charged route) wins
+        sr = {("all", "score"): 20.0, ("unvisited", "score"): 22.0, ("unvisited", "nearest"): 23.0}.get(
+            (config.switch_candidates, config.frontier_choice), 21.0)
+        return {"sr": sr if config.confidence_threshold < 0.5 else 10.0, "spl": 19.0, "fired_pct": 1.0,
+                "explorations_per_episode": 0.1}
+
+    monkeypatch.setattr(recovery_study, "wrapped_run", fake_run)
+    rows = recovery_study.heuristic_switch_grid(RecoveryConfig(), (0.0, 0.5))
+    assert len(rows) == 18 and all(config == replace(RecoveryConfig(), **label) for label, config in rows)
+    assert not any(label["switch_candidates"] == "all" and label["confidence_threshold"] == 0 for label, _ in rows)
+    result = recovery_study.calibrate_switch(None, None, rows, [], {})
+    assert rows[result["chosen"]][0] == {"switch_candidates": "unvisited", "frontier_choice": "nearest",
+                                         "free_routes": False, "confidence_threshold": 0.0}
+    assert not result["off"] and result["alone"]["sr"] == 20.0  # alone: the paper's switch at 0, run apart
+    monkeypatch.setattr(recovery_study, "wrapped_run", lambda *a: {"sr": 30.0 if a[2].confidence_threshold == 0 and
+                                                                   a[2].switch_candidates == "all" else 25.0,
+                                                                   "spl": 19.0, "fired_pct": 0.0,
+                                                                   "explorations_per_episode": 0.0})
+    assert recovery_study.calibrate_switch(None, None, rows, [], {})["off"]

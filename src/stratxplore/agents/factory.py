@@ -32,9 +32,11 @@ class AgentOptions:
     step_limit: int | None = None
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()  # the paper's, or RecoveryConfig.released()
-    # stratxplore reads the switch settings saved beside its checkpoint (``study recovery --calibrate``); the
-    # fields given here (e.g. from --confidence-threshold) override both.
-    use_saved_recovery: bool = True
+    # The switch chosen on val_seen by ``study recovery --calibrate``: stratxplore's saved beside its checkpoint,
+    # heuristic+recovery's in ``HEURISTIC_SWITCH[dataset]``; False: the paper's switch. The fields given here (e.g.
+    # from --confidence-threshold) override both.
+    chosen_switch: bool = True
+    dataset: str = "r2r"  # the task the agents run on (the heuristic's chosen switch is the task's)
     recovery_overrides: Mapping[str, object] = field(default_factory=dict)
 
 
@@ -78,22 +80,28 @@ class AgentFactory:
             policy = self.neural_policy()
             if name == "neural":
                 return PolicyAgent(policy)
-            agent = RecoveryAgent(policy, policy.observations, self.recovery_config(saved=True))
+            agent = RecoveryAgent(policy, policy.observations, self.recovery_config("neural"))
             agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
             return agent
         from .heuristic import LandmarkPolicy
 
         policy = LandmarkPolicy(self.observations(), self.heuristic_config())
         if name == "heuristic+recovery" or opts.recovery:
-            return RecoveryAgent(policy, self.observations(), self.recovery_config(saved=False))
+            return RecoveryAgent(policy, self.observations(), self.recovery_config("heuristic"))
         return PolicyAgent(policy)
 
-    def recovery_config(self, saved: bool) -> RecoveryConfig:
-        """The base config, then the checkpoint's saved switch settings (when ``saved``), then the overrides."""
+    def recovery_config(self, policy: str | None) -> RecoveryConfig:
+        """The base config, then the switch chosen on val_seen for ``policy`` ("neural": the settings saved beside
+        the checkpoint; "heuristic": ``HEURISTIC_SWITCH`` of the task; None: none), then the overrides."""
+        from .heuristic import HEURISTIC_SWITCH
         from .recovery_agent import load_recovery_settings
 
         opts = self.options
-        settings = load_recovery_settings(opts.checkpoint) if saved and opts.use_saved_recovery else {}
+        chosen = {"neural": lambda: load_recovery_settings(opts.checkpoint),
+                  "heuristic": lambda: HEURISTIC_SWITCH[opts.dataset], None: dict}
+        if policy not in chosen:
+            raise ValueError(f"no chosen switch for the policy {policy!r} (known: neural, heuristic)")
+        settings = chosen[policy]() if opts.chosen_switch else {}
         return replace(opts.recovery_config, **{**settings, **opts.recovery_overrides})
 
     def neural_policy(self):

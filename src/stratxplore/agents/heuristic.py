@@ -14,6 +14,7 @@ against the paper's target ``1 - d_c / d_max`` (d_c: the candidate's distance to
 import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 
 import numpy as np
 
@@ -23,6 +24,20 @@ from ..env.graph import NavGraph
 from ..features.provider import ObjectObservations
 from ..recovery.targets import confidence_targets
 from .policy import PolicyOutput
+
+# The switch heuristic+recovery runs on each task unless told otherwise (RecoveryConfig fields; the rest are the
+# paper's), chosen on that task's val_seen by `stratxplore study recovery --calibrate [--dataset r4r]` without a
+# checkpoint, over 114 switches (results/recovery_calibration_heuristic*.md). R2R: explore only where every candidate
+# has been visited (a dead end, a loop), to the paper's best S; val_seen SR 21.65 -> 23.11, val_unseen 17.58 ->
+# 17.97. Every threshold that reads this policy's own confidence loses SR there (the paper's, 0.5 over every
+# candidate: 21.65 -> 16.55): the confidence is mostly a timer of its moves, and the switch then fires in 95% of
+# episodes. R4R: the paper's test (every candidate below 0.5), to the nearest frontier; val_seen SR 10.14 -> 18.55
+# (SPL 5.68 -> 3.78), val_unseen (1,000) 8.90 -> 17.20. The policy stops after the five moves of an R2R path and
+# R4R's paths have eleven: the explorations mostly lengthen its walk (TL 8.9 -> 13.8 m on val_seen).
+HEURISTIC_SWITCH = MappingProxyType({
+    "r2r": MappingProxyType({"confidence_threshold": 0.0, "switch_candidates": "unvisited"}),
+    "r4r": MappingProxyType({"confidence_threshold": 0.5, "frontier_choice": "nearest"}),
+})
 
 
 @dataclass(frozen=True)

@@ -143,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     study = sub.add_parser("study", help="studies that write a table (Markdown and JSON)")
     study_sub = study.add_subparsers(metavar="STUDY")
     p = study_sub.add_parser("recovery", parents=[common],
-                             help="the heuristic policy with and without recovery: metrics, switch rate, helped/hurt")
+                             help="the heuristic policy with and without recovery (its chosen switch, or the flags'): "
+                                  "metrics, switch rate, helped/hurt")
     p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
     p.add_argument("--released-variant", action="store_true")
@@ -153,7 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
                                             "results/recovery_calibration with --calibrate)")
     p.add_argument("--calibrate", action="store_true",
                    help="the planner of --checkpoint wrapped by recovery: pick c_thresh on val_seen (a grid; by SR, "
-                        "then SPL), report val_unseen at it, and save it beside the checkpoint for `run`")
+                        "then SPL), report val_unseen at it, and save it beside the checkpoint for `run`; without "
+                        "--checkpoint, the heuristic's switch (candidates, frontier choice, free routes, c_thresh), "
+                        "checked against HEURISTIC_SWITCH")
     p.add_argument("--thresholds", type=float, nargs="+", help="the calibration grid (default: 0, 0.1, ..., 0.9)")
     p.add_argument("--spl-tolerance", default="2", metavar="X|none",
                    help="choose only among thresholds whose val_seen SPL is at most X below the planner alone's "
@@ -328,8 +331,11 @@ def _planner_args(p):
 
 
 def _switch_args(p):
-    g = p.add_argument_group("recovery switch", "default: the paper's; stratxplore uses what `study recovery "
-                                                "--calibrate` saved beside its checkpoint, these flags override it")
+    g = p.add_argument_group("recovery switch", "default: the one chosen on val_seen by `study recovery "
+                                                "--calibrate` (stratxplore: saved beside its checkpoint; "
+                                                "heuristic+recovery: HEURISTIC_SWITCH); these flags override it")
+    g.add_argument("--paper-switch", action="store_true",
+                   help="start from the paper's switch (c_thresh 0.5 over every candidate, the best S) instead")
     g.add_argument("--confidence-threshold", type=float, help="c_thresh: explore when every S_conf is below it")
     g.add_argument("--switch-candidates", choices=("all", "unvisited"), help="whose S_conf the test reads")
     g.add_argument("--max-explorations", metavar="N|none", help="explorations per episode")
@@ -448,6 +454,7 @@ def _factory(args, source, graphs) -> AgentFactory:
         recovery=getattr(args, "recovery", False),
         step_limit=args.max_steps if getattr(args, "stop_at_best", False) else None,
         recovery_config=RecoveryConfig.released() if released else RecoveryConfig(),
+        chosen_switch=not getattr(args, "paper_switch", False), dataset=getattr(args, "dataset", "r2r"),
         recovery_overrides=_switch_overrides(args)))
 
 
@@ -504,6 +511,8 @@ def _run(args) -> int:
 
 
 def _study_recovery(args) -> int:
+    from dataclasses import asdict
+
     from ..data.io import atomic_write, write_json_atomic
     from ..experiments.recovery_study import recovery_study, study_markdown
 
@@ -513,13 +522,14 @@ def _study_recovery(args) -> int:
         return _calibrate_recovery(args, source, graphs, factory)
     args.out = args.out or Path("results/recovery_study")
     observations, heuristic = factory.observations(), factory.heuristic_config()
-    config = factory.recovery_config(saved=False)  # the paper's switch, with the flags given
+    config = factory.recovery_config("heuristic")
     results = {split: recovery_study(load_task(args.dataset, split, source, graphs), graphs, observations, heuristic,
                                      config, args.max_steps, progress=not args.quiet)
                for split in args.splits}
     table = study_markdown(results)
     print(table)
-    write_json_atomic(args.out.with_suffix(".json"), {"heuristic": heuristic.__dict__, "results": results}, indent=2)
+    write_json_atomic(args.out.with_suffix(".json"), {"heuristic": heuristic.__dict__, "recovery": asdict(config),
+                                                      "results": results}, indent=2)
     atomic_write(args.out.with_suffix(".md"), lambda f: f.write(table + "\n"))
     return 0
 
@@ -536,9 +546,9 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     )
 
     if args.checkpoint is None:
-        raise ValueError("--calibrate needs the planner's --checkpoint")
+        return _calibrate_heuristic_switch(args, source, graphs, factory)
     policy = factory.neural_policy()
-    base = factory.recovery_config(saved=False)
+    base = factory.recovery_config(None)  # the paper's switch, with the flags given
     seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
     scorer = None
     if base.frontier_choice == "learned" and base.frontier_weights is None:
@@ -577,6 +587,33 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
         saved = save_recovery_settings(args.checkpoint, chosen, chosen_on="val_seen", by=result["by"],
                                        grid=result["grid"], **({"frontier_scorer": scorer} if scorer else {}))
         print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
+    return 0
+
+
+def _calibrate_heuristic_switch(args, source, graphs, factory) -> int:
+    from ..agents.heuristic import HEURISTIC_SWITCH
+    from ..data.io import atomic_write, write_json_atomic
+    from ..env.tasks import fixed_sample
+    from ..experiments.recovery_study import CALIBRATION_GRID, calibrate_heuristic_switch, switch_calibration_markdown
+    from ..recovery import RecoveryConfig
+
+    seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
+    unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)
+    result = calibrate_heuristic_switch(
+        factory.make("heuristic").policy, factory.observations(), factory.recovery_config(None), seen, unseen, graphs,
+        args.thresholds or CALIBRATION_GRID, args.max_steps, progress=not args.quiet,
+        spl_tolerance=None if args.spl_tolerance == "none" else float(args.spl_tolerance))
+    result.update(dataset=args.dataset, episodes=args.episodes, max_steps=args.max_steps)
+    table = switch_calibration_markdown(result)
+    print(table)
+    out = args.out or Path("results/recovery_calibration_heuristic" + ("" if args.dataset == "r2r" else
+                                                                         f"_{args.dataset}"))
+    write_json_atomic(out.with_suffix(".json"), result, indent=2)
+    atomic_write(out.with_suffix(".md"), lambda f: f.write(table + "\n"))
+    default = HEURISTIC_SWITCH[args.dataset]
+    same = RecoveryConfig(**default) == RecoveryConfig(**result["switch"])
+    print(f"HEURISTIC_SWITCH[{args.dataset!r}] (agents/heuristic.py), which heuristic+recovery runs, "
+          + ("is this choice" if same else f"differs from this choice: it holds {dict(default)}"))
     return 0
 
 
@@ -648,10 +685,12 @@ def _study_ablations(args) -> int:
     for name in args.agents:
         if name == "neural":
             policy = factory.neural_policy()
-            observations, base = policy.observations, factory.recovery_config(saved=True)
+            observations, base = policy.observations, factory.recovery_config("neural")
         else:
+            # Around the paper's switch, not HEURISTIC_SWITCH: that one explores only out of dead ends (13% of the
+            # val_seen sample), so every row ran the same explorations (SR 21.75 to 22.00) and no bound showed.
             policy = factory.make("heuristic").policy
-            observations, base = factory.observations(), factory.recovery_config(saved=False)
+            observations, base = factory.observations(), factory.recovery_config(None)
         bases[name] = asdict(base)
         results[name] = {split: run_ablations(policy, observations, base, eps, graphs, args.max_steps,
                                               progress=not args.quiet, whole_map=name == "neural")

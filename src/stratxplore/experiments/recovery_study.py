@@ -82,35 +82,104 @@ def calibrate_threshold(policy: Policy, observations: ObjectObservations, config
                         episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
                         grid: Sequence[float] = CALIBRATION_GRID, max_steps: int = 15, progress: bool = True,
                         spl_tolerance: float | None = 2.0) -> dict:
-    """Run the wrapped policy at each ``c_thresh`` of ``grid``; choose by SR, then SPL (two decimals), then the lower
-    threshold (the switch that fires less), among the thresholds whose SPL is at most ``spl_tolerance`` below the
-    planner alone's on the same episodes (all of them when None; the best SPL when none is that close). When the
-    planner alone has a higher SR than the chosen threshold, the switch is turned off (``"off"``: c_thresh 0 over
-    every candidate, which never fires).
+    """``calibrate_switch`` over ``c_thresh`` alone: ``config`` at each threshold of ``grid``, the lower threshold
+    (the switch that fires less) winning ties; ``"chosen"`` is the threshold (0 when the switch is off)."""
+    grid = sorted(grid)
+    result = calibrate_switch(policy, observations,
+                              [({"confidence_threshold": c}, replace(config, confidence_threshold=c)) for c in grid],
+                              episodes, graphs, max_steps, progress, spl_tolerance)
+    by = result["by"].replace("the earlier row", "the lower threshold")
+    return {**result, "by": by, "chosen": 0.0 if result["off"] else grid[result["chosen"]]}
+
+
+def calibrate_switch(policy: Policy, observations: ObjectObservations,
+                     rows: Sequence[tuple[Mapping, RecoveryConfig]], episodes: Sequence[Episode],
+                     graphs: Mapping[str, NavGraph], max_steps: int = 15, progress: bool = True,
+                     spl_tolerance: float | None = 2.0) -> dict:
+    """Run the wrapped policy with each switch of ``rows`` (a label, e.g. ``{"confidence_threshold": 0.2}``, and
+    its config); choose by SR, then SPL (two decimals), then the earlier row, among the rows whose SPL is at most
+    ``spl_tolerance`` below the policy alone's on the same episodes (all of them when None; the best SPL when none
+    is that close). ``"chosen"`` is the row's index; when the policy alone has a higher SR than that row, the
+    switch is turned off (``"off"``: c_thresh 0 over every candidate, which never fires).
 
     Why the tolerance: SR alone picks a switch that explores in most episodes for a gain within the noise (a better
     confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2.
     Why "off": with ``switch_candidates="unvisited"`` even c_thresh 0 fires (once every candidate is visited), so
     without it the grid cannot say that recovery does not pay (on R4R val_seen every threshold lost SR)."""
-    rows = [{"confidence_threshold": c,
-             **wrapped_run(policy, observations, replace(config, confidence_threshold=c), episodes, graphs,
-                           max_steps, progress)} for c in sorted(grid)]
-    by = "SR, then SPL, then the lower threshold"
-    # The planner alone: the paper's switch at 0 never fires; the grid holds that run when it tests every candidate.
-    never = replace(config, confidence_threshold=0.0, switch_candidates="all")
-    alone = next((r for r in rows if replace(config, confidence_threshold=r["confidence_threshold"]) == never),
-                 None) or wrapped_run(policy, observations, never, episodes, graphs, max_steps, progress)
-    result = {"grid": rows, "by": by, "alone": alone}
-    allowed = rows
+    runs = [{**label, **wrapped_run(policy, observations, config, episodes, graphs, max_steps, progress)}
+            for label, config in rows]
+    by = "SR, then SPL, then the earlier row"
+    # The policy alone: the paper's switch at 0 never fires; the grid may hold that run already.
+    never = replace(rows[0][1], confidence_threshold=0.0, switch_candidates="all")
+    alone = next((r for r, (_, config) in zip(runs, rows) if config == never), None) or wrapped_run(
+        policy, observations, never, episodes, graphs, max_steps, progress)
+    result = {"grid": runs, "by": by, "alone": alone}
+    allowed = list(range(len(runs)))
     if spl_tolerance is not None:
         floor = alone["spl"] - spl_tolerance
-        allowed = [r for r in rows if r["spl"] >= floor] or [max(rows, key=lambda r: r["spl"])]
+        allowed = [i for i in allowed if runs[i]["spl"] >= floor] or [max(allowed, key=lambda i: runs[i]["spl"])]
         result.update(spl_tolerance=spl_tolerance,
                       by=f"{by}, among those with SPL at most {spl_tolerance:g} below the planner alone's")
     result["by"] += "; off where the planner alone has the higher SR"
-    best = max(allowed, key=lambda r: (round(r["sr"], 2), round(r["spl"], 2)))  # max keeps the first of equals
-    off = round(alone["sr"], 2) > round(best["sr"], 2)
-    return {**result, "chosen": 0.0 if off else best["confidence_threshold"], "off": off}
+    best = max(allowed, key=lambda i: (round(runs[i]["sr"], 2), round(runs[i]["spl"], 2)))  # the first of equals
+    off = round(alone["sr"], 2) > round(runs[best]["sr"], 2)
+    return {**result, "chosen": best, "off": off}
+
+
+# The heuristic's switches: which candidates the test reads, where to explore (the paper's S, the nearest frontier,
+# the one given the highest S_conf), whether the route is charged to its five planned moves, and c_thresh; the
+# paper's choices first, so that they win ties. c_thresh 0 over every candidate never fires: that is the policy alone.
+HEURISTIC_CANDIDATES = ("all", "unvisited")
+HEURISTIC_CHOICES = ("score", "nearest", "confidence")
+HEURISTIC_FREE_ROUTES = (False, True)
+
+
+def heuristic_switch_grid(base: RecoveryConfig, thresholds: Sequence[float] = CALIBRATION_GRID
+                          ) -> list[tuple[dict, RecoveryConfig]]:
+    """(label, config) for every switch of the heuristic's calibration, each ``base`` with the label's fields."""
+    labels = [{"switch_candidates": candidates, "frontier_choice": choice, "free_routes": free,
+               "confidence_threshold": c}
+              for candidates in HEURISTIC_CANDIDATES for choice in HEURISTIC_CHOICES for free in HEURISTIC_FREE_ROUTES
+              for c in sorted(thresholds) if not (candidates == "all" and c == 0)]
+    return [(label, replace(base, **label)) for label in labels]
+
+
+def calibrate_heuristic_switch(policy: Policy, observations: ObjectObservations, base: RecoveryConfig,
+                               seen: Sequence[Episode], unseen: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                               thresholds: Sequence[float] = CALIBRATION_GRID, max_steps: int = 15,
+                               progress: bool = True, spl_tolerance: float | None = 2.0) -> dict:
+    """``calibrate_switch`` over ``heuristic_switch_grid`` on ``seen``; ``"switch"`` the chosen fields (the paper's
+    switch at 0, which never fires, when it is off); the policy alone and the chosen switch reported on ``unseen``."""
+    rows = heuristic_switch_grid(base, thresholds)
+    result = calibrate_switch(policy, observations, rows, seen, graphs, max_steps, progress, spl_tolerance)
+    label = rows[result["chosen"]][0]
+    if result["off"]:
+        label = {**label, "confidence_threshold": 0.0, "switch_candidates": "all"}
+    chosen = replace(base, **label)
+    never = replace(chosen, confidence_threshold=0.0, switch_candidates="all")
+    report = [{"row": row, **wrapped_run(policy, observations, config, unseen, graphs, max_steps, progress)}
+              for row, config in (("the policy alone", never), ("chosen", chosen))]
+    return {**result, "policy": "heuristic", "switch": label, "chosen_on": "val_seen", "reported_on": "val_unseen",
+            "unseen_episodes": len(unseen), "report": report}
+
+
+def switch_calibration_markdown(result: Mapping) -> str:
+    """The heuristic's calibration: one row per switch on the split it was chosen on, then the report."""
+    task, keys = result["dataset"].upper(), list(result["switch"])
+    chosen = "the switch off (the policy alone)" if result["off"] else f"`{result['switch']}`"
+    lines = [f"Chosen on {task} {result['chosen_on']} ({len(result['grid'])} switches; {result['by']}): {chosen}. "
+             f"Reported on {task} {result['reported_on']} ({result['unseen_episodes']} episodes).", "",
+             "| split | " + " | ".join(keys) + " | TL | NE | SR | SPL | nDTW | switch fired (episodes) | "
+             "explorations per episode |", "|---|" + "---|" * len(keys) + "---:|" * 7]
+    alone = {**result["alone"], "switch_candidates": "all", "confidence_threshold": 0.0}
+    rows = [(result["chosen_on"], r) for r in result["grid"]] + [(f"{result['chosen_on']}, the policy alone", alone)]
+    rows += [(f"{result['reported_on']}, {r['row']}", {**(result["switch"] if r["row"] == "chosen" else alone), **r})
+             for r in result["report"]]
+    for split, r in rows:
+        lines.append(f"| {split} | " + " | ".join(str(r.get(k, "-")) for k in keys) + f" | {r['tl']:.2f} | "
+                     f"{r['ne']:.2f} | {r['sr']:.2f} | {r['spl']:.2f} | {r['ndtw']:.2f} | {r['fired_pct']:.2f}% | "
+                     f"{r['explorations_per_episode']} |")
+    return "\n".join(lines)
 
 
 def calibration_markdown(result: Mapping) -> str:

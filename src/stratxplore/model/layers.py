@@ -43,7 +43,7 @@ class CrossModalLayer(nn.Module):
         x_q = x if q == n else x[:, :q]
         x = self.norms[0](x_q + self.drop(self.attend(self.self_attn, x_q, x, float_mask)))
         x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
-        return self.norms[2](x + self.drop(self.ffn(x)))
+        return self.norms[2](x + self.drop(on_grid_rows(self.ffn, x)))
 
     def attend_text(self, x, text, text_mask, text_index=None):
         """``cross_attn`` with keys and values projected once per instruction. x (B, N, H), text (U, L, H)."""
@@ -107,16 +107,26 @@ def grid_rows(m: int) -> int:
     return -(-m // step) * step
 
 
-def padded_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
-    """``F.linear``; under autocast, with the rows (every dim but the last, flattened) zero-padded to
-    ``grid_rows`` and cut back after: the same values, in few matrix shapes (the padded rows' gradients are 0)."""
+def on_grid_rows(fn, x: torch.Tensor) -> torch.Tensor:
+    """``fn`` (a row-wise map) of ``x``; under autocast, with the rows (every dim but the last, flattened) cast to
+    the autocast type, zero-padded to ``grid_rows`` and cut back after: the same values, in few matrix shapes (the
+    padded rows' gradients are 0). Casting before padding copies half the bytes, and a chain of maps (the FFN) pads
+    and cuts once, not at each of its products."""
     if not torch.is_autocast_enabled(x.device.type):
-        return F.linear(x, weight, bias)
+        return fn(x)
     flat = x.reshape(-1, x.shape[-1])
     m = flat.shape[0]
     pad = grid_rows(m) - m
-    out = F.linear(F.pad(flat, (0, 0, 0, pad)) if pad else flat, weight, bias)[:m]
-    return out.reshape(*x.shape[:-1], weight.shape[0])
+    if pad:
+        flat = flat.to(torch.get_autocast_dtype(x.device.type))
+        flat = torch.cat([flat, flat.new_zeros(pad, flat.shape[1])])
+    out = fn(flat)
+    return (out[:m] if pad else out).reshape(*x.shape[:-1], out.shape[-1])
+
+
+def padded_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None) -> torch.Tensor:
+    """``F.linear`` through ``on_grid_rows``."""
+    return on_grid_rows(lambda rows: F.linear(rows, weight, bias), x)
 
 
 class Linear(nn.Linear):

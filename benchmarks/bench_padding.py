@@ -1,0 +1,98 @@
+"""The padding of rows under bfloat16 autocast, paired: ``layers.on_grid_rows`` (cast before padding, one pad and
+one cut per chain of products) against the padding it replaced (float32 rows padded with ``F.pad`` at every
+product), in interleaved rounds of training batches of the default config in one process, so that the machine's
+drift reaches both alike.
+
+    python benchmarks/bench_padding.py [--rounds 10] [--batches 4]
+
+Prints the median episodes/s of each and in how many rounds the current padding was the faster.
+"""
+
+import argparse
+import random
+import statistics
+import time
+
+import torch
+import torch.nn.functional as F
+
+import stratxplore.model.layers as layers
+from stratxplore.agents.neural import NeuralPolicy
+from stratxplore.data.source import DataSource
+from stratxplore.env.graph import GraphStore
+from stratxplore.env.tasks import load_task
+from stratxplore.model import StratXplorePlanner
+from stratxplore.train.config import load_config
+from stratxplore.train.imitation import TeacherCache, imitation_loss
+from stratxplore.train.trainer import available_cores, make_views
+
+CURRENT = layers.on_grid_rows, layers.padded_linear
+
+
+def previous_linear(x, weight, bias=None):
+    """The padding before ``on_grid_rows``: float32 rows zero-padded by ``F.pad`` at each product."""
+    if not torch.is_autocast_enabled(x.device.type):
+        return F.linear(x, weight, bias)
+    flat = x.reshape(-1, x.shape[-1])
+    m = flat.shape[0]
+    pad = layers.grid_rows(m) - m
+    out = F.linear(F.pad(flat, (0, 0, 0, pad)) if pad else flat, weight, bias)[:m]
+    return out.reshape(*x.shape[:-1], weight.shape[0])
+
+
+def use(padding: str):
+    if padding == "previous":
+        layers.on_grid_rows, layers.padded_linear = (lambda fn, x: fn(x)), previous_linear
+    else:
+        layers.on_grid_rows, layers.padded_linear = CURRENT
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--config", default="configs/default.yaml")
+    parser.add_argument("--rounds", type=int, default=10)
+    parser.add_argument("--batches", type=int, default=4, help="training batches per configuration and round")
+    args = parser.parse_args()
+    config = load_config(args.config)
+    torch.set_num_threads(config.threads or available_cores())
+    source = DataSource.resolve()
+    graphs = GraphStore(source)
+    episodes = load_task("r2r", "train", source, graphs)
+    random.Random(0).shuffle(episodes)
+    torch.manual_seed(0)
+    model = StratXplorePlanner(config.model)
+    policy = NeuralPolicy(model, make_views(config, source).views, graphs)
+    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
+    model.train()
+    cache = TeacherCache(config.teacher_cache_mb)
+    b = config.batch_size
+    shards = [(i, episodes[i * b:(i + 1) * b]) for i in range(5 * args.batches)]
+
+    def train(batch_shards):
+        for seed, shard in batch_shards:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                loss, _ = imitation_loss(policy, shard, graphs, config, seed=seed, cache=cache)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+    train(shards)  # text encodings and teacher-forced rows cached, as from a run's second epoch
+    rates = {"previous": [], "current": []}
+    for r in range(args.rounds):
+        start = (r * args.batches) % len(shards)
+        batch_shards = shards[start:start + args.batches]
+        for padding in ("previous", "current") if r % 2 == 0 else ("current", "previous"):
+            use(padding)
+            t = time.perf_counter()
+            train(batch_shards)
+            rates[padding].append(len(batch_shards) * b / (time.perf_counter() - t))
+    use("current")
+    faster = sum(c > p for c, p in zip(rates["current"], rates["previous"]))
+    previous, current = statistics.median(rates["previous"]), statistics.median(rates["current"])
+    print(f"previous padding: {previous:.1f} episodes/s, current: {current:.1f} episodes/s (medians of "
+          f"{args.rounds} rounds of {args.batches} batches of {b}), {current / previous:.2f}x; the current faster "
+          f"in {faster} of {args.rounds} rounds")
+
+
+if __name__ == "__main__":
+    main()
