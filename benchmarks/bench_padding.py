@@ -9,22 +9,15 @@ Prints the median episodes/s of each and in how many rounds the current padding 
 """
 
 import argparse
-import random
 import statistics
 import time
 
 import torch
 import torch.nn.functional as F
+from _common import ImitationBench
 
 import stratxplore.model.layers as layers
-from stratxplore.agents.neural import NeuralPolicy
-from stratxplore.data.source import DataSource
-from stratxplore.env.graph import GraphStore
-from stratxplore.env.tasks import load_task
-from stratxplore.model import StratXplorePlanner
 from stratxplore.train.config import load_config
-from stratxplore.train.imitation import TeacherCache, imitation_loss
-from stratxplore.train.trainer import available_cores, make_views
 
 CURRENT = layers.on_grid_rows, layers.padded_linear
 
@@ -54,29 +47,9 @@ def main():
     parser.add_argument("--batches", type=int, default=4, help="training batches per configuration and round")
     args = parser.parse_args()
     config = load_config(args.config)
-    torch.set_num_threads(config.threads or available_cores())
-    source = DataSource.resolve()
-    graphs = GraphStore(source)
-    episodes = load_task("r2r", "train", source, graphs)
-    random.Random(0).shuffle(episodes)
-    torch.manual_seed(0)
-    model = StratXplorePlanner(config.model)
-    policy = NeuralPolicy(model, make_views(config, source).views, graphs)
-    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    model.train()
-    cache = TeacherCache(config.teacher_cache_mb)
-    b = config.batch_size
-    shards = [(i, episodes[i * b:(i + 1) * b]) for i in range(5 * args.batches)]
-
-    def train(batch_shards):
-        for seed, shard in batch_shards:
-            with torch.autocast("cpu", dtype=torch.bfloat16):
-                loss, _ = imitation_loss(policy, shard, graphs, config, seed=seed, cache=cache)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-
-    train(shards)  # text encodings and teacher-forced rows cached, as from a run's second epoch
+    bench = ImitationBench(config)
+    shards = bench.shards(5 * args.batches * config.batch_size)
+    bench.train(shards)  # text encodings and teacher-forced rows cached, as from a run's second epoch
     rates = {"previous": [], "current": []}
     for r in range(args.rounds):
         start = (r * args.batches) % len(shards)
@@ -84,14 +57,14 @@ def main():
         for padding in ("previous", "current") if r % 2 == 0 else ("current", "previous"):
             use(padding)
             t = time.perf_counter()
-            train(batch_shards)
-            rates[padding].append(len(batch_shards) * b / (time.perf_counter() - t))
+            bench.train(batch_shards)
+            rates[padding].append(len(batch_shards) * config.batch_size / (time.perf_counter() - t))
     use("current")
     faster = sum(c > p for c, p in zip(rates["current"], rates["previous"]))
     previous, current = statistics.median(rates["previous"]), statistics.median(rates["current"])
     print(f"previous padding: {previous:.1f} episodes/s, current: {current:.1f} episodes/s (medians of "
-          f"{args.rounds} rounds of {args.batches} batches of {b}), {current / previous:.2f}x; the current faster "
-          f"in {faster} of {args.rounds} rounds")
+          f"{args.rounds} rounds of {args.batches} batches of {config.batch_size}), {current / previous:.2f}x; the "
+          f"current faster in {faster} of {args.rounds} rounds")
 
 
 if __name__ == "__main__":

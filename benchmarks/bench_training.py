@@ -13,7 +13,6 @@ three instructions are already cached, so it runs between the two figures.
 import argparse
 import json
 import os
-import random
 import resource
 import subprocess
 import sys
@@ -21,16 +20,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import torch
+from _common import ImitationBench
 
-from stratxplore.agents.neural import NeuralPolicy
-from stratxplore.data.source import DataSource
-from stratxplore.env.graph import GraphStore
-from stratxplore.env.tasks import load_task
-from stratxplore.model import StratXplorePlanner
 from stratxplore.train.config import load_config
-from stratxplore.train.imitation import TeacherCache, imitation_loss
-from stratxplore.train.trainer import available_cores, fast_bfloat16, make_views
+from stratxplore.train.trainer import available_cores
 
 BASELINE_REV = "f37058e"  # the last commit before issue 9's training changes
 REPO = Path(__file__).resolve().parents[1]
@@ -93,31 +86,15 @@ def baseline(rev: str, n: int) -> dict:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
 
 
-def episodes_per_second(config, n: int) -> tuple[float, int]:
-    torch.set_num_threads(config.threads or available_cores())
-    source = DataSource.resolve()
-    graphs = GraphStore(source)
-    episodes = load_task("r2r", "train", source, graphs)
-    random.Random(0).shuffle(episodes)
-    torch.manual_seed(0)
-    model = StratXplorePlanner(config.model)
-    policy = NeuralPolicy(model, make_views(config, source).views, graphs)
-    opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
-    model.train()
-    bf16 = fast_bfloat16(torch.device("cpu")) if config.bf16 is None else config.bf16
-    cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None
+def episodes_per_second(config, n: int) -> tuple[list[float], int, bool]:
+    bench = ImitationBench(config)
+    shards = bench.shards(n)
     rates = []
     for _ in range(2):
         start = time.perf_counter()
-        for b in range(n // config.batch_size):
-            shard = episodes[b * config.batch_size:(b + 1) * config.batch_size]
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                loss, _ = imitation_loss(policy, shard, graphs, config, seed=b, cache=cache)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        rates.append(n // config.batch_size * config.batch_size / (time.perf_counter() - start))
-    return rates, sum(p.numel() for p in model.parameters() if p.requires_grad), bf16
+        bench.train(shards)
+        rates.append(len(shards) * config.batch_size / (time.perf_counter() - start))
+    return rates, sum(p.numel() for p in bench.model.parameters() if p.requires_grad), bench.bf16
 
 
 def main():
