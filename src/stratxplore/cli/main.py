@@ -688,7 +688,8 @@ def _study_ablations(args) -> int:
             observations, base = policy.observations, factory.recovery_config("neural")
         else:
             # Around the paper's switch, not HEURISTIC_SWITCH: that one explores only out of dead ends (13% of the
-            # val_seen sample), so every row ran the same explorations (SR 21.75 to 22.00) and no bound showed.
+            # val_seen sample), so every row but never and always ran the same explorations (SR 21.75 to 22.00) and
+            # no bound showed.
             policy = factory.make("heuristic").policy
             observations, base = factory.observations(), factory.recovery_config(None)
         bases[name] = asdict(base)
