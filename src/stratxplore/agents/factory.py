@@ -97,11 +97,13 @@ class AgentFactory:
         from .recovery_agent import load_recovery_settings
 
         opts = self.options
-        chosen = {"neural": lambda: load_recovery_settings(opts.checkpoint),
-                  "heuristic": lambda: HEURISTIC_SWITCH[opts.dataset], None: dict}
-        if policy not in chosen:
+        if policy not in ("neural", "heuristic", None):
             raise ValueError(f"no chosen switch for the policy {policy!r} (known: neural, heuristic)")
-        settings = chosen[policy]() if opts.chosen_switch else {}
+        settings = {}
+        if opts.chosen_switch and policy == "neural":
+            settings = load_recovery_settings(opts.checkpoint)
+        elif opts.chosen_switch and policy == "heuristic":
+            settings = HEURISTIC_SWITCH[opts.dataset]
         return replace(opts.recovery_config, **{**settings, **opts.recovery_overrides})
 
     def neural_policy(self):

@@ -100,9 +100,8 @@ class RecoveryModule:
                 raise ValueError("frontier_choice='planner' needs a planner that scores its whole map "
                                  "(StepInput.frontier_scores); this one gives only its candidates' scores")
             target = nodes[int(np.argmax([getattr(f, self.config.frontier_choice) for f in selection.ranked]))]
-        else:  # nearest: the fewest metres along the known graph
-            dist = self.memory.shortest_paths(here)[0]
-            target = min(nodes, key=lambda f: (dist[f], nodes.index(f)))
+        else:  # nearest: the fewest metres along the known graph (selection measured them); ties: the scores' order
+            target = nodes[int(np.argmin([f.distance for f in selection.ranked]))]
         return replace(selection, target=target, path=self.memory.path(here, target))
 
     def _may_explore(self) -> bool:
