@@ -101,6 +101,23 @@ def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_ob
         assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads_grouped, grads_step))
 
 
+def test_the_first_step_weight_scales_the_action_loss_of_the_first_decisions_only(glove_obs, graphs, val_seen):
+    config = replace(TINY, recipe="teacher_forced", loss_lambda=1.0)
+    policy = tiny_policy(glove_obs.views, graphs)
+    policy.model.eval()
+    episodes = val_seen[:6]
+    plain, stats = imitation_loss(policy, episodes, graphs, config, seed=0)
+    # The first decisions alone: one step per episode, averaged over the whole rollout's steps as above.
+    first, first_stats = imitation_loss(policy, episodes, graphs, replace(config, max_steps=1), seed=0)
+    first_sum = first * first_stats["steps"]
+    for batched in (True, False):
+        weighted, weighted_stats = imitation_loss(
+            policy, episodes, graphs, replace(config, first_step_weight=3.0, batched_forward=batched), seed=0)
+        assert weighted_stats["steps"] == stats["steps"]  # every step counted once in the average
+        assert torch.allclose(weighted * stats["steps"], plain * stats["steps"] + 2.0 * first_sum, atol=1e-4)
+    assert first_stats["steps"] == len(episodes) < stats["steps"]
+
+
 def test_cached_teacher_rows_give_the_loss_of_a_fresh_rollout_for_every_instruction_of_a_path(glove_obs, graphs,
                                                                                              val_seen):
     config = replace(TINY, recipe="teacher_forced")

@@ -14,7 +14,7 @@ Per batch (``recipe="duet"``, DUET's recipe) two rollouts:
 states the deployed planner reaches (where its confidence is judged).
 
 Loss: ``lambda * CE(action) + (1 - lambda) * confidence loss``, each averaged over agent-steps, the sampled steps
-weighted by ``sample_weight``. The confidence target is ``"progress"`` (``recovery.targets.progress_targets``,
+weighted by ``sample_weight`` and the first decision's CE by ``first_step_weight``. The confidence target is ``"progress"`` (``recovery.targets.progress_targets``,
 binary cross-entropy), ``"remaining"`` (``recovery.targets.remaining_targets``: the paper's target measured to
 the reference not yet passed, binary cross-entropy) or
 ``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference node, mean squared error).
@@ -101,9 +101,14 @@ class Supervision:
     correct: int = 0
 
     @staticmethod
-    def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str) -> "Supervision":
+    def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str,
+           first_step_weight: float = 1.0) -> "Supervision":
         target = target.to(out["logits"].device)
-        ce = F.cross_entropy(out["logits"].float(), target, reduction="sum")
+        ce = F.cross_entropy(out["logits"].float(), target, reduction="none")
+        if first_step_weight != 1.0:  # the first decisions count more; the steps are still counted once each
+            first = (batch["local_step"].to(ce.device) == 0).float()
+            ce = ce * (1 + (first_step_weight - 1) * first)
+        ce = ce.sum()
         conf = confidence_loss(out, batch, conf_target, variant)
         correct = int((out["logits"].detach().argmax(-1) == target).sum())
         return Supervision(ce, conf, len(target), correct)
@@ -160,13 +165,13 @@ class TeacherCache:
 
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
-                   cache: TeacherCache | None = None) -> Supervision:
+                   cache: TeacherCache | None = None, first_step_weight: float = 1.0) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
     times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it."""
     if not batched:
         total = None
         for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max):
-            part = Supervision.of(policy.model(batch), batch, target, conf, variant)
+            part = Supervision.of(policy.model(batch), batch, target, conf, variant, first_step_weight)
             total = part if total is None else total + part
         return total
     known = {ep.instr_id: cache.get(ep) for ep in episodes} if cache is not None else {}
@@ -180,7 +185,8 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     # Episode-major, whether the rows are fresh or cached, so that a resumed run sums them in the same order.
     batch, target, conf = stack([(with_text(known[ep.instr_id][0], policy.text_ids(ep)), *known[ep.instr_id][1:])
                                  for ep in episodes])
-    return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant)
+    return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant,
+                     first_step_weight)
 
 
 def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict, torch.Tensor, torch.Tensor]:
@@ -190,13 +196,14 @@ def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict
 
 
 def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
-              variant: str) -> Supervision:
+              variant: str, first_step_weight: float = 1.0) -> Supervision:
     """The planner's losses over the rows of ``batch`` (states of one or more steps), in ``buckets`` forwards
     over rows of similar graph size."""
     total = None
     for group in size_buckets(batch["node_mask"].sum(1).cpu(), buckets):
         part, t, c = trim(take(batch, group.to(policy.device))), target[group], conf[group]
-        part_sup = Supervision.of(policy.model(part), part, t, c[:, :part["cand_mask"].shape[1]], variant)
+        part_sup = Supervision.of(policy.model(part), part, t, c[:, :part["cand_mask"].shape[1]], variant,
+                                  first_step_weight)
         total = part_sup if total is None else total + part_sup
     return total
 
@@ -277,7 +284,7 @@ def trim(batch: dict) -> dict:
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
             variant: str, d_max: float, seed: int, buckets: int = 1, greedy: bool = False,
-            head_only: bool = False) -> Supervision:
+            head_only: bool = False, first_step_weight: float = 1.0) -> Supervision:
     """Act by samples over stop and the current candidates (``greedy``: act as the deployed planner does, its best
     node anywhere on the map); the teacher labels every state reached. Each episode draws from its own generator,
     seeded by ``seed`` and its instr_id, so the samples do not depend on which process or batch row it is in. The
@@ -311,7 +318,7 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
         features, mask, conf = (concat_padded(list(t)) for t in zip(*head_inputs))
         total = head_supervision(policy.model, features, mask, conf, variant)
     else:
-        total = supervise(policy, *stack(steps), buckets, variant)
+        total = supervise(policy, *stack(steps), buckets, variant, first_step_weight)
     return Supervision(total.ce, total.conf, total.steps, correct)
 
 
@@ -349,7 +356,8 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     The averages over agent-steps divide by the steps of every process, and gradients are averaged over the
     processes afterwards, so the update is the one of the whole batch in one process."""
     kind, head_only = config.confidence_target, config.trainable == "confidence"
-    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, buckets=config.forward_buckets)
+    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, buckets=config.forward_buckets,
+                   first_step_weight=config.first_step_weight)
     parts = []
     if config.recipe in ("teacher_forced", "duet"):
         parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
