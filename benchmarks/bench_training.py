@@ -8,12 +8,17 @@ The baseline runs from a git worktree of REV in a subprocess. Each times two pas
 first as in a run's first epoch (nothing cached), the second as from the second epoch on (instruction encodings,
 and here the teacher-forced rows of each path, cached). In a first epoch over R2R train the rows of two of a path's
 three instructions are already cached, so it runs between the two figures.
+
+``--rounds R`` alternates the two R times (a fresh baseline process, then one more cached pass of the config) and
+reports the median of the R ratios of second passes: the machine's speed drifts by more than 15% within minutes,
+and a ratio of neighbours in time is steadier than a ratio of two figures taken minutes apart.
 """
 
 import argparse
 import json
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -71,30 +76,35 @@ print(json.dumps({"episodes_per_s": rates[1], "first_pass": rates[0],
 """
 
 
-def baseline(rev: str, n: int) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        tree = Path(tmp) / "baseline"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet", str(tree), rev], check=True)
-        try:
-            out = subprocess.run([sys.executable, "-c", BASELINE, str(n)], cwd=tree, check=True, capture_output=True,
-                                 text=True, env={**os.environ, "PYTHONPATH": str(tree / "src")})
-            result = json.loads(out.stdout.strip().splitlines()[-1])
-            if not Path(result["code"]).is_relative_to(tree):
-                raise RuntimeError(f"the baseline ran {result['code']}, not the worktree of {rev}")
-            return result
-        finally:
-            subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], check=False)
+class Baseline:
+    """REV's default, run in a subprocess from a git worktree of REV (removed on exit)."""
+
+    def __init__(self, rev: str):
+        self.rev, self.tmp = rev, tempfile.TemporaryDirectory()
+        self.tree = Path(self.tmp.name) / "baseline"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet", str(self.tree), rev],
+                       check=True)
+
+    def run(self, n: int) -> dict:
+        out = subprocess.run([sys.executable, "-c", BASELINE, str(n)], cwd=self.tree, check=True, capture_output=True,
+                             text=True, env={**os.environ, "PYTHONPATH": str(self.tree / "src")})
+        result = json.loads(out.stdout.strip().splitlines()[-1])
+        if not Path(result["code"]).is_relative_to(self.tree):
+            raise RuntimeError(f"the baseline ran {result['code']}, not the worktree of {self.rev}")
+        return result
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(self.tree)], check=False)
+        self.tmp.cleanup()
 
 
-def episodes_per_second(config, n: int) -> tuple[list[float], int, bool]:
-    bench = ImitationBench(config)
-    shards = bench.shards(n)
-    rates = []
-    for _ in range(2):
-        start = time.perf_counter()
-        bench.train(shards)
-        rates.append(len(shards) * config.batch_size / (time.perf_counter() - start))
-    return rates, sum(p.numel() for p in bench.model.parameters() if p.requires_grad), bench.bf16
+def timed_pass(bench: ImitationBench, shards) -> float:
+    start = time.perf_counter()
+    bench.train(shards)
+    return len(shards) * bench.config.batch_size / (time.perf_counter() - start)
 
 
 def main():
@@ -102,18 +112,32 @@ def main():
     parser.add_argument("--config", default="configs/default.yaml")
     parser.add_argument("--episodes", type=int, default=256, help="training episodes timed per configuration")
     parser.add_argument("--baseline-rev", default=BASELINE_REV, help="the commit whose default is the baseline")
+    parser.add_argument("--rounds", type=int, default=1, help="baseline and config alternated this many times")
     args = parser.parse_args()
     config = load_config(args.config)
-    base = baseline(args.baseline_rev, args.episodes)
-    (first, new), trainable, bf16 = episodes_per_second(config, args.episodes)
+    with Baseline(args.baseline_rev) as baseline:
+        base = baseline.run(args.episodes)
+        bench = ImitationBench(config)
+        shards = bench.shards(args.episodes)
+        first, new = timed_pass(bench, shards), timed_pass(bench, shards)
+        rounds = [(base, new)]
+        for _ in range(args.rounds - 1):
+            rounds.append((baseline.run(args.episodes), timed_pass(bench, shards)))
+    trainable = sum(p.numel() for p in bench.model.parameters() if p.requires_grad)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"baseline {args.baseline_rev} default (batch {base['batch_size']}, {base['threads']} threads): "
           f"{base['episodes_per_s']:.1f} episodes/s (first pass {base['first_pass']:.1f}), peak memory "
           f"{base['peak_mb']:.0f} MB")
     print(f"{args.config} (batch {config.batch_size}, recipe {config.recipe}, batched forward "
-          f"{config.batched_forward}, bfloat16 {bf16}, {config.threads or available_cores()} threads): "
+          f"{config.batched_forward}, bfloat16 {bench.bf16}, {config.threads or available_cores()} threads): "
           f"{new:.1f} episodes/s, {new / base['episodes_per_s']:.2f}x the baseline; first pass {first:.1f}, "
           f"{first / base['first_pass']:.2f}x; {trainable / 1e6:.2f} M trainable parameters; peak memory {peak:.0f} MB")
+    if args.rounds > 1:
+        ratios = [ours / theirs["episodes_per_s"] for theirs, ours in rounds]
+        print(f"{args.rounds} rounds, baseline then config: " + ", ".join(
+            f"{theirs['episodes_per_s']:.1f} -> {ours:.1f}" for theirs, ours in rounds)
+              + f" episodes/s; ratio median {statistics.median(ratios):.2f}x (min {min(ratios):.2f}x, "
+              f"max {max(ratios):.2f}x)")
 
 
 if __name__ == "__main__":

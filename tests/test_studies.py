@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from stratxplore.cli.main import main
 from stratxplore.experiments.confidence_study import confidence_study, off_course_f1, reliability, roc_auc
-from stratxplore.experiments.planner_study import direction, swap_left_right
+from stratxplore.experiments.planner_study import direction, opening, swap_left_right
 from stratxplore.experiments.step_log import Step
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
@@ -51,6 +51,15 @@ def test_swapping_sides_and_directions():
     assert direction(math.cos(0.7), math.sin(0.7)) == "ahead" and direction(math.cos(2.5), math.sin(2.5)) == "behind"
 
 
+def test_an_instructions_opening_names_its_first_move():
+    assert opening("Turn around and walk out of the bedroom.") == "turn around"
+    assert opening("  turn to your left at the sink") == "turn left"
+    assert opening("Go right past the couch.") == "turn right"
+    assert opening("Walk straight down the hall.") == "straight"
+    assert opening("Exit the room, then turn around.") == "other"  # only the opening words count
+    assert opening("Turn leftover pizza") == "other"
+
+
 def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     out = tmp_path / "planner.json"
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
@@ -62,6 +71,7 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert sum(v["states"] for v in planner["by_direction"].values()) == tf["val_seen"]["states"]
     assert planner["by_direction"]["stop"]["states"] == 6 and planner["first_step"]["states"] == 6
     assert sum(planner["decisions_per_episode"].values()) == 6
+    assert sum(v["states"] for v in planner["first_step_by_opening"].values()) == 6
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
 
     out, png = tmp_path / "confidence.json", tmp_path / "reliability.png"

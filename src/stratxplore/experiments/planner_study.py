@@ -1,5 +1,6 @@
 """What the neural planner has learned, state by state: teacher-forced step accuracy, by where the right next node
-lies (ahead, to the side, behind the agent), at the first step, the left/right swap test, and when it stops.
+lies (ahead, to the side, behind the agent), at the first step (also by the move the instruction's opening words
+name), the left/right swap test, and when it stops.
 
 The swap test: in teacher-forced states whose right node lies to the side and whose instruction says "left" or
 "right", swap the two words; a planner that reads them gives the right node less probability afterwards.
@@ -21,6 +22,12 @@ from ..train.imitation import teacher_targets
 from .step_log import Step, greedy_steps, split_sample
 
 SIDES = re.compile(r"\b(left|right)\b", re.IGNORECASE)
+# How an instruction opens, for the first decision: it names the first turn, or leaves it to the scene.
+OPENINGS = (("turn around", re.compile(r"^\W*(turn|spin|head)\s+(around|back)\b", re.IGNORECASE)),
+            ("turn left", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?left\b", re.IGNORECASE)),
+            ("turn right", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?right\b",
+                                      re.IGNORECASE)),
+            ("straight", re.compile(r"^\W*(walk|go|head|move|continue)\s+(straight|forward)\b", re.IGNORECASE)))
 
 
 def swap_left_right(text: str) -> str:
@@ -29,6 +36,11 @@ def swap_left_right(text: str) -> str:
         return word.capitalize() if m.group(0)[0].isupper() else word
 
     return SIDES.sub(swap, text)
+
+
+def opening(text: str) -> str:
+    """The first move an instruction names in its opening words (``OPENINGS``), or "other"."""
+    return next((name for name, pattern in OPENINGS if pattern.search(text)), "other")
 
 
 def direction(cos_h: float, sin_h: float) -> str:
@@ -61,7 +73,8 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                 where = "stop" if k == 0 else direction(float(pose[i, k, 0]), float(pose[i, k, 1]))
                 swappable = where == "side" and SIDES.search(o.episode.instruction) is not None
                 states.append({"step": o.step, "direction": where, "correct": int(probs[i].argmax()) == k,
-                               "p_target": float(probs[i, k]), "p_swapped": None})
+                               "p_target": float(probs[i, k]), "p_swapped": None,
+                               "opening": opening(o.episode.instruction)})
                 if swappable:
                     rows.append((i, len(states) - 1, k))
             if rows:
@@ -112,6 +125,8 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
         "by_direction": {d: _accuracy([s for s in split_states if s["direction"] == d])
                          for d in ("ahead", "side", "behind", "stop")},
         "first_step": _accuracy([s for s in split_states if s["step"] == 0]),
+        "first_step_by_opening": {name: _accuracy([s for s in split_states if s["step"] == 0 and s["opening"] == name])
+                                  for name in [*(n for n, _ in OPENINGS), "other"]},
         "first_moves_behind": round(sum(s["direction"] == "behind" for s in split_states if s["step"] == 0)
                                     / max(1, sum(s["step"] == 0 for s in split_states)), 4),
         "left_right_swap": {"states": len(swap), "moved_the_right_way": round(moved / len(swap), 4) if swap else None},
@@ -131,6 +146,8 @@ def planner_summary(result: dict, split: str) -> str:
              f"{swap['states']} sideways states", "",
              "| right next node | states | accuracy |", "|---|---|---|"]
     lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["by_direction"].items()]
+    lines += ["", "| the instruction opens with | first steps | accuracy |", "|---|---|---|"]
+    lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["first_step_by_opening"].items()]
     lines += ["", "| decisions | " + " | ".join(map(str, result["decisions_per_episode"])) + " |",
               "|---" * (1 + len(result["decisions_per_episode"])) + "|",
               "| episodes | " + " | ".join(map(str, result["decisions_per_episode"].values())) + " |",

@@ -14,10 +14,11 @@ Per batch (``recipe="duet"``, DUET's recipe) two rollouts:
 states the deployed planner reaches (where its confidence is judged).
 
 Loss: ``lambda * CE(action) + (1 - lambda) * confidence loss``, each averaged over agent-steps, the sampled steps
-weighted by ``sample_weight`` and the first decision's CE by ``first_step_weight``. The confidence target is ``"progress"`` (``recovery.targets.progress_targets``,
-binary cross-entropy), ``"remaining"`` (``recovery.targets.remaining_targets``: the paper's target measured to
-the reference not yet passed, binary cross-entropy) or
-``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference node, mean squared error).
+weighted by ``sample_weight`` and the first decision's CE by ``first_step_weight``. The confidence target is
+``"progress"`` (``recovery.targets.progress_targets``, binary cross-entropy), ``"remaining"``
+(``recovery.targets.remaining_targets``: the paper's target measured to the reference not yet passed, binary
+cross-entropy) or ``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference node, mean
+squared error).
 With ``trainable="confidence"`` the planner is frozen and the loss is the confidence loss alone: the head learns
 on the planner's own states, and the planner's actions do not change.
 """
