@@ -32,8 +32,8 @@ class TrainConfig:
     # greedy rollout (the deployed planner's states) and a sampled one.
     recipe: Literal["duet", "teacher_forced", "on_policy"] = "teacher_forced"
     sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
-    # Weight of the action loss at each episode's first decision, made from the start with no history: the step
-    # the planner gets most wrong on unseen scans (it reads the instruction's first phrase against one panorama).
+    # Weight of the action loss at each episode's first decision, made with no history and where the planner is
+    # least accurate (0.56 on val_unseen, 0.66 over all steps); measured at 3 and 10, no gain (first_step.md).
     first_step_weight: float = 1.0
     # "progress" (BCE), "remaining" (1 - d_c / d_max to the reference not yet passed, BCE), the paper's
     # 1 - d_c / d_max (MSE), or the released code's softmax over -d_c (MSE).

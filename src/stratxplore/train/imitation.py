@@ -105,11 +105,12 @@ class Supervision:
     def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str,
            first_step_weight: float = 1.0) -> "Supervision":
         target = target.to(out["logits"].device)
-        ce = F.cross_entropy(out["logits"].float(), target, reduction="none")
-        if first_step_weight != 1.0:  # the first decisions count more; the steps are still counted once each
-            first = (batch["local_step"].to(ce.device) == 0).float()
-            ce = ce * (1 + (first_step_weight - 1) * first)
-        ce = ce.sum()
+        if first_step_weight == 1.0:
+            ce = F.cross_entropy(out["logits"].float(), target, reduction="sum")
+        else:  # the first decisions count more in the sum; each step still counts once in the average's steps
+            first = (batch["local_step"].to(target.device) == 0).float()
+            weight = 1 + (first_step_weight - 1) * first
+            ce = (F.cross_entropy(out["logits"].float(), target, reduction="none") * weight).sum()
         conf = confidence_loss(out, batch, conf_target, variant)
         correct = int((out["logits"].detach().argmax(-1) == target).sum())
         return Supervision(ce, conf, len(target), correct)
