@@ -36,10 +36,11 @@ class CrossModalLayer(nn.Module):
         the first Q tokens (keys and values still from all N), -> (B, Q, H); the same outputs there as without."""
         b, n, _ = x.shape
         q = n if queries is None else min(queries, n)
-        blocked = (~mask)[:, None, None, :].expand(b, self.heads, q, n)  # (B, h, Q, N)
-        float_mask = torch.zeros(blocked.shape, device=x.device).masked_fill(blocked, float("-inf"))
-        if bias is not None:
-            float_mask = float_mask + bias[:, :, :q].float()
+        blocked = (~mask)[:, None, None, :]  # (B, 1, 1, N)
+        if bias is None:  # one row of the mask per batch row, broadcast over heads and queries by the kernel
+            float_mask = torch.zeros(blocked.shape, device=x.device).masked_fill(blocked, float("-inf"))
+        else:  # (B, h, Q, N); filling the bias gives the bits of (0 or -inf) + bias without a tensor of zeros
+            float_mask = bias[:, :, :q].float().masked_fill(blocked, float("-inf"))
         x_q = x if q == n else x[:, :q]
         x = self.norms[0](x_q + self.drop(self.attend(self.self_attn, x_q, x, float_mask)))
         x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
