@@ -275,6 +275,26 @@ def test_self_attention_with_a_bias_equals_multihead_attention_and_runs_in_float
     assert torch.allclose(low.float(), expected, atol=0.05)
 
 
+def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
+    torch.manual_seed(0)
+    layer = CrossModalLayer(32, 4, 0.0).eval()
+    x, text, bias = torch.randn(3, 6, 32), torch.randn(3, 5, 32), torch.randn(3, 4, 6, 6)
+    mask, text_mask = torch.ones(3, 6, dtype=torch.bool), torch.ones(3, 5, dtype=torch.bool)
+    mask[1, 3:] = False
+    other = x.clone()
+    other[1, 3:] = torch.randn(3, 32) * 10  # what the masked tokens hold must not reach the real ones
+    for b in (None, bias):
+        out, out_other = layer(x, mask, text, text_mask, b), layer(other, mask, text, text_mask, b)
+        assert torch.allclose(out[mask], out_other[mask], atol=1e-6)
+    # The same bits as the layer written out with a full (B, heads, N, N) additive mask of zeros and -inf (+ bias).
+    for b in (None, bias):
+        additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf"))
+        h = layer.norms[0](x + layer.attend(layer.self_attn, x, x, additive if b is None else additive + b))
+        h = layer.norms[1](h + layer.attend_text(h, text, text_mask))
+        assert torch.equal(layer(x, mask, text, text_mask, b), layer.norms[2](h + layer.ffn(h)))
+    assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
+
+
 def junction_with_stairs():
     """v0 is a junction (v1 east, v2 up a flight of stairs to the north, v3 west); v4 lies east of v1."""
     points = [(0, 0, 0), (1, 0, 0), (0, 2, 1.5), (-1, 0, 0), (2, 0, 0)]
