@@ -120,15 +120,15 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
     by_step: dict[int, list[bool]] = {}
     for s in steps:
         by_step.setdefault(s.step, []).append(s.stopped)
+    first = [s for s in split_states if s["step"] == 0]
     return {
         "teacher_forced_accuracy": {"train": _accuracy(train_states), split: _accuracy(split_states)},
         "by_direction": {d: _accuracy([s for s in split_states if s["direction"] == d])
                          for d in ("ahead", "side", "behind", "stop")},
-        "first_step": _accuracy([s for s in split_states if s["step"] == 0]),
-        "first_step_by_opening": {name: _accuracy([s for s in split_states if s["step"] == 0 and s["opening"] == name])
+        "first_step": _accuracy(first),
+        "first_step_by_opening": {name: _accuracy([s for s in first if s["opening"] == name])
                                   for name in [*(n for n, _ in OPENINGS), "other"]},
-        "first_moves_behind": round(sum(s["direction"] == "behind" for s in split_states if s["step"] == 0)
-                                    / max(1, sum(s["step"] == 0 for s in split_states)), 4),
+        "first_moves_behind": round(sum(s["direction"] == "behind" for s in first) / max(1, len(first)), 4),
         "left_right_swap": {"states": len(swap), "moved_the_right_way": round(moved / len(swap), 4) if swap else None},
         "decisions_per_episode": dict(sorted(stops.items())),
         "stop_probability_by_step": {k: round(sum(v) / len(v), 4) for k, v in sorted(by_step.items())},

@@ -87,19 +87,18 @@ def calibrate_threshold(policy: Policy, observations: ObjectObservations, config
     grid = sorted(grid)
     result = calibrate_switch(policy, observations,
                               [({"confidence_threshold": c}, replace(config, confidence_threshold=c)) for c in grid],
-                              episodes, graphs, max_steps, progress, spl_tolerance)
-    by = result["by"].replace("the earlier row", "the lower threshold")
-    return {**result, "by": by, "chosen": 0.0 if result["off"] else grid[result["chosen"]]}
+                              episodes, graphs, max_steps, progress, spl_tolerance, ties="the lower threshold")
+    return {**result, "chosen": 0.0 if result["off"] else grid[result["chosen"]]}
 
 
 def calibrate_switch(policy: Policy, observations: ObjectObservations,
                      rows: Sequence[tuple[Mapping, RecoveryConfig]], episodes: Sequence[Episode],
                      graphs: Mapping[str, NavGraph], max_steps: int = 15, progress: bool = True,
-                     spl_tolerance: float | None = 2.0) -> dict:
+                     spl_tolerance: float | None = 2.0, ties: str = "the earlier row") -> dict:
     """Run the wrapped policy with each switch of ``rows`` (a label, e.g. ``{"confidence_threshold": 0.2}``, and
-    its config); choose by SR, then SPL (two decimals), then the earlier row, among the rows whose SPL is at most
-    ``spl_tolerance`` below the policy alone's on the same episodes (all of them when None; the best SPL when none
-    is that close). ``"chosen"`` is the row's index; when the policy alone has a higher SR than that row, the
+    its config); choose by SR, then SPL (two decimals), then the earlier row (``ties`` names it in the rule's
+    text), among the rows whose SPL is at most ``spl_tolerance`` below the policy alone's on the same episodes (all
+    of them when None; the best SPL when none is that close). ``"chosen"`` is the row's index; when the policy alone has a higher SR than that row, the
     switch is turned off (``"off"``: c_thresh 0 over every candidate, which never fires).
 
     Why the tolerance: SR alone picks a switch that explores in most episodes for a gain within the noise (a better
@@ -108,7 +107,7 @@ def calibrate_switch(policy: Policy, observations: ObjectObservations,
     without it the grid cannot say that recovery does not pay (on R4R val_seen every threshold lost SR)."""
     runs = [{**label, **wrapped_run(policy, observations, config, episodes, graphs, max_steps, progress)}
             for label, config in rows]
-    by = "SR, then SPL, then the earlier row"
+    by = f"SR, then SPL, then {ties}"
     # The policy alone: the paper's switch at 0 never fires; the grid may hold that run already.
     never = replace(rows[0][1], confidence_threshold=0.0, switch_candidates="all")
     alone = next((r for r, (_, config) in zip(runs, rows) if config == never), None) or wrapped_run(

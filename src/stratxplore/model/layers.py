@@ -34,7 +34,7 @@ class CrossModalLayer(nn.Module):
         """x (B, N, H), mask (B, N) True = real token, text (U, L, H), text_mask (U, L), bias (B, heads, N, N),
         text_index (B,) into the U instructions (None: U = B, row i reads instruction i). ``queries``: update only
         the first Q tokens (keys and values still from all N), -> (B, Q, H); the same outputs there as without."""
-        b, n, _ = x.shape
+        n = x.shape[1]
         q = n if queries is None else min(queries, n)
         blocked = (~mask)[:, None, None, :]  # (B, 1, 1, N)
         if bias is None:  # one row of the mask per batch row, broadcast over heads and queries by the kernel
