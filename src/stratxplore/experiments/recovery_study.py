@@ -98,8 +98,9 @@ def calibrate_switch(policy: Policy, observations: ObjectObservations,
     """Run the wrapped policy with each switch of ``rows`` (a label, e.g. ``{"confidence_threshold": 0.2}``, and
     its config); choose by SR, then SPL (two decimals), then the earlier row (``ties`` names it in the rule's
     text), among the rows whose SPL is at most ``spl_tolerance`` below the policy alone's on the same episodes (all
-    of them when None; the best SPL when none is that close). ``"chosen"`` is the row's index; when the policy alone has a higher SR than that row, the
-    switch is turned off (``"off"``: c_thresh 0 over every candidate, which never fires).
+    of them when None; the best SPL when none is that close). ``"chosen"`` is the row's index; when the policy
+    alone has a higher SR than that row, the switch is turned off (``"off"``: c_thresh 0 over every candidate,
+    which never fires).
 
     Why the tolerance: SR alone picks a switch that explores in most episodes for a gain within the noise (a better
     confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2.
