@@ -295,6 +295,29 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
 
 
+
+def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_others_load_as_saved():
+    from stratxplore.model import StratXplorePlanner
+    from stratxplore.train.checkpoint import load_matching_weights
+
+    torch.manual_seed(0)
+    shallow = StratXplorePlanner(replace(TINY.model, local_layers=1))
+    deep = StratXplorePlanner(replace(TINY.model, local_layers=2))
+    taken = load_matching_weights(deep, {"model": shallow.state_dict()})
+    assert not any(k.startswith("local_planner.layers.1.") for k in taken)
+    assert torch.equal(deep.local_planner.layers[0].ffn[3].weight, shallow.local_planner.layers[0].ffn[3].weight)
+    grown = deep.local_planner.layers[1].eval()
+    for out in (grown.self_attn.out_proj, grown.cross_attn.out_proj, grown.ffn[3]):
+        assert not out.weight.any() and not out.bias.any()
+    # Its three branches add nothing: it passes its input through its LayerNorms only.
+    x, text = torch.randn(2, 5, TINY.model.hidden), torch.randn(2, 4, TINY.model.hidden)
+    mask, text_mask = torch.ones(2, 5, dtype=torch.bool), torch.ones(2, 4, dtype=torch.bool)
+    assert torch.allclose(grown(x, mask, text, text_mask), grown.norms[2](grown.norms[1](grown.norms[0](x))),
+                          atol=1e-6)
+    # Loading a stack whole leaves every layer as saved (the global branch's layers here).
+    assert torch.equal(deep.global_planner.layers[0].ffn[3].weight, shallow.global_planner.layers[0].ffn[3].weight)
+    assert deep.global_planner.layers[0].ffn[3].weight.any()
+
 def junction_with_stairs():
     """v0 is a junction (v1 east, v2 up a flight of stairs to the north, v3 west); v4 lies east of v1."""
     points = [(0, 0, 0), (1, 0, 0), (0, 2, 1.5), (-1, 0, 0), (2, 0, 0)]

@@ -146,6 +146,16 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert not (tmp_path / "default.recovery.json").exists()
 
 
+def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_not_told_no_save():
+    from stratxplore.cli.main import build_parser, saves_switch
+
+    parse = build_parser().parse_args
+    study = ["study", "recovery", "--calibrate", "--checkpoint", "c.weights.pt"]
+    assert saves_switch(parse(study))
+    assert not saves_switch(parse(study + ["--no-save"]))
+    assert not saves_switch(parse(study + ["--episodes", "6"]))
+
+
 def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_path, capsys):
     from stratxplore.cli.main import main
 

@@ -163,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 2; none: by SR alone)")
     p.add_argument("--episodes", type=int, help="calibrate on the first N val_seen episodes only (a quick look; "
                                                 "nothing is saved)")
+    p.add_argument("--no-save", dest="save", action="store_false",
+                   help="with --calibrate on the whole of val_seen: write the report only, and leave the switch "
+                        "saved beside the checkpoint as it is (a look at another frontier choice)")
     p.add_argument("--unseen-episodes", type=int, help="report val_unseen on a fixed random sample of N episodes "
                                                        "(default: all of it; R4R val_unseen has 45,234)")
     p.add_argument("--frontier-train-episodes", type=int, default=3000, metavar="N",
@@ -583,11 +586,17 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     out = args.out or Path("results/recovery_calibration")
     write_json_atomic(out.with_suffix(".json"), result, indent=2)
     atomic_write(out.with_suffix(".md"), lambda f: f.write(table + "\n"))
-    if args.episodes is None:
+    if saves_switch(args):
         saved = save_recovery_settings(args.checkpoint, chosen, chosen_on="val_seen", by=result["by"],
                                        grid=result["grid"], **({"frontier_scorer": scorer} if scorer else {}))
         print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
     return 0
+
+
+def saves_switch(args) -> bool:
+    """Whether a planner's calibration saves its choice beside the checkpoint: only when it was chosen on the whole
+    of val_seen (not a quick look on ``--episodes``), and not told ``--no-save``."""
+    return args.episodes is None and args.save
 
 
 def _calibrate_heuristic_switch(args, source, graphs, factory) -> int:

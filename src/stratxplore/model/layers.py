@@ -46,6 +46,15 @@ class CrossModalLayer(nn.Module):
         x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
         return self.norms[2](x + self.drop(on_grid_rows(self.ffn, x)))
 
+    def start_near_identity(self) -> None:
+        """Zero the output maps of the three residual branches, so that the layer passes its input through its
+        LayerNorms only: a layer stacked on trained ones starts close to what they computed (a post-norm layer can
+        be no closer), and learns its branches from there (their output maps get gradients at once)."""
+        with torch.no_grad():
+            for out in (self.self_attn.out_proj, self.cross_attn.out_proj, self.ffn[3]):
+                out.weight.zero_()
+                out.bias.zero_()
+
     def attend_text(self, x, text, text_mask, text_index=None):
         """``cross_attn`` with keys and values projected once per instruction. x (B, N, H), text (U, L, H)."""
         mask = text_mask if text_index is None else text_mask[text_index]

@@ -12,6 +12,7 @@ import torch
 
 from ..data.errors import DataError
 from ..data.io import atomic_write
+from ..model.layers import CrossModalLayer
 from ..model.weights import load_weights, read_state, trainable_state
 from .config import TrainConfig, config_differences, dump_config, from_dict, to_dict
 
@@ -88,9 +89,18 @@ def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict
 
 def load_matching_weights(model, state: dict) -> list[str]:
     """Start from another run's weights where names and shapes agree (pre-training heads may differ); returns
-    the names loaded."""
+    the names loaded. A transformer layer the weights lack, in a stack where they hold other layers (a deeper
+    branch grown from a shallower one), starts near the identity (``CrossModalLayer.start_near_identity``), not
+    at random: the grown model starts close to the trained one."""
     model = getattr(model, "module", model)
     own = model.state_dict()
     taken = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
     model.load_state_dict(taken, strict=False)
+    for stack_name, stack in model.named_modules():
+        if not isinstance(stack, torch.nn.ModuleList):
+            continue
+        loaded = [any(k.startswith(f"{stack_name}.{i}.") for k in taken) for i in range(len(stack))]
+        for layer, was_loaded in zip(stack, loaded):
+            if any(loaded) and not was_loaded and isinstance(layer, CrossModalLayer):
+                layer.start_near_identity()
     return sorted(taken)
