@@ -1,32 +1,20 @@
 #!/usr/bin/env bash
 # Does weighting the first decision's action loss raise first-step accuracy? Three fine-tunes of the committed
 # planner at one budget (DUET's recipe, 4,800 train instructions = 150 updates, ~7 min each), differing only in
-# first_step_weight and lr; each judged by `study planner --max-steps 1` (every teacher-forced state is a first
-# decision: the train sample's and the split's accuracy are first-step accuracies) and by SR on 300 val_seen
-# episodes validated at the end of the run. The committed checkpoint is the first row.
+# first_step_weight and lr; each judged by `study planner --max-steps 1` (results/first_step_runs.sh) and by SR on
+# 300 val_seen episodes validated at the end of the run. The committed checkpoint is the first row.
 # usage: bash results/first_step.sh [RUNS_DIR]   (writes results/first_step.{md,json})
 set -euo pipefail
+source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/first_step}
-base=results/checkpoints/default.weights.pt
-common="trainable=all recipe=duet epochs=1 warmup_steps=20 train_episodes=4800 confidence_target=remaining
-        val_splits=[val_seen] val_episodes=300 val_full_at_end=false"
-declare -A runs_of=([w1_lr5e-5]="first_step_weight=1 lr=0.00005" [w3_lr5e-5]="first_step_weight=3 lr=0.00005"
-                    [w10_lr1e-4]="first_step_weight=10 lr=0.0001")
+common=(trainable=all recipe=duet epochs=1 warmup_steps=20 train_episodes=4800 confidence_target=remaining
+        "val_splits=[val_seen]" val_episodes=300 val_full_at_end=false)
+config=results/checkpoints/default.yaml
 names="committed w1_lr5e-5 w3_lr5e-5 w10_lr1e-4"
-for name in $names; do
-  dir=$runs/$name
-  ckpt=$dir/best.weights.pt
-  if [ "$name" = committed ]; then mkdir -p "$dir"; ckpt=$base
-  elif [ ! -f "$ckpt" ]; then
-    # shellcheck disable=SC2086
-    stratxplore train --config results/checkpoints/default.yaml --out "$dir" --force --quiet --init "$base" \
-      --set $common ${runs_of[$name]} > /dev/null
-  fi
-  for split in val_seen val_unseen; do
-    [ -f "$dir/first_$split.json" ] || stratxplore study planner --checkpoint "$ckpt" --split "$split" --max-steps 1 \
-      --train-episodes 2000 --quiet --json "$dir/first_$split.json" > /dev/null
-  done
-done
+first_step_run "$runs" committed
+first_step_run "$runs" w1_lr5e-5 $config "${common[@]}" first_step_weight=1 lr=0.00005
+first_step_run "$runs" w3_lr5e-5 $config "${common[@]}" first_step_weight=3 lr=0.00005
+first_step_run "$runs" w10_lr1e-4 $config "${common[@]}" first_step_weight=10 lr=0.0001
 python - "$runs" $names <<'PY'
 import json, sys
 from pathlib import Path

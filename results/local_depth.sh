@@ -4,29 +4,17 @@
 # scores alone 0.49, fused 0.56). Two fine-tunes of the committed planner at one budget (DUET's recipe, two epochs
 # of R2R train, lr 7e-5 with a 50-update warm-up and cosine decay), differing only in the local branch's depth:
 # one layer as committed, or two (the second grown near the identity: `load_matching_weights`). Each judged by
-# `study planner --max-steps 1` (first-step accuracy on the train sample and both splits) and by SR / SPL on the
-# fixed 300-episode subsets validated after the last epoch. The committed checkpoint is the first row.
+# `study planner --max-steps 1` (results/first_step_runs.sh) and by SR / SPL on the fixed 300-episode subsets
+# validated after the last epoch. The committed checkpoint is the first row.
 # usage: bash results/local_depth.sh [RUNS_DIR]   (writes results/local_depth.{md,json}; about 85 min)
 set -euo pipefail
+source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/local_depth}
-base=results/checkpoints/default.weights.pt
-common="recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false"
-declare -A layers_of=([local1]=1 [local2]=2)
+common=(recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false)
 names="committed local1 local2"
-for name in $names; do
-  dir=$runs/$name
-  ckpt=$dir/best.weights.pt
-  if [ "$name" = committed ]; then mkdir -p "$dir"; ckpt=$base
-  elif [ ! -f "$ckpt" ]; then
-    # shellcheck disable=SC2086
-    stratxplore train --config configs/default.yaml --out "$dir" --force --quiet --init "$base" \
-      --set $common model.local_layers=${layers_of[$name]} > "$dir.log" 2>&1
-  fi
-  for split in val_seen val_unseen; do
-    [ -f "$dir/first_$split.json" ] || stratxplore study planner --checkpoint "$ckpt" --split "$split" --max-steps 1 \
-      --train-episodes 2000 --quiet --json "$dir/first_$split.json" > /dev/null
-  done
-done
+first_step_run "$runs" committed
+first_step_run "$runs" local1 configs/default.yaml "${common[@]}" model.local_layers=1
+first_step_run "$runs" local2 configs/default.yaml "${common[@]}" model.local_layers=2
 python - "$runs" $names <<'PY'
 import json, sys
 from pathlib import Path

@@ -1,0 +1,23 @@
+# Sourced by results/first_step.sh and results/local_depth.sh: fine-tunes of the committed planner, each judged by
+# its first decisions.
+#   first_step_run RUNS NAME [CONFIG KEY=VALUE...]
+# trains RUNS/NAME from the committed weights with CONFIG and the overrides (unless RUNS/NAME/best.weights.pt is
+# there; NAME "committed" stands for the committed checkpoint itself), then runs `study planner --max-steps 1` on
+# both splits (every teacher-forced state is a first decision: the train sample's and the split's accuracies are
+# first-step accuracies) into RUNS/NAME/first_SPLIT.json (unless there).
+committed=results/checkpoints/default.weights.pt
+
+first_step_run() {
+  local dir=$1/$2 ckpt=$1/$2/best.weights.pt
+  mkdir -p "$1"
+  if [ "$2" = committed ]; then
+    mkdir -p "$dir"
+    ckpt=$committed
+  elif [ ! -f "$ckpt" ]; then
+    stratxplore train --config "$3" --out "$dir" --force --quiet --init "$committed" --set "${@:4}" > "$dir.log" 2>&1
+  fi
+  for split in val_seen val_unseen; do
+    [ -f "$dir/first_$split.json" ] || stratxplore study planner --checkpoint "$ckpt" --split "$split" --max-steps 1 \
+      --train-episodes 2000 --quiet --json "$dir/first_$split.json" > /dev/null
+  done
+}
