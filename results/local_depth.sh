@@ -1,12 +1,11 @@
 #!/usr/bin/env bash
-# Is the local branch too shallow to bind the instruction's directions to the candidates? At the first decision
-# the committed planner's local scores alone pick the right node in 0.46 of val_unseen's first steps (the global
-# scores alone 0.49, fused 0.56). Two fine-tunes of the committed planner at one budget (DUET's recipe, two epochs
-# of R2R train, lr 7e-5 with a 50-update warm-up and cosine decay), differing only in the local branch's depth:
+# Is the local branch (one layer) too shallow to bind the instruction's directions to the candidates at the first
+# decision, where the planner is least accurate? Two fine-tunes of the committed planner at one budget (DUET's
+# recipe, two epochs of R2R train, lr 7e-5 with a 50-update warm-up and cosine decay), differing only in its depth:
 # one layer as committed, or two (the second grown near the identity: `load_matching_weights`). Each judged by
 # `study planner --max-steps 1` (results/first_step_runs.sh) and by SR / SPL on the fixed 300-episode subsets
 # validated after the last epoch. The committed checkpoint is the first row.
-# usage: bash results/local_depth.sh [RUNS_DIR]   (writes results/local_depth.{md,json}; about 85 min)
+# usage: bash results/local_depth.sh [RUNS_DIR]   (writes results/local_depth.{md,json}; about 2 h)
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/local_depth}
@@ -27,8 +26,9 @@ lines = ["| run | local layers | train first step | val_seen first step | val_un
          "| val_unseen SR / SPL (300) |", "|---|---:|---:|---:|---:|---:|---:|"]
 for name in names:
     seen, unseen = (json.loads((runs / name / f"first_{s}.json").read_text()) for s in ("val_seen", "val_unseen"))
-    config = runs / name / "config.yaml"
-    layers = yaml.safe_load(config.read_text())["model"]["local_layers"] if config.is_file() else 1
+    config = runs / name / "config.yaml"  # the committed row: the checkpoint's own configuration
+    config = config if config.is_file() else Path("results/checkpoints/default.yaml")
+    layers = yaml.safe_load(config.read_text())["model"]["local_layers"]
     history = runs / name / "val_history.json"
     last = json.loads(history.read_text())[-1] if history.is_file() else {}
     rows[name] = {"local_layers": layers,

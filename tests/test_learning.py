@@ -295,7 +295,6 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
 
 
-
 def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_others_load_as_saved():
     from stratxplore.model import StratXplorePlanner
     from stratxplore.train.checkpoint import load_matching_weights
@@ -317,6 +316,7 @@ def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_other
     # Loading a stack whole leaves every layer as saved (the global branch's layers here).
     assert torch.equal(deep.global_planner.layers[0].ffn[3].weight, shallow.global_planner.layers[0].ffn[3].weight)
     assert deep.global_planner.layers[0].ffn[3].weight.any()
+
 
 def junction_with_stairs():
     """v0 is a junction (v1 east, v2 up a flight of stairs to the north, v3 west); v4 lies east of v1."""
