@@ -14,7 +14,7 @@ from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
-from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, grid_rows, on_grid_rows
+from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, TextLayer, attend, grid_rows, on_grid_rows
 from stratxplore.recovery.targets import (
     confidence_targets,
     off_course,
@@ -240,6 +240,32 @@ def test_fast_dropout_keeps_each_element_with_probability_one_minus_p_and_preser
         FastDropout(1.0)
 
 
+def test_environmental_dropout_drops_the_same_channels_of_every_view_and_node_of_a_decision(glove_obs, graphs,
+                                                                                          val_seen):
+    model = tiny_policy(glove_obs.views, graphs, feature_dropout=0.5).model.train()
+    node, local = torch.rand(64, 5, 51) + 0.5, torch.rand(64, 7, 51) + 0.5  # no zero of their own
+    node_out, local_out = model.environment_dropout(node, local)
+    dropped = node_out[:, 0] == 0  # (64, 51): the channels dropped in each row
+    assert torch.equal(node_out == 0, dropped[:, None].expand_as(node)) and torch.equal(
+        local_out == 0, dropped[:, None].expand_as(local))
+    assert dropped.float().mean().item() == pytest.approx(0.5, abs=0.05)
+    assert len({tuple(row.tolist()) for row in dropped}) == 64  # a fresh mask per decision
+    assert torch.allclose(node_out[~dropped[:, None].expand_as(node)], 2 * node[~dropped[:, None].expand_as(node)])
+    # In evaluation, and with the option off, the features pass untouched; the option changes what training sees.
+    assert all(a is b for a, b in zip(model.eval().environment_dropout(node, local), (node, local)))
+    off = tiny_policy(glove_obs.views, graphs).model.train()
+    assert all(a is b for a, b in zip(off.environment_dropout(node, local), (node, local)))
+    policy = tiny_policy(glove_obs.views, graphs, feature_dropout=0.5)
+    env = BatchEnv(graphs)
+    obs = env.reset(val_seen[:4])
+    policy.reset(obs)
+    batch = {k: torch.as_tensor(v) for k, v in policy.inputs(obs).items()}
+    with torch.no_grad():
+        evaluated = policy.model.eval()(batch)["logits"]
+        trained = policy.model.train()(batch)["logits"]
+    assert not torch.equal(evaluated, trained)
+
+
 def test_keys_and_values_per_instruction_equal_multihead_attention():
     torch.manual_seed(0)
     layer = CrossModalLayer(32, 4, 0.0).eval()
@@ -269,9 +295,9 @@ def test_self_attention_with_a_bias_equals_multihead_attention_and_runs_in_float
     mask[2, 4:] = False
     additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf")) + bias
     expected = layer.self_attn(x[:, :2], x, x, attn_mask=additive[:, :, :2].reshape(12, 2, 6), need_weights=False)[0]
-    assert torch.allclose(layer.attend(layer.self_attn, x[:, :2], x, additive[:, :, :2]), expected, atol=1e-6)
+    assert torch.allclose(attend(layer.self_attn, layer.heads, x[:, :2], x, additive[:, :, :2]), expected, atol=1e-6)
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        low = layer.attend(layer.self_attn, x[:, :2], x, additive[:, :, :2])
+        low = attend(layer.self_attn, layer.heads, x[:, :2], x, additive[:, :, :2])
     assert torch.allclose(low.float(), expected, atol=0.05)
 
 
@@ -289,7 +315,7 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     # The same bits as the layer written out with a full (B, heads, N, N) additive mask of zeros and -inf (+ bias).
     for b in (None, bias):
         additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf"))
-        h = layer.norms[0](x + layer.attend(layer.self_attn, x, x, additive if b is None else additive + b))
+        h = layer.norms[0](x + attend(layer.self_attn, layer.heads, x, x, additive if b is None else additive + b))
         h = layer.norms[1](h + layer.attend_text(h, text, text_mask))
         assert torch.equal(layer(x, mask, text, text_mask, b), layer.norms[2](h + layer.ffn(h)))
     assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
@@ -316,6 +342,36 @@ def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_other
     # Loading a stack whole leaves every layer as saved (the global branch's layers here).
     assert torch.equal(deep.global_planner.layers[0].ffn[3].weight, shallow.global_planner.layers[0].ffn[3].weight)
     assert deep.global_planner.layers[0].ffn[3].weight.any()
+
+
+def test_text_adapter_layers_start_as_the_identity_and_ignore_padding(glove_obs, graphs, val_seen):
+    from stratxplore.model import StratXplorePlanner
+    from stratxplore.train.checkpoint import load_matching_weights
+
+    torch.manual_seed(0)
+    plain = StratXplorePlanner(TINY.model).eval()
+    adapted = StratXplorePlanner(replace(TINY.model, text_adapter_layers=2)).eval()
+    taken = load_matching_weights(adapted, {"model": plain.state_dict()})
+    assert not any(k.startswith("text.adapter.") for k in taken)
+    policy = tiny_policy(glove_obs.views, graphs)
+    obs = BatchEnv(graphs).reset(val_seen[:3])
+    policy.reset(obs)
+    batch = {k: torch.as_tensor(v) for k, v in policy.inputs(obs).items()}
+    out = adapted(batch)["logits"]
+    assert torch.equal(out, plain(batch)["logits"])  # a planner trained without them loads unchanged
+    # Their output maps get gradients at once, so they learn from the identity.
+    out[torch.isfinite(out)].square().sum().backward()
+    assert all(layer.self_attn.out_proj.weight.grad.any() and layer.ffn[2].weight.grad.any()
+               for layer in adapted.text.adapter)
+    # Trained (here: random output maps), a token's output does not depend on the padding after the instruction.
+    layer = TextLayer(16, 4, 0.0).eval()
+    with torch.no_grad():
+        for out_map in (layer.self_attn.out_proj, layer.ffn[2]):
+            out_map.weight.normal_()
+    x = torch.randn(2, 6, 16)
+    mask = torch.tensor([[True] * 4 + [False] * 2, [True] * 6])
+    assert torch.allclose(layer(x, mask)[0, :4], layer(x[:1, :4], mask[:1, :4])[0], atol=1e-5)
+    assert not torch.allclose(layer(x, mask), x)
 
 
 def junction_with_stairs():

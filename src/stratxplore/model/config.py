@@ -13,6 +13,9 @@ class ModelConfig:
     global_layers: int = 2  # cross-modal layers over the agent's graph (GASA self-attention)
     local_layers: int = 1  # cross-modal layers over the local tokens
     dropout: float = 0.1
+    # Environmental dropout (EnvDrop, Tan et al. 2019) in training: one mask over the feature channels per decision,
+    # shared by every view and node of it, so that objects read as they might in an unseen house; 0 = off.
+    feature_dropout: float = 0.0
     feature_dim: int = 385  # per-view feature size (object embedding + coverage)
     local_branch: Literal["panorama", "bev", "objects"] = "panorama"  # the local branch's context tokens
     bev_cells: int = 441  # 21 x 21
@@ -21,6 +24,9 @@ class ModelConfig:
     text_dim: int = 384
     text_layers: int = 6  # used by "scratch" only; MiniLM has 6
     freeze_text: bool = True  # frozen MiniLM: its outputs are cached per instruction (several times faster)
+    # Trainable layers over the instruction's projected tokens (self-attention and FFN, hidden size), after the
+    # encoder and its cache: DUET fine-tunes its language encoder, which a frozen MiniLM cannot do; 0 = none.
+    text_adapter_layers: int = 0
     vocab_size: int = 30522
     mrc_classes: int = 0  # object vocabulary size for masked region classification (0: no MRC head)
     og_dim: int = 0  # object embedding size for REVERIE object grounding (0: no OG head)

@@ -1,5 +1,6 @@
 """The cross-modal transformer layer both planners use: self-attention over the visual tokens (with an optional
-additive bias per head, e.g. GASA's learned function of graph distance), cross-attention to the instruction, FFN.
+additive bias per head, e.g. GASA's learned function of graph distance), cross-attention to the instruction, FFN;
+and the optional trainable layer over the instruction's tokens (``TextLayer``). Both attend through ``attend``.
 
 Dropout is on the three residual branches only: drawing masks is slow on a CPU, and those on the attention
 probabilities and inside the FFN (the widest tensor) are the largest, for regularisation the residual dropout
@@ -42,7 +43,7 @@ class CrossModalLayer(nn.Module):
         else:  # (B, h, Q, N); filling the bias gives the bits of (0 or -inf) + bias without a tensor of zeros
             float_mask = bias[:, :, :q].float().masked_fill(blocked, float("-inf"))
         x_q = x if q == n else x[:, :q]
-        x = self.norms[0](x_q + self.drop(self.attend(self.self_attn, x_q, x, float_mask)))
+        x = self.norms[0](x_q + self.drop(attend(self.self_attn, self.heads, x_q, x, float_mask)))
         x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
         return self.norms[2](x + self.drop(on_grid_rows(self.ffn, x)))
 
@@ -58,34 +59,60 @@ class CrossModalLayer(nn.Module):
     def attend_text(self, x, text, text_mask, text_index=None):
         """``cross_attn`` with keys and values projected once per instruction. x (B, N, H), text (U, L, H)."""
         mask = text_mask if text_index is None else text_mask[text_index]
-        return self.attend(self.cross_attn, x, text, mask[:, None, None, :], text_index)
+        return attend(self.cross_attn, self.heads, x, text, mask[:, None, None, :], text_index)
 
-    def attend(self, attn: nn.MultiheadAttention, x, source, mask, index=None):
-        """``attn``'s weights and arithmetic (nn.MultiheadAttention's): queries from x (B, Q, H), keys and values
-        from ``source`` (U, S, H), row i reading ``source[index[i]]`` (None: U = B, row i its own), ``mask``
-        (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H).
 
-        The projections may run in bfloat16 (autocast); the attention itself always runs in float32, where a
-        CPU's fused kernel is several times faster in its backward than in bfloat16."""
-        (b, nq, hidden), w, bias = x.shape, attn.in_proj_weight, attn.in_proj_bias
-        if x is source:  # one product for all three (autocast casts the whole weight once per forward)
-            q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
-        else:
-            q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
-            kv = padded_linear(source, w[hidden:], bias[hidden:])  # (U, S, 2H)
-        with torch.autocast(x.device.type, enabled=False):
-            q, kv = q.float(), kv.float()
-            if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
-                # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
-                kv = kv.index_select(0, index)  # (B, S, 2H)
-            k, v = kv.chunk(2, -1)
+def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, index=None):
+    """``attn``'s weights and arithmetic (nn.MultiheadAttention's): queries from x (B, Q, H), keys and values
+    from ``source`` (U, S, H), row i reading ``source[index[i]]`` (None: U = B, row i its own), ``mask``
+    (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H).
 
-            def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
-                return t.reshape(b, -1, self.heads, hidden // self.heads).transpose(1, 2)
+    The projections may run in bfloat16 (autocast); the attention itself always runs in float32, where a
+    CPU's fused kernel is several times faster in its backward than in bfloat16."""
+    (b, nq, hidden), w, bias = x.shape, attn.in_proj_weight, attn.in_proj_bias
+    if x is source:  # one product for all three (autocast casts the whole weight once per forward)
+        q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
+    else:
+        q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
+        kv = padded_linear(source, w[hidden:], bias[hidden:])  # (U, S, 2H)
+    with torch.autocast(x.device.type, enabled=False):
+        q, kv = q.float(), kv.float()
+        if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
+            # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
+            kv = kv.index_select(0, index)  # (B, S, 2H)
+        k, v = kv.chunk(2, -1)
 
-            out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=mask)
-        out = out.transpose(1, 2).reshape(b, nq, hidden)
-        return padded_linear(out, attn.out_proj.weight, attn.out_proj.bias)
+        def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
+            return t.reshape(b, -1, heads, hidden // heads).transpose(1, 2)
+
+        out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=mask)
+    out = out.transpose(1, 2).reshape(b, nq, hidden)
+    return padded_linear(out, attn.out_proj.weight, attn.out_proj.bias)
+
+
+class TextLayer(nn.Module):
+    """A trainable layer over the instruction's tokens (self-attention, FFN) on top of a frozen encoder: pre-norm,
+    with the output maps of both residual branches starting at zero, so that it starts as the exact identity and a
+    planner trained without it loads unchanged (``model.text_adapter_layers``)."""
+
+    def __init__(self, hidden: int, heads: int, dropout: float):
+        super().__init__()
+        self.heads = heads
+        self.self_attn = nn.MultiheadAttention(hidden, heads, batch_first=True)
+        self.ffn = nn.Sequential(Linear(hidden, 4 * hidden), nn.GELU(), Linear(4 * hidden, hidden))
+        self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(2))
+        self.drop = FastDropout(dropout)
+        with torch.no_grad():
+            for out in (self.self_attn.out_proj, self.ffn[2]):
+                out.weight.zero_()
+                out.bias.zero_()
+
+    def forward(self, x, mask):
+        """x (U, L, H), mask (U, L) True = real token -> (U, L, H)."""
+        blocked = torch.zeros(mask.shape, device=x.device).masked_fill(~mask, float("-inf"))[:, None, None, :]
+        y = self.norms[0](x)
+        x = x + self.drop(attend(self.self_attn, self.heads, y, y, blocked))
+        return x + self.drop(on_grid_rows(self.ffn, self.norms[1](x)))
 
 
 class FastDropout(nn.Module):

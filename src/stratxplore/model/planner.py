@@ -17,7 +17,7 @@ from torch import nn
 from .config import ModelConfig
 from .global_planner import GlobalPlanner
 from .heads import DynamicFusion, ffn
-from .layers import Linear
+from .layers import FastDropout, Linear
 from .local_planner import LocalPlanner
 from .text_encoder import TextEncoder
 
@@ -28,6 +28,7 @@ class StratXplorePlanner(nn.Module):
         self.config = config
         h = config.hidden
         self.text = TextEncoder(config)
+        self.feature_drop = FastDropout(config.feature_dropout)
         self.global_planner = GlobalPlanner(config)
         self.local_planner = LocalPlanner(config)
         self.global_score = ffn(h, 1, config.dropout)
@@ -51,10 +52,11 @@ class StratXplorePlanner(nn.Module):
         # Each distinct instruction is encoded and attended to once (the rows of one episode share it).
         ids, tmask, text_index = distinct_rows(batch["text_ids"], batch["text_mask"])
         text = self.text(ids, tmask)  # (U, L, H)
-        g = self.global_planner(batch["node_feats"], batch["node_pose"], batch["node_step"], batch["node_kind"],
+        node_feats, local_feats = self.environment_dropout(batch["node_feats"], batch["local_feats"])
+        g = self.global_planner(node_feats, batch["node_pose"], batch["node_step"], batch["node_kind"],
                                 batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
         queries = None if pretraining else 1 + batch["cand_mask"].shape[1]
-        loc = self.local_planner(batch["local_feats"], batch["local_angle"], batch["local_kind"],
+        loc = self.local_planner(local_feats, batch["local_angle"], batch["local_kind"],
                                  batch["local_mask"], text, tmask, batch.get("local_step"), text_index,
                                  queries)  # (B, T or 1 + C, H)
         cand = torch.gather(loc, 1, batch["cand_token"].unsqueeze(-1).expand(-1, -1, loc.shape[-1]))  # (B, C, H)
@@ -75,6 +77,15 @@ class StratXplorePlanner(nn.Module):
         if pretraining:
             out["deviation"] = self.deviation(g)
         return out
+
+    def environment_dropout(self, node_feats: torch.Tensor, local_feats: torch.Tensor):
+        """(B, N, F), (B, T, F) with the same channels of a row dropped in both (``feature_dropout``, training
+        only): per-element dropout would average out over a row's 36 views; one mask per row changes what every
+        object of the decision looks like at once, as another house would."""
+        if not self.training or self.feature_drop.p == 0.0:
+            return node_feats, local_feats
+        keep = self.feature_drop(node_feats.new_ones(node_feats.shape[0], 1, node_feats.shape[-1]))  # (B, 1, F)
+        return node_feats * keep, local_feats * keep
 
     def og_logits(self, node_state: torch.Tensor, objects: torch.Tensor) -> torch.Tensor:
         """Object grounding: score each object (its name embedding, (B, K, og_dim)) against the global output

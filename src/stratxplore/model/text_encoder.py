@@ -14,7 +14,7 @@ from torch import nn
 
 from ..data.io import atomic_write
 from .config import ModelConfig
-from .layers import Linear
+from .layers import Linear, TextLayer
 
 
 class TextEncoder(nn.Module):
@@ -41,6 +41,8 @@ class TextEncoder(nn.Module):
         if self.frozen:
             self.bert.requires_grad_(False)
         self.proj = Linear(self.bert.config.hidden_size, config.hidden)
+        self.adapter = nn.ModuleList(TextLayer(config.hidden, config.heads, config.dropout)
+                                     for _ in range(config.text_adapter_layers))
         self._cache: dict[str, torch.Tensor] = {}  # sha1 of the token ids -> (length, text_dim) float16
         self._saved = 0
 
@@ -56,7 +58,7 @@ class TextEncoder(nn.Module):
         """(B, L) -> (B, L, hidden). A frozen encoder's outputs are cached by token sequence (in memory, and on
         disk with ``load_cache``/``save_cache``), so each instruction is encoded once."""
         if not self.frozen:
-            return self.proj(self.encode_tokens(ids, mask))
+            return self.adapted(self.proj(self.encode_tokens(ids, mask)), mask)
         lengths = mask.sum(1).tolist()
         rows = ids.cpu().numpy()
         keys = [hashlib.sha1(rows[i, :n].tobytes()).hexdigest() for i, n in enumerate(lengths)]
@@ -69,7 +71,13 @@ class TextEncoder(nn.Module):
         for i, k in enumerate(keys):
             cached = self._cache[k]
             raw[i, : len(cached)] = cached.float()
-        return self.proj(raw.to(ids.device))
+        return self.adapted(self.proj(raw.to(ids.device)), mask)
+
+    def adapted(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, L, hidden) through ``text_adapter_layers``, which the cache stays in front of."""
+        for layer in self.adapter:
+            x = layer(x, mask)
+        return x
 
     def load_cache(self, path: str | os.PathLike) -> int:
         """Add the encodings saved at ``path`` (if it exists and is readable); returns how many."""
