@@ -1,5 +1,5 @@
-# Sourced by results/first_step.sh and results/local_depth.sh: fine-tunes of the committed planner, each judged by
-# its first decisions.
+# Sourced by results/first_step.sh, local_depth.sh and first_step_levers.sh: fine-tunes of the committed planner,
+# each judged by its first decisions.
 #   first_step_run RUNS NAME [CONFIG KEY=VALUE...]
 # trains RUNS/NAME from the committed weights with CONFIG and the overrides (unless RUNS/NAME/best.weights.pt is
 # there; NAME "committed" stands for the committed checkpoint itself), then runs `study planner --max-steps 1` on

@@ -109,9 +109,8 @@ class TextLayer(nn.Module):
 
     def forward(self, x, mask):
         """x (U, L, H), mask (U, L) True = real token -> (U, L, H)."""
-        blocked = torch.zeros(mask.shape, device=x.device).masked_fill(~mask, float("-inf"))[:, None, None, :]
         y = self.norms[0](x)
-        x = x + self.drop(attend(self.self_attn, self.heads, y, y, blocked))
+        x = x + self.drop(attend(self.self_attn, self.heads, y, y, mask[:, None, None, :]))
         return x + self.drop(on_grid_rows(self.ffn, self.norms[1](x)))
 
 
