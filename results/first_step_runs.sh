@@ -5,7 +5,9 @@
 # there; NAME "committed" stands for the committed checkpoint itself), then runs `study planner --max-steps 1` on
 # both splits (every teacher-forced state is a first decision: the train sample's and the split's accuracies are
 # first-step accuracies) into RUNS/NAME/first_SPLIT.json (unless there).
-committed=results/checkpoints/default.weights.pt
+# The tables in results/ were run from stage 4's weights, the default checkpoint before stage 5: set FIRST_STEP_BASE
+# to them to rerun (results/README.md's stage 4, or: git show ae259e1:results/checkpoints/default.weights.pt > F).
+committed=${FIRST_STEP_BASE:-results/checkpoints/default.weights.pt}
 
 first_step_run() {
   local dir=$1/$2 ckpt=$1/$2/best.weights.pt
