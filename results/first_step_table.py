@@ -5,12 +5,16 @@ every run has the neural agent's metrics on the whole splits (RUNS/NAME/neural_S
 their SR / SPL are two more columns."""
 
 import json
+import os
 import sys
 from pathlib import Path
 
 import yaml
 
 from stratxplore.model.config import ModelConfig
+from stratxplore.train.checkpoint import load_checkpoint
+
+BASE = os.environ.get("FIRST_STEP_BASE", "results/checkpoints/default.weights.pt")  # as in first_step_runs.sh
 
 runs, out, names = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[4:]
 columns = dict(pair.split(":") for pair in sys.argv[3].split(","))
@@ -23,9 +27,9 @@ lines = [f"| run | {' | '.join(columns.values())} | train first step | val_seen 
          "|---|" + "---:|" * (len(columns) + 5 + 2 * whole)]
 for name in names:
     seen, unseen = (json.loads((runs / name / f"first_{s}.json").read_text()) for s in ("val_seen", "val_unseen"))
-    config = runs / name / "config.yaml"  # the committed row: the checkpoint's own configuration
-    config = config if config.is_file() else Path("results/checkpoints/default.yaml")
-    model = ModelConfig.saved(yaml.safe_load(config.read_text())["model"])
+    config = runs / name / "config.yaml"  # the committed row has none: the base checkpoint's own configuration
+    model = (ModelConfig.saved(yaml.safe_load(config.read_text())["model"]) if config.is_file()
+             else load_checkpoint(BASE)["config"].model)
     values = {field: getattr(model, field) for field in columns}
     history = runs / name / "val_history.json"
     last = json.loads(history.read_text())[-1] if history.is_file() else {}
