@@ -4,6 +4,7 @@ import json
 import random
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import torch
 
@@ -159,6 +160,63 @@ def test_cached_text_is_the_same_in_any_batch():
     wide[0, :6] = long_ids[0]
     assert torch.allclose(enc(wide, wide != 0)[0, :6], first[0])
     assert len(enc._cache) == 2
+
+
+def test_adapted_text_cached_at_inference_is_what_the_weights_compute_and_follows_their_changes():
+    from stratxplore.model.text_encoder import TextEncoder
+
+    torch.manual_seed(0)
+    enc = TextEncoder(replace(TINY.model, freeze_text=True, text_adapter_layers=1)).eval()
+    with torch.no_grad():  # trained output maps (a fresh adapter is the identity, which would hide a stale cache)
+        for out_map in (enc.adapter[0].self_attn.out_proj, enc.adapter[0].ffn[2]):
+            out_map.weight.normal_()
+    ids = torch.tensor([[101, 5, 6, 7, 8, 102], [101, 9, 102, 0, 0, 0]])
+    mask = ids != 0
+    fresh = enc(ids, mask)  # gradients on: computed, not cached
+    with torch.no_grad():
+        cached = enc(ids, mask)
+        assert len(enc._adapted) == 2
+        assert torch.allclose(cached[mask], fresh[mask], atol=1e-6) and not cached[~mask].any()
+        assert torch.allclose(enc(ids[1:, :3], mask[1:, :3])[0], fresh[1, :3], atol=1e-6)  # another padding
+    # An optimiser step changes the weights in place: the next inference must not read the old outputs.
+    optimiser = torch.optim.SGD(enc.adapter.parameters(), lr=0.1)
+    enc.train()
+    enc(ids, mask)[mask].sum().backward()
+    optimiser.step()
+    enc.eval()
+    with torch.no_grad():
+        after = enc(ids, mask)
+    assert torch.allclose(after[mask], enc(ids, mask)[mask], atol=1e-6)
+    assert not torch.allclose(after[mask], cached[mask], atol=1e-3)
+
+
+def test_the_known_graph_distances_and_routes_are_those_of_its_edges():
+    import networkx as nx
+
+    from stratxplore.agents.neural_state import TopoMap
+
+    rng = np.random.default_rng(0)
+    m = TopoMap()
+    m.nodes = [f"n{i}" for i in range(12)]
+    m.index = {v: i for i, v in enumerate(m.nodes)}
+    g = nx.Graph()
+    for i in range(1, 12):  # a random tree, then a few chords
+        for j in {int(rng.integers(0, i)), int(rng.integers(0, 12))} - {i}:
+            if (i, j) not in m._edge_set:
+                d = float(rng.uniform(0.5, 3.0))
+                m._edge_set |= {(i, j), (j, i)}
+                m.edges.append((i, j, d))
+                g.add_edge(i, j, weight=d)
+    for source in range(12):
+        _, from_source, _ = m.shortest(source)
+        expected = nx.single_source_dijkstra_path_length(g, source)
+        np.testing.assert_allclose(from_source, [expected[k] for k in range(12)])
+        hops = nx.single_source_shortest_path_length(g, source)
+        assert m.hops(source).tolist() == [hops[k] for k in range(12)]
+        route = m.route(m.nodes[source], "n11")
+        length = sum(g[a][b]["weight"] for a, b in zip([source] + [m.index[v] for v in route[:-1]],
+                                                         [m.index[v] for v in route]))
+        assert length == pytest.approx(expected[11])
 
 
 def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):

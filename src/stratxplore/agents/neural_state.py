@@ -37,6 +37,7 @@ class TopoMap:
         self._edge_set: set[tuple[int, int]] = set()
         self._paths: tuple[np.ndarray, np.ndarray] | None = None  # all-pairs (distances, predecessors), per update
         self._hops: np.ndarray | None = None  # all-pairs hop counts, per update
+        self._csr: csr_matrix | None = None  # the known graph, per update
 
     def _add(self, v: str) -> int:
         if v not in self.index:
@@ -46,7 +47,7 @@ class TopoMap:
 
     def update(self, o: Observation, views: np.ndarray, position: tuple[float, float, float]) -> None:
         """Record the observation ``o``; ``views`` (36, F) are the current viewpoint's view features."""
-        self._paths = self._hops = None
+        self._paths = self._hops = self._csr = None
         here = self._add(o.viewpoint)
         self.visited_at.setdefault(o.viewpoint, o.step)
         # The pooled object embedding, then the mean coverage: the same layout as a view feature.
@@ -75,10 +76,18 @@ class TopoMap:
         return out
 
     def _graph(self) -> csr_matrix:
-        n = len(self.nodes)
-        rows, cols, w = zip(*[(a, b, d) for a, b, d in self.edges] + [(b, a, d) for a, b, d in self.edges]) \
-            if self.edges else ((), (), ())
-        return csr_matrix((np.asarray(w, float), (np.asarray(rows, int), np.asarray(cols, int))), shape=(n, n))
+        """The known graph, both directions of each edge (each kept once: ``_edge_set``), built once per update
+        straight in CSR form: scipy's COO route cost four times as much, twice per step."""
+        if self._csr is None:
+            n = len(self.nodes)
+            e = np.asarray(self.edges, float).reshape(-1, 3)
+            a, b = e[:, 0].astype(np.int32), e[:, 1].astype(np.int32)
+            rows, cols, w = np.concatenate([a, b]), np.concatenate([b, a]), np.concatenate([e[:, 2], e[:, 2]])
+            order = np.lexsort((cols, rows))
+            indptr = np.zeros(n + 1, np.int32)
+            np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+            self._csr = csr_matrix((w[order], cols[order], indptr), shape=(n, n))
+        return self._csr
 
     def shortest(self, source: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """All-pairs known-graph distances (N, N), and the distances and predecessors from ``source``. Computed

@@ -16,6 +16,16 @@ from ..data.io import atomic_write
 from .config import ModelConfig
 from .layers import Linear, TextLayer
 
+# Instructions whose adapted tokens are kept at inference (about 120 KB each): far more than one batch of
+# episodes holds, so a rollout never recomputes them.
+ADAPTED_CACHE = 4096
+
+
+def token_keys(ids: torch.Tensor, mask: torch.Tensor) -> list[str]:
+    """The cache key of each row: the sha1 of its token ids, padding excluded."""
+    rows = ids.cpu().numpy()
+    return [hashlib.sha1(rows[i, :n].tobytes()).hexdigest() for i, n in enumerate(mask.sum(1).tolist())]
+
 
 class TextEncoder(nn.Module):
     def __init__(self, config: ModelConfig):
@@ -45,6 +55,8 @@ class TextEncoder(nn.Module):
                                      for _ in range(config.text_adapter_layers))
         self._cache: dict[str, torch.Tensor] = {}  # sha1 of the token ids -> (length, text_dim) float16
         self._saved = 0
+        self._adapted: dict[str, torch.Tensor] = {}  # sha1 -> (length, hidden), at inference only (see forward)
+        self._adapted_version: tuple = ()
 
     def encode_tokens(self, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, L) ids and mask -> (B, L, text_dim) BERT outputs."""
@@ -56,12 +68,37 @@ class TextEncoder(nn.Module):
 
     def forward(self, ids: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, L) -> (B, L, hidden). A frozen encoder's outputs are cached by token sequence (in memory, and on
-        disk with ``load_cache``/``save_cache``), so each instruction is encoded once."""
+        disk with ``load_cache``/``save_cache``), so each instruction is encoded once. At inference (eval mode, no
+        gradients) the projected and adapted tokens are cached too: they are the same at every decision step of
+        an episode, and recomputing them was a fifth of a rollout's time with one adapter layer."""
         if not self.frozen:
             return self.adapted(self.proj(self.encode_tokens(ids, mask)), mask)
+        keys = token_keys(ids, mask)
+        if self.training or torch.is_grad_enabled():
+            return self.adapted(self.proj(self.raw(ids, mask, keys)), mask)
+        version = self.weights_version()
+        if version != self._adapted_version or len(self._adapted) > ADAPTED_CACHE:
+            self._adapted.clear()  # new weights (or a full cache): what was cached is no longer their output
+            self._adapted_version = version
+        missing = [i for i, k in enumerate(keys) if k not in self._adapted]
+        if missing:
+            sub_mask = mask[missing]
+            width = int(sub_mask.sum(1).max())
+            sub_mask = sub_mask[:, :width]
+            out = self.adapted(self.proj(self.raw(ids[missing, :width], sub_mask, [keys[i] for i in missing])),
+                               sub_mask)
+            for j, i in enumerate(missing):
+                self._adapted[keys[i]] = out[j, : int(sub_mask[j].sum())]
+        text = ids.new_zeros(ids.shape[0], ids.shape[1], self.proj.weight.shape[0], dtype=torch.float32)
+        for i, k in enumerate(keys):
+            cached = self._adapted[k]
+            text[i, : len(cached)] = cached
+        return text
+
+    def raw(self, ids: torch.Tensor, mask: torch.Tensor, keys: list[str]) -> torch.Tensor:
+        """(B, L) -> (B, L, text_dim) frozen encodings, each instruction encoded once (``keys`` from
+        ``token_keys``); zero past each instruction's end."""
         lengths = mask.sum(1).tolist()
-        rows = ids.cpu().numpy()
-        keys = [hashlib.sha1(rows[i, :n].tobytes()).hexdigest() for i, n in enumerate(lengths)]
         missing = [i for i, k in enumerate(keys) if k not in self._cache]
         if missing:
             out = self.encode_tokens(ids[missing], mask[missing])
@@ -71,7 +108,13 @@ class TextEncoder(nn.Module):
         for i, k in enumerate(keys):
             cached = self._cache[k]
             raw[i, : len(cached)] = cached.float()
-        return self.adapted(self.proj(raw.to(ids.device)), mask)
+        return raw.to(ids.device)
+
+    def weights_version(self) -> tuple:
+        """Changes whenever a weight after the frozen encoder does: an optimiser step or ``load_state_dict``
+        (both write in place, which bumps a tensor's version) or a replaced parameter."""
+        params = [*self.proj.parameters(), *self.adapter.parameters()]
+        return tuple((id(p), p._version) for p in params)
 
     def adapted(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, L, hidden) through ``text_adapter_layers``, which the cache stays in front of."""
