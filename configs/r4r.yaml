@@ -2,8 +2,8 @@
 # DUET's two-rollout recipe on 3,200 episodes per epoch (each epoch a different draw of the shuffled split), twice;
 # up to 30 actions (R4R paths have 11 moves on average, R2R's 5); validated on fixed 200-episode subsets only (R4R
 # val_unseen has 45,234 episodes: `stratxplore study r4r` scores a larger fixed sample).
-# Run: stratxplore train --config configs/r4r.yaml --out runs/r4r --init R2R_WEIGHTS (the committed r4r checkpoint:
-# from R2R's stage-4 weights, results/README.md; a planner with a text layer needs model.text_adapter_layers=1)
+# Run: stratxplore train --config configs/r4r.yaml --out runs/r4r --init results/checkpoints/default.weights.pt (the
+# committed r4r checkpoint; R2R weights without the text layer need --set model.text_adapter_layers=0)
 model:
   hidden: 256
   heads: 4
@@ -15,6 +15,7 @@ model:
   max_steps: 20
   text: minilm
   freeze_text: true
+  text_adapter_layers: 1
 embedding: minilm
 dataset: r4r
 batch_size: 32

@@ -4,6 +4,7 @@ model:
   global_layers: 2
   local_layers: 1
   dropout: 0.1
+  feature_dropout: 0.0
   feature_dim: 385
   local_branch: panorama
   bev_cells: 441
@@ -12,6 +13,7 @@ model:
   text_dim: 384
   text_layers: 6
   freeze_text: true
+  text_adapter_layers: 1
   vocab_size: 30522
   mrc_classes: 0
   og_dim: 0
@@ -31,7 +33,9 @@ loss_lambda: 0.4
 d_max: 3.0
 recipe: duet
 sample_weight: 1.0
+first_step_weight: 1.0
 confidence_target: progress
+trainable: all
 deviation_labels: paper
 batched_forward: true
 forward_buckets: 4
