@@ -238,7 +238,9 @@ def test_the_best_epoch_is_chosen_on_the_same_episodes_every_epoch(tmp_path, glo
     trainer.train()
     first, last = trainer.state["history"]
     assert "val_seen_subset_sr" not in first and "val_seen_subset_sr" in last
-    full = json.loads((tmp_path / "run" / "val_history.json").read_text())[-1]
+    written = json.loads((tmp_path / "run" / "val_history.json").read_text())
+    assert [h["epoch"] for h in written] == [0, 1]  # the last epoch's entry used to lack its number
+    full = written[-1]
     assert full["val_seen_sr"] == last["val_seen_sr"]  # the whole split's, reported
     scores = [h.get("val_seen_subset_sr", h["val_seen_sr"]) + h.get("val_seen_subset_spl", h["val_seen_spl"])
               for h in (first, last)]

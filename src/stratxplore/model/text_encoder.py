@@ -70,7 +70,7 @@ class TextEncoder(nn.Module):
         """(B, L) -> (B, L, hidden). A frozen encoder's outputs are cached by token sequence (in memory, and on
         disk with ``load_cache``/``save_cache``), so each instruction is encoded once. At inference (eval mode, no
         gradients) the projected and adapted tokens are cached too: they are the same at every decision step of
-        an episode, and recomputing them was a fifth of a rollout's time with one adapter layer."""
+        an episode, and recomputing them took a sixth of a rollout's time with one adapter layer."""
         if not self.frozen:
             return self.adapted(self.proj(self.encode_tokens(ids, mask)), mask)
         keys = token_keys(ids, mask)

@@ -337,7 +337,8 @@ class Trainer:
                 on_subset = evaluate([t for t in trajectories if t["instr_id"] in ids], subset, self.graphs).summary
                 metrics.update({f"{split}_subset_{k}": on_subset[k] for k in ("sr", "spl")})
         if metrics:
-            write_json_atomic(self.out / "val_history.json", self.state["history"] + [metrics], indent=2)
+            write_json_atomic(self.out / "val_history.json",
+                              self.state["history"] + [{"epoch": self.state["epoch"], **metrics}], indent=2)
         return metrics
 
     def own_rng(self) -> dict:
