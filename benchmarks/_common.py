@@ -1,9 +1,13 @@
 """Shared helpers for the benchmarks: one-core pinning, timing, straightforward networkx graphs, a training run
-to time."""
+to time, and an earlier commit's code to time against."""
 
 import json
 import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -38,6 +42,40 @@ def nx_graph(source, scan: str) -> nx.Graph:
                 q = np.array([records[j]["pose"][3], records[j]["pose"][7], records[j]["pose"][11]])
                 graph.add_edge(rec["image_id"], records[j]["image_id"], weight=float(np.linalg.norm(p - q)))
     return graph
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_script(script: str, *args, root: Path = REPO) -> dict:
+    """Run ``script`` in a fresh Python process on the package under ``root``/src; its last line of output, as JSON
+    (it must hold ``"code"``: the package's file, which says which code ran)."""
+    out = subprocess.run([sys.executable, "-c", script, *map(str, args)], cwd=root, check=True, capture_output=True,
+                         text=True, env={**os.environ, "PYTHONPATH": str(root / "src")})
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if not Path(result["code"]).is_relative_to(root):
+        raise RuntimeError(f"the script ran {result['code']}, not the package under {root}")
+    return result
+
+
+class Worktree:
+    """A git worktree of ``rev`` (removed on exit), whose package ``run`` runs scripts on."""
+
+    def __init__(self, rev: str):
+        self.rev, self.tmp = rev, tempfile.TemporaryDirectory()
+        self.tree = Path(self.tmp.name) / "baseline"
+        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet", str(self.tree), rev],
+                       check=True)
+
+    def run(self, script: str, *args) -> dict:
+        return run_script(script, *args, root=self.tree)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(self.tree)], check=False)
+        self.tmp.cleanup()
 
 
 def report(name: str, ours: float, baseline: float, unit: str = "s") -> None:

@@ -15,23 +15,16 @@ and a ratio of neighbours in time is steadier than a ratio of two figures taken 
 """
 
 import argparse
-import json
-import os
 import resource
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
-from pathlib import Path
 
-from _common import ImitationBench
+from _common import ImitationBench, Worktree
 
 from stratxplore.train.config import load_config
 from stratxplore.train.trainer import available_cores
 
 BASELINE_REV = "f37058e"  # the last commit before issue 9's training changes
-REPO = Path(__file__).resolve().parents[1]
 
 # Runs in the baseline's worktree (its own package on the path): that commit's default config and API.
 BASELINE = """
@@ -76,31 +69,6 @@ print(json.dumps({"episodes_per_s": rates[1], "first_pass": rates[0],
 """
 
 
-class Baseline:
-    """REV's default, run in a subprocess from a git worktree of REV (removed on exit)."""
-
-    def __init__(self, rev: str):
-        self.rev, self.tmp = rev, tempfile.TemporaryDirectory()
-        self.tree = Path(self.tmp.name) / "baseline"
-        subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "--quiet", str(self.tree), rev],
-                       check=True)
-
-    def run(self, n: int) -> dict:
-        out = subprocess.run([sys.executable, "-c", BASELINE, str(n)], cwd=self.tree, check=True, capture_output=True,
-                             text=True, env={**os.environ, "PYTHONPATH": str(self.tree / "src")})
-        result = json.loads(out.stdout.strip().splitlines()[-1])
-        if not Path(result["code"]).is_relative_to(self.tree):
-            raise RuntimeError(f"the baseline ran {result['code']}, not the worktree of {self.rev}")
-        return result
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(self.tree)], check=False)
-        self.tmp.cleanup()
-
-
 def timed_pass(bench: ImitationBench, shards) -> float:
     start = time.perf_counter()
     bench.train(shards)
@@ -115,14 +83,14 @@ def main():
     parser.add_argument("--rounds", type=int, default=1, help="baseline and config alternated this many times")
     args = parser.parse_args()
     config = load_config(args.config)
-    with Baseline(args.baseline_rev) as baseline:
-        base = baseline.run(args.episodes)
+    with Worktree(args.baseline_rev) as baseline:
+        base = baseline.run(BASELINE, args.episodes)
         bench = ImitationBench(config)
         shards = bench.shards(args.episodes)
         first, new = timed_pass(bench, shards), timed_pass(bench, shards)
         rounds = [(base, new)]
         for _ in range(args.rounds - 1):
-            rounds.append((baseline.run(args.episodes), timed_pass(bench, shards)))
+            rounds.append((baseline.run(BASELINE, args.episodes), timed_pass(bench, shards)))
     trainable = sum(p.numel() for p in bench.model.parameters() if p.requires_grad)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"baseline {args.baseline_rev} default (batch {base['batch_size']}, {base['threads']} threads): "
