@@ -21,10 +21,10 @@ from .layers import Linear, TextLayer
 ADAPTED_CACHE = 4096
 
 
-def token_keys(ids: torch.Tensor, mask: torch.Tensor) -> list[str]:
-    """The cache key of each row: the sha1 of its token ids, padding excluded."""
+def token_keys(ids: torch.Tensor, lengths: list[int]) -> list[str]:
+    """The cache key of each row: the sha1 of its first ``lengths[i]`` token ids (padding excluded)."""
     rows = ids.cpu().numpy()
-    return [hashlib.sha1(rows[i, :n].tobytes()).hexdigest() for i, n in enumerate(mask.sum(1).tolist())]
+    return [hashlib.sha1(rows[i, :n].tobytes()).hexdigest() for i, n in enumerate(lengths)]
 
 
 class TextEncoder(nn.Module):
@@ -73,7 +73,8 @@ class TextEncoder(nn.Module):
         an episode, and recomputing them took a sixth of a rollout's time with one adapter layer."""
         if not self.frozen:
             return self.adapted(self.proj(self.encode_tokens(ids, mask)), mask)
-        keys = token_keys(ids, mask)
+        lengths = mask.sum(1).tolist()
+        keys = token_keys(ids, lengths)
         if self.training or torch.is_grad_enabled():
             return self.adapted(self.proj(self.raw(ids, mask, keys)), mask)
         version = self.weights_version()
@@ -82,13 +83,12 @@ class TextEncoder(nn.Module):
             self._adapted_version = version
         missing = [i for i, k in enumerate(keys) if k not in self._adapted]
         if missing:
-            sub_mask = mask[missing]
-            width = int(sub_mask.sum(1).max())
-            sub_mask = sub_mask[:, :width]
+            width = max(lengths[i] for i in missing)
+            sub_mask = mask[missing, :width]
             out = self.adapted(self.proj(self.raw(ids[missing, :width], sub_mask, [keys[i] for i in missing])),
                                sub_mask)
             for j, i in enumerate(missing):
-                self._adapted[keys[i]] = out[j, : int(sub_mask[j].sum())]
+                self._adapted[keys[i]] = out[j, : lengths[i]]
         text = ids.new_zeros(ids.shape[0], ids.shape[1], self.proj.weight.shape[0], dtype=torch.float32)
         for i, k in enumerate(keys):
             cached = self._adapted[k]
