@@ -97,7 +97,7 @@ class ImitationBench:
         from stratxplore.env.tasks import load_task
         from stratxplore.model import StratXplorePlanner
         from stratxplore.train.imitation import TeacherCache
-        from stratxplore.train.trainer import available_cores, fast_bfloat16, make_views
+        from stratxplore.train.trainer import available_cores, fast_bfloat16, make_optimizer, make_views
 
         self.config = config
         torch.set_num_threads(config.threads or available_cores())
@@ -108,7 +108,7 @@ class ImitationBench:
         torch.manual_seed(0)
         self.model = StratXplorePlanner(config.model)
         self.policy = NeuralPolicy(self.model, make_views(config, source).views, self.graphs)
-        self.opt = torch.optim.AdamW([p for p in self.model.parameters() if p.requires_grad], lr=config.lr)
+        self.opt = make_optimizer([p for p in self.model.parameters() if p.requires_grad], config)
         self.model.train()
         self.bf16 = fast_bfloat16(torch.device("cpu")) if config.bf16 is None else config.bf16
         self.cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None

@@ -1,4 +1,4 @@
-# The default: sized for CPU training on 2 cores. Teacher-forced imitation learning, batch 32, the steps of each
+# The default: sized for CPU training on 2 cores. Teacher-forced imitation learning, batch 64, the steps of each
 # rollout through the planner as one batch (in 4 groups of similar map size), the teacher-forced rows of each path
 # kept for the run, bfloat16 products where the CPU has them (AMX, AVX512-BF16), a cosine learning-rate decay over
 # 4 epochs; a fixed 300-episode subset of each validation split after every epoch, the whole splits after the last.
@@ -15,9 +15,11 @@ model:
   text: minilm
   freeze_text: true
 embedding: minilm
-batch_size: 32
-lr: 0.0003
-warmup_steps: 200
+# Batch 64 with the learning rate scaled by sqrt(2) learned as well as batch 32 at 3e-4 in three epochs from
+# scratch (val_seen SR 26.84 against 25.07, val_unseen 25.33 against 25.59) in 0.81x the wall-clock.
+batch_size: 64
+lr: 0.00042
+warmup_steps: 100
 lr_schedule: cosine
 epochs: 4
 max_steps: 15

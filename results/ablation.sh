@@ -8,7 +8,7 @@
 set -euo pipefail
 runs=${1:-runs/ablation}
 out=${ABLATION_OUT:-results/ablation}
-budget="epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+budget="batch_size=32 lr=0.0003 epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
 declare -A levers=(
   [base]=""
   [legacy_inputs]="model.geometry=false model.revisit=false model.confidence_input=local"

@@ -10,7 +10,7 @@
 set -euo pipefail
 runs=${1:-runs/confidence_head}
 init=${INIT:-runs/duet_ft2/best.weights.pt}
-common="trainable=confidence epochs=1 lr=0.001 warmup_steps=10 val_episodes=100 val_full_at_end=false"
+common="batch_size=32 trainable=confidence epochs=1 lr=0.001 warmup_steps=10 val_episodes=100 val_full_at_end=false"
 declare -A runs_of=(
   [remaining_on_policy_4800]="confidence_target=remaining recipe=on_policy train_episodes=4800"
   [progress_on_policy_4800]="confidence_target=progress recipe=on_policy train_episodes=4800"

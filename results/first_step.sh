@@ -7,7 +7,7 @@
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/first_step}
-common=(trainable=all recipe=duet epochs=1 warmup_steps=20 train_episodes=4800 confidence_target=remaining
+common=(batch_size=32 trainable=all recipe=duet epochs=1 warmup_steps=20 train_episodes=4800 confidence_target=remaining
         "val_splits=[val_seen]" val_episodes=300 val_full_at_end=false)
 config=results/checkpoints/default.yaml
 names="committed w1_lr5e-5 w3_lr5e-5 w10_lr1e-4"

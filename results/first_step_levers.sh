@@ -14,19 +14,13 @@
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/first_step_levers}
-common=(recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false)
+common=(batch_size=32 recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false)
 first_step_run "$runs" committed
 first_step_run "$runs" none configs/default.yaml "${common[@]}"
 first_step_run "$runs" envdrop0.3 configs/default.yaml "${common[@]}" model.feature_dropout=0.3
 first_step_run "$runs" text_adapter1 configs/default.yaml "${common[@]}" model.text_adapter_layers=1
 names="committed none envdrop0.3 text_adapter1"
-for name in $names; do
-  ckpt=$runs/$name/best.weights.pt
-  [ "$name" = committed ] && ckpt=$committed
-  for split in val_seen val_unseen; do
-    [ -f "$runs/$name/neural_$split.json" ] || stratxplore compare --split "$split" --agents neural \
-      --checkpoint "$ckpt" --quiet --json "$runs/$name/neural_$split.json" > /dev/null
-  done
-done
+# shellcheck disable=SC2086
+whole_splits "$runs" $names
 python "$(dirname "$0")/first_step_table.py" "$runs" results/first_step_levers \
   "feature_dropout:feature dropout,text_adapter_layers:text adapter layers" $names

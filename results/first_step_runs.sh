@@ -23,3 +23,17 @@ first_step_run() {
       --train-episodes 2000 --quiet --json "$dir/first_$split.json" > /dev/null
   done
 }
+
+# whole_splits RUNS NAME...: the neural agent of each run on the whole of val_seen and val_unseen
+# (RUNS/NAME/neural_SPLIT.json, unless there), the last two columns of first_step_table.py.
+whole_splits() {
+  local runs=$1 name ckpt split
+  for name in "${@:2}"; do
+    ckpt=$runs/$name/best.weights.pt
+    [ "$name" = committed ] && ckpt=$committed
+    for split in val_seen val_unseen; do
+      [ -f "$runs/$name/neural_$split.json" ] || stratxplore compare --split "$split" --agents neural \
+        --checkpoint "$ckpt" --quiet --json "$runs/$name/neural_$split.json" > /dev/null
+    done
+  done
+}

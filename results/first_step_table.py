@@ -1,8 +1,8 @@
 """The table of results/first_step_runs.sh's runs: first-step accuracies and SR / SPL on the 300-episode subsets.
 usage: python results/first_step_table.py RUNS OUT FIELD:LABEL[,FIELD:LABEL...] NAME...
-writes OUT.md and OUT.json; each FIELD is a model option the runs differ in (its column is headed LABEL). Where
-every run has the neural agent's metrics on the whole splits (RUNS/NAME/neural_SPLIT.json, from `compare --json`),
-their SR / SPL are two more columns."""
+writes OUT.md and OUT.json; each FIELD is a model or training option the runs differ in (its column is headed
+LABEL). Where every run has the neural agent's metrics on the whole splits (RUNS/NAME/neural_SPLIT.json, from
+`compare --json`), their SR / SPL are two more columns."""
 
 import json
 import os
@@ -11,8 +11,8 @@ from pathlib import Path
 
 import yaml
 
-from stratxplore.model.config import ModelConfig
 from stratxplore.train.checkpoint import load_checkpoint
+from stratxplore.train.config import from_dict
 
 BASE = os.environ.get("FIRST_STEP_BASE", "results/checkpoints/default.weights.pt")  # as in first_step_runs.sh
 
@@ -28,9 +28,10 @@ lines = [f"| run | {' | '.join(columns.values())} | train first step | val_seen 
 for name in names:
     seen, unseen = (json.loads((runs / name / f"first_{s}.json").read_text()) for s in ("val_seen", "val_unseen"))
     config = runs / name / "config.yaml"  # the committed row has none: the base checkpoint's own configuration
-    model = (ModelConfig.saved(yaml.safe_load(config.read_text())["model"]) if config.is_file()
-             else load_checkpoint(BASE)["config"].model)
-    values = {field: getattr(model, field) for field in columns}
+    train = (from_dict(yaml.safe_load(config.read_text()), str(config), saved=True) if config.is_file()
+             else load_checkpoint(BASE)["config"])
+    values = {field: getattr(train.model, field) if hasattr(train.model, field) else getattr(train, field)
+              for field in columns}
     history = runs / name / "val_history.json"
     last = json.loads(history.read_text())[-1] if history.is_file() else {}
     rows[name] = {**values,

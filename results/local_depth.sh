@@ -9,7 +9,7 @@
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/local_depth}
-common=(recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false)
+common=(batch_size=32 recipe=duet epochs=2 lr=0.00007 warmup_steps=50 val_episodes=300 val_full_at_end=false)
 names="committed local1 local2"
 first_step_run "$runs" committed
 first_step_run "$runs" local1 configs/default.yaml "${common[@]}" model.local_layers=1

@@ -8,12 +8,12 @@ set -euo pipefail
 runs=${1:-runs/pretraining}
 steps=${2:-300}
 out=${PRETRAINING_OUT:-results/pretraining}
-budget="epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
+budget="batch_size=32 lr=0.0003 epochs=1 train_episodes=3200 warmup_steps=20 val_episodes=300 val_full_at_end=false checkpoint_every=100"
 mkdir -p "$runs"
 if [ ! -f "$runs/pretrain/seconds" ]; then
   start=$(date +%s)
   stratxplore pretrain --config configs/default.yaml --out "$runs/pretrain" --force --quiet \
-    --set pretrain_steps="$steps" checkpoint_every=100 model.mrc_classes=1091 > "$runs/pretrain.json"
+    --set pretrain_steps="$steps" batch_size=32 lr=0.0003 warmup_steps=200 checkpoint_every=100 model.mrc_classes=1091 > "$runs/pretrain.json"
   echo $(( $(date +%s) - start )) > "$runs/pretrain/seconds"
 fi
 source "$(dirname "$0")/budget_run.sh"

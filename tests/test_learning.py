@@ -24,6 +24,7 @@ from stratxplore.recovery.targets import (
 )
 from stratxplore.train import imitation
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
+from stratxplore.train.mirror import mirror_rows, mirrored, swap_left_right
 from stratxplore.train.trainer import lr_factor
 
 
@@ -556,3 +557,90 @@ def test_the_released_training_variant():
     assert softmax[0].tolist() == [0.5, 0.5, 0]  # both candidates lie on the reference: equal shares
     with pytest.raises(ValueError, match="confidence_target"):
         replace(TINY, confidence_target="sigmoid")
+
+
+def test_a_reflected_episode_is_the_episode_in_the_mirror_image_of_its_house():
+    """``mirror_rows`` of the teacher-forced rows in a house are the rows of the same walk in the house reflected
+    about the agent's start axis (x -> -x, headings negated): what the augmentation claims to show the planner."""
+    graph = junction_with_stairs()
+    mirror = make_graph([(-x, y, z) for x, y, z in graph.positions.tolist()], [(0, 1), (0, 2), (0, 3), (1, 4)])
+    views = lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32)  # noqa: E731
+
+    def rows(g, heading):
+        graphs = {"toy": g}
+        ep = Episode("toy_0", "toy", 0, ("v0", "v1", "v4"), heading, "turn left and walk past the stairs")
+        policy = tiny_policy(views, graphs)
+        steps = imitation.teacher_rollout(policy, [ep], graphs, max_steps=5, variant="progress", d_max=3.0)
+        return imitation.episode_rows(steps, [ep])["toy_0"]
+
+    (ours, target, conf), (theirs, target_m, conf_m) = rows(graph, 0.4), rows(mirror, -0.4)
+    reflected = mirror_rows(ours)
+    assert torch.equal(target, target_m) and torch.allclose(conf, conf_m)
+    assert len(target) == 3  # two moves and the stop
+    for key in ours:
+        if key not in ("local_angle", "local_feats"):
+            assert torch.allclose(reflected[key].float(), theirs[key].float(), atol=1e-5), key
+    assert not torch.allclose(ours["node_pose"], theirs["node_pose"], atol=1e-3)  # the house is not symmetric
+    # Stop and candidate tokens in the same order; the panorama's 36 views as a set (view k of one house is view
+    # -k of the other).
+    kind = ours["local_kind"]
+    for row in range(len(target)):
+        first = kind[row] == 2
+        a, b = reflected["local_angle"][row], theirs["local_angle"][row]
+        assert torch.allclose(a[~first], b[~first], atol=1e-5)
+        as_set = lambda t: torch.tensor(sorted(map(tuple, (t[first].round(decimals=4) + 0.0).tolist())))  # noqa: E731
+        assert first.sum() == 36 and torch.allclose(as_set(a), as_set(b), atol=1e-4)
+    assert swap_left_right("Turn left, then right.") == "Turn right, then left."
+    # Through the planner: the loss of the reflected episode is the loss of the walk in the mirror house with the
+    # swapped instruction (the views' order differs, which attention does not see).
+    text = "turn left and walk past the stairs on your right"
+    ep = Episode("toy_0", "toy", 0, ("v0", "v1", "v4"), 0.4, text)
+    policy = tiny_policy(views, {"toy": graph})
+    policy.model.eval()
+    kw = dict(max_steps=5, variant="progress", d_max=3.0)
+    reflected = imitation.teacher_forced(policy, [ep], {"toy": graph}, mirror=frozenset(["toy_0"]), **kw)
+
+    def in_mirror_house(instruction):  # a fresh policy (the same weights): it keeps each episode's tokens
+        policy = tiny_policy(views, {"toy": mirror})
+        policy.model.eval()
+        return imitation.teacher_forced(policy, [replace(ep, heading=-0.4, instruction=instruction)],
+                                        {"toy": mirror}, **kw)
+
+    there, plain = in_mirror_house(swap_left_right(text)), in_mirror_house(text)
+    assert torch.allclose(reflected.ce, there.ce, atol=1e-5) and torch.allclose(reflected.conf, there.conf, atol=1e-5)
+    assert not torch.allclose(plain.ce, there.ce, atol=1e-4)  # the words matter to the planner
+
+
+def test_the_mirrored_episodes_of_a_batch_are_drawn_by_seed_and_instruction(val_seen):
+    episodes = val_seen[:400]
+    half = mirrored(episodes, 7, 0.5)
+    assert half == mirrored(list(reversed(episodes)), 7, 0.5)  # not by batch row
+    assert half != mirrored(episodes, 8, 0.5)
+    assert 150 < len(half) < 250
+    assert mirrored(episodes, 7, 0.0) == frozenset() and len(mirrored(episodes, 7, 1.0)) == len(episodes)
+    with pytest.raises(ValueError, match="panorama"):
+        replace(TINY, mirror_prob=0.5, model=replace(TINY.model, local_branch="bev"))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        replace(TINY, mirror_prob=1.5)
+
+
+def test_the_mirror_augmentation_reflects_the_chosen_episodes_of_the_loss(glove_obs, graphs, val_seen):
+    config = replace(TINY, recipe="teacher_forced")
+    policy = tiny_policy(glove_obs.views, graphs)
+    policy.model.eval()
+    episodes = val_seen[:6]
+    plain, _ = imitation_loss(policy, episodes, graphs, config, seed=0)
+    every, _ = imitation_loss(policy, episodes, graphs, replace(config, mirror_prob=1.0), seed=0)
+    assert not torch.allclose(plain, every)
+    # Reflected by hand, one episode at a time, the same sum.
+    ep = episodes[0]
+    alone = [imitation.teacher_forced(policy, [e], graphs, max_steps=config.max_steps, variant=config.confidence_target,
+                                      d_max=config.d_max, mirror=frozenset([e.instr_id])) for e in episodes]
+    total = sum(a.ce for a in alone) / sum(a.steps for a in alone)
+    both = imitation.teacher_forced(policy, episodes, graphs, max_steps=config.max_steps,
+                                    variant=config.confidence_target, d_max=config.d_max,
+                                    mirror=frozenset(e.instr_id for e in episodes))
+    assert torch.allclose(both.ce / both.steps, total, atol=1e-5)
+    with pytest.raises(ValueError, match="batched"):
+        imitation.teacher_forced(policy, [ep], graphs, max_steps=3, variant="progress", d_max=3.0, batched=False,
+                                 mirror=frozenset([ep.instr_id]))

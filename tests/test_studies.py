@@ -10,8 +10,9 @@ from hypothesis import strategies as st
 
 from stratxplore.cli.main import main
 from stratxplore.experiments.confidence_study import confidence_study, off_course_f1, reliability, roc_auc
-from stratxplore.experiments.planner_study import direction, opening, swap_left_right
+from stratxplore.experiments.planner_study import direction, opening
 from stratxplore.experiments.step_log import Step
+from stratxplore.train.mirror import swap_left_right
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
 

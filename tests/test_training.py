@@ -17,7 +17,7 @@ from stratxplore.eval.runner import run_agent
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
 from stratxplore.train.imitation import imitation_loss, sampled, teacher_targets
-from stratxplore.train.trainer import Trainer
+from stratxplore.train.trainer import Trainer, make_optimizer
 
 
 @pytest.mark.parametrize("revisit", [True, False])
@@ -338,3 +338,25 @@ def test_the_greedy_rollout_acts_as_the_deployed_planner(glove_obs, graphs, val_
     assert any(len(p) > 2 for p in paths.values())  # the policy did walk, not stop at once
     for t in trajectories:
         assert [p[0] for p in t["trajectory"]] == paths[t["instr_id"]]
+
+
+def test_the_fused_optimizer_takes_adamws_steps():
+    """The trainer's fused AdamW moves the weights as the per-tensor loop does (the arithmetic of AdamW with its
+    decoupled weight decay), over several steps, so switching to it changed speed, not training."""
+    config = replace(TINY, lr=1e-2, weight_decay=0.1)
+    torch.manual_seed(0)
+    start = [torch.randn(5, 3), torch.randn(7)]
+    ours = [w.clone().requires_grad_(True) for w in start]
+    loop = [w.clone().requires_grad_(True) for w in start]
+    fused = make_optimizer(ours, config)
+    plain = torch.optim.AdamW(loop, lr=config.lr, weight_decay=config.weight_decay, foreach=False)
+    assert fused.defaults["fused"]
+    for _ in range(5):
+        grads = [torch.randn_like(w) for w in start]
+        for params, opt in ((ours, fused), (loop, plain)):
+            for w, g in zip(params, grads):
+                w.grad = g.clone()
+            opt.step()
+    for a, b, w in zip(ours, loop, start):
+        assert not torch.equal(a, w)
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)

@@ -19,23 +19,15 @@ from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
 from ..train.imitation import teacher_targets
+from ..train.mirror import SIDES, swap_left_right
 from .step_log import Step, greedy_steps, split_sample
 
-SIDES = re.compile(r"\b(left|right)\b", re.IGNORECASE)
 # How an instruction opens, for the first decision: it names the first turn, or leaves it to the scene.
 OPENINGS = (("turn around", re.compile(r"^\W*(turn|spin|head)\s+(around|back)\b", re.IGNORECASE)),
             ("turn left", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?left\b", re.IGNORECASE)),
             ("turn right", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?right\b",
                                       re.IGNORECASE)),
             ("straight", re.compile(r"^\W*(walk|go|head|move|continue)\s+(straight|forward)\b", re.IGNORECASE)))
-
-
-def swap_left_right(text: str) -> str:
-    def swap(m):
-        word = "right" if m.group(0).lower() == "left" else "left"
-        return word.capitalize() if m.group(0)[0].isupper() else word
-
-    return SIDES.sub(swap, text)
 
 
 def opening(text: str) -> str:

@@ -35,6 +35,9 @@ class TrainConfig:
     # Weight of the action loss at each episode's first decision, made with no history and where the planner is
     # least accurate (0.56 on val_unseen, 0.66 over all steps); measured at 3 and 10, no gain (first_step.md).
     first_step_weight: float = 1.0
+    # The mirror augmentation (train/mirror.py): each episode's teacher-forced rows seen reflected left to right,
+    # "left" and "right" swapped in its instruction, with this probability per batch; 0 = off.
+    mirror_prob: float = 0.0
     # "progress" (BCE), "remaining" (1 - d_c / d_max to the reference not yet passed, BCE), the paper's
     # 1 - d_c / d_max (MSE), or the released code's softmax over -d_c (MSE).
     confidence_target: Literal["progress", "remaining", "paper", "softmax"] = "progress"
@@ -72,6 +75,11 @@ class TrainConfig:
                               ("confidence_target", ("progress", "remaining", "paper", "softmax"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if not 0.0 <= self.mirror_prob <= 1.0:
+            raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        if self.mirror_prob and (self.model.local_branch != "panorama" or not self.batched_forward):
+            raise ValueError("mirror_prob reflects the batched teacher-forced rows of the panorama branch only "
+                             f"(local_branch {self.model.local_branch!r}, batched_forward {self.batched_forward})")
         if self.embedding not in EMBEDDING_DIMS:
             raise ValueError(f"unknown embedding {self.embedding!r} (known: {', '.join(EMBEDDING_DIMS)})")
         dim = EMBEDDING_DIMS[self.embedding]
