@@ -34,6 +34,7 @@ d_max: 3.0
 recipe: on_policy
 sample_weight: 1.0
 first_step_weight: 1.0
+mirror_prob: 0.0
 confidence_target: remaining
 trainable: confidence
 deviation_labels: paper
