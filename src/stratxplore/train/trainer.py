@@ -65,8 +65,8 @@ def rank_state_path(checkpoint: Path, rank: int, step: int) -> Path:
 
 
 def make_optimizer(params, config: TrainConfig) -> torch.optim.Optimizer:
-    """AdamW, fused: one kernel for all parameters, 4x faster a step than the per-tensor loop for the default
-    planner on 2 cores (``benchmarks/bench_optimizer.py``)."""
+    """AdamW, fused: one kernel for all parameters, 3 to 4 times faster a step than the per-tensor loop for the
+    default planner on 2 cores (``benchmarks/bench_optimizer.py``)."""
     return torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay, fused=True)
 
 
