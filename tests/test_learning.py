@@ -9,6 +9,8 @@ import pytest
 import torch
 
 from conftest import TINY, make_graph, tiny_policy
+from stratxplore.agents.mirror import mirror_rows, swap_left_right
+from stratxplore.agents.neural import NeuralPolicy
 from stratxplore.data.r2r import Episode
 from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
@@ -24,7 +26,7 @@ from stratxplore.recovery.targets import (
 )
 from stratxplore.train import imitation
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
-from stratxplore.train.mirror import mirror_rows, mirrored, swap_left_right
+from stratxplore.train.mirror import mirrored
 from stratxplore.train.trainer import lr_factor
 
 
@@ -609,6 +611,35 @@ def test_a_reflected_episode_is_the_episode_in_the_mirror_image_of_its_house():
     there, plain = in_mirror_house(swap_left_right(text)), in_mirror_house(text)
     assert torch.allclose(reflected.ce, there.ce, atol=1e-5) and torch.allclose(reflected.conf, there.conf, atol=1e-5)
     assert not torch.allclose(plain.ce, there.ce, atol=1e-4)  # the words matter to the planner
+
+
+def test_the_mirror_ensemble_judges_a_house_and_its_mirror_image_alike():
+    """With ``mirror_ensemble`` the planner's step in a house, and the same step in the house's mirror image with
+    left and right swapped, get the same scores and confidences; one pass alone does not (its weights are not
+    symmetric), so the test would fail if the second pass were not reflected."""
+    graph = junction_with_stairs()
+    mirror = make_graph([(-x, y, z) for x, y, z in graph.positions.tolist()], [(0, 1), (0, 2), (0, 3), (1, 4)])
+    views = lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32)  # noqa: E731
+    text = "turn left and walk past the stairs on your right"
+
+    def first_step(g, heading, instruction, ensemble):
+        graphs = {"toy": g}
+        policy = NeuralPolicy(tiny_policy(views, graphs).model, views, graphs, mirror_ensemble=ensemble)
+        obs = BatchEnv(graphs).reset([Episode("toy_0", "toy", 0, ("v0", "v1", "v4"), heading, instruction)])
+        policy.reset(obs)
+        out = policy.evaluate(obs)[0]
+        return np.array(sorted(out.node_scores.items())), out.confidences
+
+    for ensemble, alike in ((True, True), (False, False)):
+        (nodes, conf), (nodes_m, conf_m) = (first_step(graph, 0.4, text, ensemble),
+                                            first_step(mirror, -0.4, swap_left_right(text), ensemble))
+        assert nodes[:, 0].tolist() == nodes_m[:, 0].tolist()
+        same = (np.allclose(nodes[:, 1].astype(float), nodes_m[:, 1].astype(float), atol=1e-5)
+                and np.allclose(conf, conf_m, atol=1e-5))
+        assert same == alike, ensemble
+    with pytest.raises(ValueError, match="panorama"):
+        NeuralPolicy(tiny_policy(views, {"toy": graph}, local_branch="objects").model, views, {"toy": graph},
+                     mirror_ensemble=True).forward({}, [text])
 
 
 def test_the_mirrored_episodes_of_a_batch_are_drawn_by_seed_and_instruction(val_seen):

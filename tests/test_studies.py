@@ -8,11 +8,11 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from stratxplore.agents.mirror import swap_left_right
 from stratxplore.cli.main import main
 from stratxplore.experiments.confidence_study import confidence_study, off_course_f1, reliability, roc_auc
 from stratxplore.experiments.planner_study import direction, opening
 from stratxplore.experiments.step_log import Step
-from stratxplore.train.mirror import swap_left_right
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
 
@@ -74,6 +74,10 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert sum(planner["decisions_per_episode"].values()) == 6
     assert sum(v["states"] for v in planner["first_step_by_opening"].values()) == 6
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
+    assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
+                 "--train-episodes", "3", "--max-steps", "1", "--mirror-ensemble", "--json", str(out),
+                 "--quiet"]) == 0
+    assert json.loads(out.read_text())["first_step"]["states"] == 6
 
     out, png = tmp_path / "confidence.json", tmp_path / "reliability.png"
     assert main(["study", "confidence", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",

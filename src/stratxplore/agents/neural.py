@@ -21,6 +21,7 @@ from ..env.graph import NavGraph
 from ..features.provider import ObjectObservations
 from ..model.config import ModelConfig
 from ..model.weights import load_planner
+from .mirror import mirror_rows, padded_text, swap_left_right
 from .neural_state import TopoMap, collate
 from .policy import PolicyOutput
 
@@ -57,16 +58,17 @@ class NeuralPolicy:
     name = "neural"
 
     def __init__(self, model, views: Views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
-                 context=None, coverage: bool = True, step_limit: int | None = None):
+                 context=None, coverage: bool = True, step_limit: int | None = None, mirror_ensemble: bool = False):
         """``views(scan, viewpoint) -> (36, F)`` gives view features (``ObjectObservations.views`` or a store);
         ``context(scan, node, heading) -> (features, positions)`` the local tokens when the local branch is not the
         panorama (the BEV grid's cells, or one token per object);
         ``coverage``: the views' last channel is the object coverage (ours), else they are pooled by a plain mean;
         ``step_limit``: DUET's end of an episode that reaches its last action without stopping: it goes to the
         visited node where the stop probability was highest (as last scored there) and ends there.
+        ``mirror_ensemble``: each step scored as it is and reflected left to right, averaged (``forward``).
         Batch tensors go to the device the model is on."""
         self.model, self.views, self.graphs, self.context, self.coverage = model, views, graphs, context, coverage
-        self.step_limit = step_limit
+        self.step_limit, self.mirror_ensemble = step_limit, mirror_ensemble
         self.tokenizer = tokenizer or WordPieceTokenizer()
         self.maps: dict[str, TopoMap] = {}
         self.stop_probability: dict[str, dict[str, float]] = {}  # per episode, per visited viewpoint
@@ -76,7 +78,7 @@ class NeuralPolicy:
     def from_checkpoint(cls, path: str | os.PathLike, source: DataSource, graphs: Mapping[str, NavGraph], *,
                         observations: Callable[[str], ObjectObservations] | None = None,
                         features: str | os.PathLike | None = None, device: str = "cpu",
-                        step_limit: int | None = None) -> "NeuralPolicy":
+                        step_limit: int | None = None, mirror_ensemble: bool = False) -> "NeuralPolicy":
         """The planner of a checkpoint or weights file (read weights-only), with its view features: ``features``
         (an HDF5 store), else the store the run was trained on, else the object annotations embedded as the run
         embedded them. ``observations(embedding)`` gives those (built here when not given); the policy keeps them
@@ -92,7 +94,7 @@ class NeuralPolicy:
         features = features or run.get("features")
         views = objects.views if features is None else store_views(Path(features), model.config.feature_dim)
         policy = cls(model, views, graphs, context=local_context(model.config, source, graphs, objects),
-                     coverage=features is None, step_limit=step_limit)
+                     coverage=features is None, step_limit=step_limit, mirror_ensemble=mirror_ensemble)
         policy.observations = objects
         return policy
 
@@ -131,6 +133,22 @@ class NeuralPolicy:
                         context)
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
+    def forward(self, batch: dict, instructions: Sequence[str]) -> dict:
+        """The planner's outputs for ``batch``, one step of agents whose rows hold ``instructions``. With
+        ``mirror_ensemble`` a test-time augmentation at the cost of a second pass: the candidates' probabilities and
+        confidences are the means over the step as it is and reflected left to right (``agents.mirror``), so a turn
+        is judged the same way whichever side it lies on."""
+        if not self.mirror_ensemble:
+            return self.model(batch)
+        if self.model.config.local_branch != "panorama":
+            raise ValueError("the mirror ensemble reflects the panorama branch only (model.local_branch)")
+        out = self.model(batch)
+        text, mask = padded_text([self.tokenizer.encode(swap_left_right(t), MAX_TEXT) for t in instructions])
+        reflected = self.model({**mirror_rows(batch), "text_ids": text.to(self.device),
+                                "text_mask": mask.to(self.device)})
+        probs = (torch.softmax(out["logits"].float(), -1) + torch.softmax(reflected["logits"].float(), -1)) / 2
+        return {**out, "logits": probs.log(), "confidence": (out["confidence"] + reflected["confidence"]) / 2}
+
     def decode(self, observations: Sequence[Observation], batch: dict, out: dict) -> list[PolicyOutput]:
         probs = torch.softmax(out["logits"].float(), -1).detach().cpu().numpy()
         conf = out["confidence"].float().detach().cpu().numpy()
@@ -159,5 +177,6 @@ class NeuralPolicy:
             self.model.eval()
             with torch.no_grad():
                 batch = self.inputs(active)
-                outputs = dict(zip([o.instr_id for o in active], self.decode(active, batch, self.model(batch))))
+                out = self.forward(batch, [o.episode.instruction for o in active])
+                outputs = dict(zip([o.instr_id for o in active], self.decode(active, batch, out)))
         return [outputs.get(o.instr_id, PolicyOutput(np.zeros(0), np.zeros(0), True)) for o in observations]

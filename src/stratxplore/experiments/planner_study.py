@@ -14,12 +14,12 @@ from collections.abc import Mapping, Sequence
 import torch
 from tqdm import tqdm
 
+from ..agents.mirror import SIDES, padded_text, swap_left_right
 from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
 from ..train.imitation import teacher_targets
-from ..train.mirror import SIDES, swap_left_right
 from .step_log import Step, greedy_steps, split_sample
 
 # How an instruction opens, for the first decision: it names the first turn, or leaves it to the scene.
@@ -57,7 +57,8 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                 break
             with torch.no_grad():
                 batch = policy.inputs(active)
-                probs = torch.softmax(model(batch)["logits"].float(), -1).cpu()
+                out = policy.forward(batch, [o.episode.instruction for o in active])
+                probs = torch.softmax(out["logits"].float(), -1).cpu()
             target = teacher_targets(policy, active, batch, graphs)
             pose = batch["node_pose"].cpu()
             rows = []
@@ -82,16 +83,11 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
 
 
 def _swapped_probabilities(policy: NeuralPolicy, batch: dict, observations, rows: list[int]) -> torch.Tensor:
-    sub = {k: v[rows] for k, v in batch.items()}
-    ids = [policy.tokenizer.encode(swap_left_right(o.episode.instruction), MAX_TEXT) for o in observations]
-    width = max(map(len, ids))
-    sub["text_ids"] = torch.zeros(len(ids), width, dtype=torch.long)
-    sub["text_mask"] = torch.zeros(len(ids), width, dtype=torch.bool)
-    for j, row in enumerate(ids):
-        sub["text_ids"][j, :len(row)] = torch.tensor(row)
-        sub["text_mask"][j, :len(row)] = True
+    swapped = [swap_left_right(o.episode.instruction) for o in observations]
+    text, mask = padded_text([policy.tokenizer.encode(t, MAX_TEXT) for t in swapped])
+    sub = {**{k: v[rows] for k, v in batch.items()}, "text_ids": text, "text_mask": mask}
     sub = {k: v.to(policy.device) for k, v in sub.items()}
-    return torch.softmax(policy.model(sub)["logits"].float(), -1).cpu()
+    return torch.softmax(policy.forward(sub, swapped)["logits"].float(), -1).cpu()
 
 
 def _accuracy(states: list[dict]) -> dict:
@@ -150,9 +146,10 @@ def planner_summary(result: dict, split: str) -> str:
 
 
 def run_planner_study(checkpoint, split: str, source, graphs, episodes: int | None = None, train_episodes: int = 200,
-                      max_steps: int = 15, device: str = "cpu", progress: bool = True) -> dict:
+                      max_steps: int = 15, device: str = "cpu", mirror_ensemble: bool = False,
+                      progress: bool = True) -> dict:
     """The study of a checkpoint's planner on (a fixed sample of) a split and a train sample."""
-    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device)
+    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble)
     sample = split_sample(source, graphs, split, episodes)
     states = teacher_forced_states(policy, sample, graphs, max_steps, progress=progress)
     train = teacher_forced_states(policy, split_sample(source, graphs, "train", train_episodes), graphs, max_steps,

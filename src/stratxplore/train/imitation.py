@@ -31,13 +31,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ..agents.mirror import mirror_rows, swap_left_right
 from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
 from ..recovery.targets import confidence_targets, progress_targets, remaining_reference, remaining_targets
 from .config import TrainConfig
-from .mirror import mirror_rows, mirrored, swap_left_right
+from .mirror import mirrored
 
 
 def teacher_targets(policy: NeuralPolicy, observations: Sequence[Observation], batch: dict,
