@@ -36,9 +36,9 @@ def mirror_rows(rows: dict) -> dict:
     return out
 
 
-def padded_text(ids: list[list[int]], width: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """(B, L) token ids and their mask, right-padded to ``width`` (default: the longest)."""
-    width = max(map(len, ids)) if width is None else width
+def padded_text(ids: list[list[int]]) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B, L) token ids and their mask, right-padded to the longest."""
+    width = max(map(len, ids))
     text = torch.zeros(len(ids), width, dtype=torch.long)
     mask = torch.zeros(len(ids), width, dtype=torch.bool)
     for j, row in enumerate(ids):
