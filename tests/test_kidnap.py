@@ -8,12 +8,14 @@ from conftest import make_graph
 from stratxplore.agents.factory import AgentFactory, AgentOptions
 from stratxplore.data.r2r import Episode
 from stratxplore.eval.evaluate import evaluate
+from stratxplore.eval.runner import run_agent
 from stratxplore.experiments.kidnap import (
     SCENARIOS,
     destinations,
     draw,
     kidnap_markdown,
     kidnap_metrics,
+    kidnap_runs,
     kidnap_step,
     kidnap_study,
     run_kidnapped,
@@ -137,6 +139,51 @@ class _NoObjects:
 
     def knowledge(self, scan, viewpoint):
         return np.zeros((36, 4))
+
+
+def test_the_forked_study_gives_what_each_run_on_its_own_gives(factory, val_seen, graphs, glove_obs):
+    """``kidnap_runs`` takes the steps before the kidnap once and shares continuations to the same node: every
+    trajectory (and recovery log) must be what a separate kidnapped run of the whole episode gives, for agents with
+    each kind of memory (landmark progress; recovery's memories; the planner's topological map)."""
+    from conftest import tiny_policy
+    from stratxplore.agents.policy import PolicyAgent
+    from stratxplore.agents.recovery_agent import RecoveryAgent
+    from stratxplore.recovery import RecoveryConfig
+
+    episodes, runs = val_seen[:12], [(s, seed) for s in SCENARIOS for seed in (0, 1)]
+    policy = tiny_policy(glove_obs.views, graphs)
+    agents = [factory.make("heuristic+recovery"), PolicyAgent(policy),
+              RecoveryAgent(policy, glove_obs, RecoveryConfig(confidence_threshold=0.6))]
+    for agent in agents:
+        plain, forked = kidnap_runs(agent, episodes, graphs, runs, max_steps=8, progress=False)
+        assert plain == run_agent(agent, episodes, graphs, max_steps=8, progress=False)
+        for scenario, seed in runs:
+            assert forked[scenario, seed] == run_kidnapped(agent, episodes, graphs, scenario, seed, max_steps=8,
+                                                           progress=False), (agent.name, scenario, seed)
+    assert any(t.get("recovery") for t in forked["3-hop", 0]), "the switch never fired: the logs were not tested"
+
+
+def test_a_saved_episode_resumes_as_if_it_had_never_stopped(factory, val_seen, graphs):
+    from stratxplore.agents import RandomWalkAgent, RandomWalkConfig
+    from stratxplore.agents.base import save_episode
+    from stratxplore.eval.runner import resume_agent, snapshot
+
+    agent, episodes, saved = factory.make("heuristic+recovery"), val_seen[:6], {}
+
+    def pause(env, obs):
+        for i, o in enumerate(obs):
+            if not o.done and o.step == 2 and o.instr_id not in saved:
+                saved[o.instr_id] = snapshot(env, agent, i, o)
+        return obs
+
+    whole = run_agent(agent, episodes, graphs, max_steps=8, progress=False, intervene=pause)
+    assert len(saved) == len(episodes)
+    for _ in range(2):  # a saved state is copied when resumed: it can be resumed again
+        assert resume_agent(agent, list(saved.values()), graphs, max_steps=8, progress=False) == whole
+    with pytest.raises(ValueError, match="appears twice"):
+        resume_agent(agent, [saved[episodes[0].instr_id]] * 2, graphs, progress=False)
+    with pytest.raises(TypeError, match="cannot be saved"):
+        save_episode(RandomWalkAgent(RandomWalkConfig()), episodes[0].instr_id)
 
 
 def test_the_study_on_a_few_real_episodes(factory, val_seen, graphs):

@@ -85,6 +85,26 @@ def test_free_actions_are_not_charged_to_the_budget(val_seen, graphs, free, move
     assert [len(t["trajectory"]) - 1 for t in trajectories] == [moves] * 4
 
 
+def test_an_episode_out_of_budget_is_handed_to_the_agent_as_done(val_seen, graphs):
+    """While another episode of its batch still moves, an episode out of budget must not be asked to act: recovery
+    logged explorations there that were never walked (and the planner scored steps nobody took)."""
+
+    class Spy(Walker):
+        def reset(self, observations):
+            super().reset(observations)
+            self.first, self.asked = observations[0].instr_id, []
+
+        def act(self, observations):
+            self.free_actions[self.first] = 3  # only the first episode has free actions
+            self.asked += [(o.instr_id, o.step) for o in observations if not o.done]
+            return [o.candidates[0].viewpoint_id for o in observations]
+
+    spy = Spy(0)
+    trajectories = run_agent(spy, val_seen[:3], graphs, max_steps=5, progress=False)
+    assert [len(t["trajectory"]) - 1 for t in trajectories] == [8, 5, 5]
+    assert max(step for iid, step in spy.asked if iid != spy.first) == 4  # its fifth action was its last
+
+
 # The calibrated threshold, saved beside the checkpoint.
 def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, source, graphs):
     from stratxplore.agents.factory import AgentFactory, AgentOptions

@@ -60,6 +60,7 @@ class _Progress:
 
 class LandmarkPolicy:
     name = "heuristic"
+    episode_fields = ("_progress",)  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, observations: ObjectObservations, config: HeuristicConfig = HeuristicConfig()):
         self.obs, self.config = observations, config

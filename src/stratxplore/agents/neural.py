@@ -56,6 +56,7 @@ def local_context(config: ModelConfig, source: DataSource, graphs, observations:
 
 class NeuralPolicy:
     name = "neural"
+    episode_fields = ("maps", "stop_probability")  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, model, views: Views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
                  context=None, coverage: bool = True, step_limit: int | None = None, mirror_ensemble: bool = False):

@@ -40,6 +40,8 @@ class Policy(Protocol):
 class PolicyAgent:
     """Takes the policy's best candidate, or stops when it says so."""
 
+    episode_fields = ()  # all in the policy
+
     def __init__(self, policy: Policy):
         self.policy, self.name = policy, policy.name
 

@@ -35,6 +35,8 @@ class RecoveryAgent:
     """``frontier_oracle`` (for upper bounds in studies): given an episode's first observation, a function that
     names the target among the candidate frontiers, instead of the scores."""
 
+    episode_fields = ("modules", "logs", "free_actions")  # per instr_id (``agents.base.save_episode``)
+
     def __init__(self, policy: Policy, observations: ObjectObservations, config: RecoveryConfig = RecoveryConfig(),
                  frontier_oracle: Callable[[Observation], Callable[[list[str]], str]] | None = None):
         self.policy, self.obs, self.config = policy, observations, config

@@ -6,6 +6,8 @@ be), a route (a list of viewpoint ids, each a neighbour of the one before: the a
 a path through the part of the graph it knows), or ``None`` to stop. Each is one step.
 A move turns the agent toward the view of its target first, as panoramic agents do,
 so the recorded heading and elevation are that view's centre. ``trajectories()`` gives the leaderboard format.
+``save(i)`` and ``resume(saved)`` fork an episode: it goes on later (several times, e.g. once per kidnapping)
+from where it was when saved.
 """
 
 from collections.abc import Mapping, Sequence
@@ -52,6 +54,13 @@ class _Agent:
         self.done = False
         self.trajectory = [[episode.start, self.heading, self.elevation]]
 
+    def copy(self) -> "_Agent":
+        twin = object.__new__(_Agent)
+        for name in self.__slots__:
+            setattr(twin, name, getattr(self, name))
+        twin.trajectory = [list(t) for t in self.trajectory]
+        return twin
+
 
 class BatchEnv:
     def __init__(self, graphs: Mapping[str, NavGraph]):
@@ -73,6 +82,15 @@ class BatchEnv:
                 continue
             agent.step += 1
             self._walk(agent, action)
+        return self.observations()
+
+    def save(self, index: int) -> object:
+        """Episode ``index`` as it is now (opaque), for ``resume``."""
+        return self._agents[index].copy()
+
+    def resume(self, saved: Sequence[object]) -> list[Observation]:
+        """Like ``reset``, with each episode where ``save`` found it; a saved state can be resumed many times."""
+        self._agents = [s.copy() for s in saved]
         return self.observations()
 
     def relocate(self, index: int, viewpoint: str) -> None:

@@ -9,8 +9,12 @@ and goes on from where it lands. Destinations, drawn uniformly by a generator se
 - ``guiding``: a node of the reference path, other than the current one, more than 3 m from the goal;
 - ``3-hop``: a node 1 to 3 hops (full graph) from the trajectory so far, on neither the trajectory nor the reference;
 - ``close``: a node within ``radius`` (3 m, geodesic) of the reference path, not on it and not adjacent to it.
+
+``run_kidnapped`` is one kidnapped run as defined; the study runs ``kidnap_runs``, which gives the same trajectories
+for all scenarios and seeds at once, taking the steps before step k once and each distinct continuation once.
 """
 
+import copy
 import math
 import time
 import zlib
@@ -24,7 +28,7 @@ from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
 from ..eval.evaluate import evaluate
-from ..eval.runner import run_agent
+from ..eval.runner import SavedEpisode, resume_agent, run_agent, snapshot
 from .paper import TABLE_III
 
 SCENARIOS = ("visited", "guiding", "3-hop", "close")
@@ -111,6 +115,75 @@ def run_kidnapped(agent: Agent, episodes: Sequence[Episode], graphs: Mapping[str
     return trajectories
 
 
+def kidnap_runs(agent: Agent, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                runs: Sequence[tuple[str, int]], max_steps: int = 15, radius: float = 3.0,
+                progress: bool = True) -> tuple[list[dict], dict[tuple[str, int], list[dict]]]:
+    """The agent's trajectories without a kidnap, and for each (scenario, seed) of ``runs`` what ``run_kidnapped``
+    gives, for a fraction of its cost: the steps before a kidnap are the same in every run, so the run without a
+    kidnap saves each episode at its step k and the kidnapped runs go on from there; and the runs that send an
+    episode to the same node share that continuation (a deterministic agent, the same input: the same output)."""
+    saved: dict[str, SavedEpisode] = {}
+    walked: dict[str, tuple[int, list[str]]] = {}  # instr_id -> (step k, the viewpoints walked until then)
+
+    def fork(env: BatchEnv, obs: list[Observation]) -> list[Observation]:
+        due = [i for i, o in enumerate(obs) if not o.done and o.instr_id not in saved
+               and o.step >= kidnap_step(o.episode)]
+        trajectories = env.trajectories() if due else []
+        for i in due:
+            saved[obs[i].instr_id] = snapshot(env, agent, i, obs[i])
+            walked[obs[i].instr_id] = (obs[i].step, [v for v, _, _ in trajectories[i]["trajectory"]])
+        return obs
+
+    baseline = run_agent(agent, episodes, graphs, max_steps=max_steps, progress=progress, intervene=fork)
+    by_id = {ep.instr_id: ep for ep in episodes}
+    targets: dict[tuple[str, int], dict[str, str]] = {run: {} for run in runs}  # run -> instr_id -> viewpoint
+    for iid, (_, path) in walked.items():
+        graph = graphs[by_id[iid].scan]
+        route, reference = [graph.node(v) for v in path], [graph.node(v) for v in by_id[iid].path]
+        for scenario, seed in runs:
+            to = draw(destinations(scenario, graph, route, reference, radius), iid, seed)
+            if to is not None:
+                targets[scenario, seed][iid] = graph.ids[to]
+    # Each distinct (episode, destination) once; a round holds each episode at most once (the agent keeps one
+    # memory per instr_id).
+    wanted = {iid: sorted({t[iid] for t in targets.values() if iid in t}) for iid in walked}
+    continued: dict[tuple[str, str], dict] = {}
+    for r in range(max(map(len, wanted.values()), default=0)):
+        jumps = {iid: to[r] for iid, to in wanted.items() if len(to) > r}
+        trajectories = resume_agent(agent, [saved[iid] for iid in jumps], graphs, max_steps=max_steps,
+                                    progress=progress, intervene=_Jump(jumps))
+        continued.update(((t["instr_id"], jumps[t["instr_id"]]), t) for t in trajectories)
+    out = {}
+    for scenario, seed in runs:
+        out[scenario, seed] = run = []
+        for t in baseline:
+            to = targets[scenario, seed].get(t["instr_id"])
+            if to is None:  # stopped before step k, or nowhere to go: the episode as it was
+                run.append(copy.deepcopy(t))
+                continue
+            step, path = walked[t["instr_id"]]
+            run.append({**copy.deepcopy(continued[t["instr_id"], to]), "kidnap": {
+                "step": step, "from": path[-1], "to": to, "scenario": scenario, "seed": seed}})
+    return baseline, out
+
+
+@dataclass
+class _Jump:
+    """The ``intervene`` hook of resumed episodes: relocates each to its destination, once, before it acts."""
+
+    to: Mapping[str, str]
+
+    def __post_init__(self):
+        self.done: set[str] = set()
+
+    def __call__(self, env: BatchEnv, obs: list[Observation]) -> list[Observation]:
+        due = [i for i, o in enumerate(obs) if o.instr_id not in self.done]
+        for i in due:
+            env.relocate(i, self.to[obs[i].instr_id])
+            self.done.add(obs[i].instr_id)
+        return env.observations() if due else obs
+
+
 def kidnap_metrics(trajectories: list[dict], episodes: Sequence[Episode], graphs: Mapping[str, NavGraph]) -> dict:
     """SR, SPL (the jump counted at its geodesic length, as ``evaluate --allow-jumps``), SPL with the jump left out,
     and how many episodes were kidnapped."""
@@ -135,21 +208,21 @@ def kidnap_study(agents: Mapping[str, Callable[[], Agent]], episodes: Sequence[E
                  max_steps: int = 15, radius: float = 3.0, progress: bool = True,
                  save: Callable[[str, str, int, list[dict]], None] | None = None) -> dict:
     """Per agent: the baseline and each scenario's change in SR and SPL, mean and spread over the seeds, and the
-    wall time of the agent's whole study (baseline and every run) in ``seconds``.
+    wall time of the agent's whole study (baseline and every run, ``kidnap_runs``) in ``seconds``.
     ``save(agent, scenario, seed, trajectories)`` receives each run's trajectories."""
     out = {}
     for name, make in agents.items():
         started = time.perf_counter()
-        baseline = kidnap_metrics(run_agent(make(), episodes, graphs, max_steps=max_steps, progress=progress),
-                                  episodes, graphs)
+        plain, kidnapped = kidnap_runs(make(), episodes, graphs, [(s, seed) for s in scenarios for seed in seeds],
+                                       max_steps, radius, progress)
+        baseline = kidnap_metrics(plain, episodes, graphs)
         rows = {}
         for scenario in scenarios:
             runs = []
             for seed in seeds:
-                trajectories = run_kidnapped(make(), episodes, graphs, scenario, seed, max_steps, radius, progress)
                 if save is not None:
-                    save(name, scenario, seed, trajectories)
-                runs.append(kidnap_metrics(trajectories, episodes, graphs))
+                    save(name, scenario, seed, kidnapped[scenario, seed])
+                runs.append(kidnap_metrics(kidnapped[scenario, seed], episodes, graphs))
             d_sr = [r["sr"] - baseline["sr"] for r in runs]
             d_spl = [r["spl"] - baseline["spl"] for r in runs]
             rows[scenario] = {"runs": runs, "d_sr": _spread(d_sr), "d_spl": _spread(d_spl),
