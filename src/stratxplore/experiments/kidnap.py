@@ -70,6 +70,12 @@ def draw(candidates: Sequence[int], instr_id: str, seed: int) -> int | None:
     return candidates[int(rng.integers(len(candidates)))]
 
 
+def _due(obs: Sequence[Observation], handled) -> list[int]:
+    """The rows still running that have reached their kidnap step and are not in ``handled`` (by instr_id)."""
+    return [i for i, o in enumerate(obs) if not o.done and o.instr_id not in handled
+            and o.step >= kidnap_step(o.episode)]
+
+
 @dataclass
 class Kidnapper:
     """The ``intervene`` hook of ``run_agent``: relocates each episode once, when it has taken ``k`` actions."""
@@ -83,8 +89,7 @@ class Kidnapper:
         self.records: dict[str, dict] = {}  # instr_id -> the kidnap, or {"skipped": why}
 
     def __call__(self, env: BatchEnv, obs: list[Observation]) -> list[Observation]:
-        due = [i for i, o in enumerate(obs) if not o.done and o.instr_id not in self.records
-               and o.step >= kidnap_step(o.episode)]
+        due = _due(obs, self.records)
         if not due:
             return obs
         trajectories = env.trajectories()
@@ -126,8 +131,7 @@ def kidnap_runs(agent: Agent, episodes: Sequence[Episode], graphs: Mapping[str, 
     walked: dict[str, tuple[int, list[str]]] = {}  # instr_id -> (step k, the viewpoints walked until then)
 
     def fork(env: BatchEnv, obs: list[Observation]) -> list[Observation]:
-        due = [i for i, o in enumerate(obs) if not o.done and o.instr_id not in saved
-               and o.step >= kidnap_step(o.episode)]
+        due = _due(obs, saved)
         trajectories = env.trajectories() if due else []
         for i in due:
             saved[obs[i].instr_id] = snapshot(env, agent, i, obs[i])
@@ -174,13 +178,13 @@ class _Jump:
     to: Mapping[str, str]
 
     def __post_init__(self):
-        self.done: set[str] = set()
+        self.jumped: set[str] = set()
 
     def __call__(self, env: BatchEnv, obs: list[Observation]) -> list[Observation]:
-        due = [i for i, o in enumerate(obs) if o.instr_id not in self.done]
+        due = [i for i, o in enumerate(obs) if o.instr_id not in self.jumped]
         for i in due:
             env.relocate(i, self.to[obs[i].instr_id])
-            self.done.add(obs[i].instr_id)
+            self.jumped.add(obs[i].instr_id)
         return env.observations() if due else obs
 
 
