@@ -13,14 +13,19 @@ python - <<'PY'
 import json
 from pathlib import Path
 
-base = json.loads(Path("results/kidnap_val_seen.json").read_text())["results"]
+from stratxplore.data.io import atomic_write, write_json_atomic
+
+seen = json.loads(Path("results/kidnap_val_seen.json").read_text())
+base = seen["results"]
 rows = [("neural (no switch)", base["neural"]), ("stratxplore, c_thresh 0.0 (chosen)", base["stratxplore"])]
 for t in ("0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7"):
     rows.append((f"stratxplore, c_thresh {t}",
                  json.loads(Path(f"runs/close_sweep/c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
 planner = base["neural"]["scenarios"]["close"]["d_sr"]["mean"]
-lines = ["Close kidnaps on val_seen (seeds 0, 1, 2; 735 of 1,021 episodes kidnapped per run) against the switch's "
-         f"threshold. The issue's target, a loss at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR.",
+kidnapped = sorted({n for _, r in rows for n in r["scenarios"]["close"]["kidnapped"]})
+lines = [f"Close kidnaps on val_seen (seeds 0, 1, 2; {', '.join(map(str, kidnapped))} of {seen['episodes']:,} "
+         "episodes kidnapped per run) against the switch's threshold. The issue's target, a loss at most two thirds "
+         f"of the planner's, is {2 * planner / 3:+.2f} SR.",
          "", "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's |", "|---|---:|---:|---:|---:|---:|"]
 table = {}
 for name, r in rows:
@@ -29,7 +34,7 @@ for name, r in rows:
     lines.append(f"| {name} | {r['baseline']['sr']:.2f} | {r['baseline']['spl']:.2f} | {d['mean']:+.2f} "
                  f"({d['min']:+.1f}..{d['max']:+.1f}) | {c['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} |")
     table[name] = {"baseline": r["baseline"], "close": c}
-Path("results/kidnap_close_sweep.md").write_text("\n".join(lines) + "\n")
-Path("results/kidnap_close_sweep.json").write_text(json.dumps(table, indent=2) + "\n")
+atomic_write(Path("results/kidnap_close_sweep.md"), lambda f: f.write("\n".join(lines) + "\n"))
+write_json_atomic(Path("results/kidnap_close_sweep.json"), table, indent=2)
 print("\n".join(lines))
 PY
