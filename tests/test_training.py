@@ -217,6 +217,13 @@ def test_the_known_graph_distances_and_routes_are_those_of_its_edges():
         length = sum(g[a][b]["weight"] for a, b in zip([source] + [m.index[v] for v in route[:-1]],
                                                          [m.index[v] for v in route]))
         assert length == pytest.approx(expected[11])
+    # A second component, as a kidnapping leaves it: unreachable both ways, and hops recomputed after the update.
+    m.nodes += ["n12", "n13"]
+    m.index.update({"n12": 12, "n13": 13})
+    m.edges.append((12, 13, 1.0))
+    m._edge_set |= {(12, 13), (13, 12)}
+    m._paths = m._hops = m._csr = None
+    assert np.isinf(m.hops(0)[12:]).all() and m.hops(13).tolist() == [np.inf] * 12 + [1.0, 0.0]
 
 
 def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
