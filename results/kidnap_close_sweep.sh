@@ -1,13 +1,18 @@
 #!/bin/bash
-# Can the switch's threshold buy robustness to Close kidnaps? stratxplore on val_seen (where a choice may be made),
-# Close only, seeds 0-2, c_thresh 0.1 to 0.7 over unvisited candidates (the rest of the switch as chosen), beside
-# the planner alone and the chosen switch (c_thresh 0.0) of results/kidnap_val_seen.json.
-# -> results/kidnap_close_sweep.{md,json} (1.3 min per threshold on 2 AVX2 cores)
+# Can the switch's threshold or its frontier choice buy robustness to Close kidnaps? stratxplore on val_seen
+# (where a choice may be made), Close only, seeds 0-2: c_thresh 0.1 to 0.7 over unvisited candidates (the rest of
+# the switch as chosen), beside the planner alone and the chosen switch (c_thresh 0.0) of
+# results/kidnap_val_seen.json; then the other frontier choices (nearest, confidence, planner) at c_thresh 0.3 and 0.5.
+# -> results/kidnap_close_sweep.{md,json} (1.3 to 1.6 min per run on 2 AVX2 cores; 18 min for the 13 runs)
 set -e
-for t in 0.1 0.2 0.3 0.4 0.5 0.6 0.7; do
-  [ -f runs/close_sweep/c$t/kidnap.json ] && continue
+close_run() {  # close_run DIR FLAGS...
+  [ -f "runs/close_sweep/$1/kidnap.json" ] && return
   stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_seen --seeds 0 1 2 \
-    --agents stratxplore --scenarios close --confidence-threshold $t --quiet --out runs/close_sweep/c$t
+    --agents stratxplore --scenarios close --quiet --out "runs/close_sweep/$1" "${@:2}"
+}
+for t in 0.1 0.2 0.3 0.4 0.5 0.6 0.7; do close_run "c$t" --confidence-threshold $t; done
+for f in nearest confidence planner; do
+  for t in 0.3 0.5; do close_run "${f}_c$t" --confidence-threshold $t --frontier-choice $f; done
 done
 python - <<'PY'
 import json
@@ -21,18 +26,25 @@ rows = [("neural (no switch)", base["neural"]), ("stratxplore, c_thresh 0.0 (cho
 for t in ("0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7"):
     rows.append((f"stratxplore, c_thresh {t}",
                  json.loads(Path(f"runs/close_sweep/c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
+for f in ("nearest", "confidence", "planner"):
+    for t in ("0.3", "0.5"):
+        rows.append((f"stratxplore, c_thresh {t}, {f} frontier",
+                     json.loads(Path(f"runs/close_sweep/{f}_c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
 planner = base["neural"]["scenarios"]["close"]["d_sr"]["mean"]
 kidnapped = sorted({n for _, r in rows for n in r["scenarios"]["close"]["kidnapped"]})
 lines = [f"Close kidnaps on val_seen (seeds 0, 1, 2; {', '.join(map(str, kidnapped))} of {seen['episodes']:,} "
-         "episodes kidnapped per run) against the switch's threshold. The issue's target, a loss at most two thirds "
-         f"of the planner's, is {2 * planner / 3:+.2f} SR.",
-         "", "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's |", "|---|---:|---:|---:|---:|---:|"]
+         "episodes kidnapped per run) against the switch's threshold and frontier choice. The issue's target, a loss at most two thirds "
+         f"of the planner's, is {2 * planner / 3:+.2f} SR. The loss is against each agent's own SR without a kidnap; "
+         "the last column is the SR with the kidnap.",
+         "", "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's | SR kidnapped |",
+         "|---|---:|---:|---:|---:|---:|---:|"]
 table = {}
 for name, r in rows:
     c = r["scenarios"]["close"]
     d = c["d_sr"]
     lines.append(f"| {name} | {r['baseline']['sr']:.2f} | {r['baseline']['spl']:.2f} | {d['mean']:+.2f} "
-                 f"({d['min']:+.1f}..{d['max']:+.1f}) | {c['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} |")
+                 f"({d['min']:+.1f}..{d['max']:+.1f}) | {c['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} "
+                 f"| {r['baseline']['sr'] + d['mean']:.2f} |")
     table[name] = {"baseline": r["baseline"], "close": c}
 atomic_write(Path("results/kidnap_close_sweep.md"), lambda f: f.write("\n".join(lines) + "\n"))
 write_json_atomic(Path("results/kidnap_close_sweep.json"), table, indent=2)
