@@ -33,9 +33,9 @@ for f in ("nearest", "confidence", "planner"):
 planner = base["neural"]["scenarios"]["close"]["d_sr"]["mean"]
 kidnapped = sorted({n for _, r in rows for n in r["scenarios"]["close"]["kidnapped"]})
 lines = [f"Close kidnaps on val_seen (seeds 0, 1, 2; {', '.join(map(str, kidnapped))} of {seen['episodes']:,} "
-         "episodes kidnapped per run) against the switch's threshold and frontier choice. The issue's target, a loss at most two thirds "
-         f"of the planner's, is {2 * planner / 3:+.2f} SR. The loss is against each agent's own SR without a kidnap; "
-         "the last column is the SR with the kidnap.",
+         "episodes kidnapped per run) against the switch's threshold and frontier choice. The issue's target, "
+         f"a loss at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR. The loss is against each "
+         "agent's own SR without a kidnap; the last column is the SR with the kidnap.",
          "", "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's | SR kidnapped |",
          "|---|---:|---:|---:|---:|---:|---:|"]
 table = {}

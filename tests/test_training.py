@@ -217,7 +217,7 @@ def test_the_known_graph_distances_and_routes_are_those_of_its_edges():
         length = sum(g[a][b]["weight"] for a, b in zip([source] + [m.index[v] for v in route[:-1]],
                                                          [m.index[v] for v in route]))
         assert length == pytest.approx(expected[11])
-    # A second component, as a kidnapping leaves it: unreachable both ways, and hops recomputed after the update.
+    # A second component, as a kidnapping leaves it (the caches cleared as `update` clears them): unreachable both ways.
     m.nodes += ["n12", "n13"]
     m.index.update({"n12": 12, "n13": 13})
     m.edges.append((12, 13, 1.0))
