@@ -675,3 +675,19 @@ def test_the_mirror_augmentation_reflects_the_chosen_episodes_of_the_loss(glove_
     with pytest.raises(ValueError, match="batched"):
         imitation.teacher_forced(policy, [ep], graphs, max_steps=3, variant="progress", d_max=3.0, batched=False,
                                  mirror=frozenset([ep.instr_id]))
+
+
+def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_instr_id(glove_obs, graphs, val_seen):
+    # R4R numbers its paths per split ("0_0" names an episode of val_seen and one of val_unseen), so one policy run
+    # over two splits meets the same instr_id twice, with two instructions.
+    first, second = val_seen[0], replace(val_seen[0], instruction=val_seen[1].instruction)
+    reused, fresh = tiny_policy(glove_obs.views, graphs), tiny_policy(glove_obs.views, graphs)
+    run_agent(_agent(reused), [first], graphs, max_steps=2, progress=False)
+    texts = []
+    for policy in (reused, fresh):
+        obs = BatchEnv(graphs).reset([second])
+        policy.reset(obs)
+        texts.append(policy.inputs(obs)["text_ids"].tolist())
+    assert texts[0] == texts[1] == [fresh.tokenizer.encode(second.instruction, len(texts[1][0]))]
+    assert run_agent(_agent(reused), [second], graphs, max_steps=4, progress=False) == \
+        run_agent(_agent(fresh), [second], graphs, max_steps=4, progress=False)

@@ -34,6 +34,7 @@ d_max: 3.0
 recipe: duet
 sample_weight: 1.0
 first_step_weight: 1.0
+mirror_prob: 0.0
 confidence_target: progress
 trainable: all
 deviation_labels: paper

@@ -73,6 +73,8 @@ class NeuralPolicy:
         self.tokenizer = tokenizer or WordPieceTokenizer()
         self.maps: dict[str, TopoMap] = {}
         self.stop_probability: dict[str, dict[str, float]] = {}  # per episode, per visited viewpoint
+        # by instruction, not instr_id: R4R numbers its paths per split, so an instr_id of val_seen names another
+        # episode of val_unseen, and one policy may run both
         self._ids: dict[str, list[int]] = {}
 
     @classmethod
@@ -110,10 +112,10 @@ class NeuralPolicy:
             self.text_ids(o.episode)
 
     def text_ids(self, episode: Episode) -> list[int]:
-        """The instruction's token ids (encoded once per episode)."""
-        if episode.instr_id not in self._ids:
-            self._ids[episode.instr_id] = self.tokenizer.encode(episode.instruction, MAX_TEXT)
-        return self._ids[episode.instr_id]
+        """The instruction's token ids (encoded once per instruction)."""
+        if episode.instruction not in self._ids:
+            self._ids[episode.instruction] = self.tokenizer.encode(episode.instruction, MAX_TEXT)
+        return self._ids[episode.instruction]
 
     def observe(self, observations: Sequence[Observation]) -> list[np.ndarray]:
         """Add this step's observations to the maps; returns their view features."""
@@ -130,7 +132,7 @@ class NeuralPolicy:
         if self.context is not None:
             context = [self.context(o.scan, o.node, o.heading) for o in observations]
         cfg = self.model.config
-        batch = collate(maps, observations, views, [self._ids[o.instr_id] for o in observations], cfg, self.graphs,
+        batch = collate(maps, observations, views, [self.text_ids(o.episode) for o in observations], cfg, self.graphs,
                         context)
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
