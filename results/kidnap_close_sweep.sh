@@ -10,12 +10,15 @@ close_run() {  # close_run DIR FLAGS...
   stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_seen --seeds 0 1 2 \
     --agents stratxplore --scenarios close --quiet --out "runs/close_sweep/$1" "${@:2}"
 }
-for t in 0.1 0.2 0.3 0.4 0.5 0.6 0.7; do close_run "c$t" --confidence-threshold $t; done
-for f in nearest confidence planner; do
-  for t in 0.3 0.5; do close_run "${f}_c$t" --confidence-threshold $t --frontier-choice $f; done
+# the runs, named once here and read by the table below
+export THRESHOLDS="0.1 0.2 0.3 0.4 0.5 0.6 0.7" FRONTIERS="nearest confidence planner" FRONTIER_THRESHOLDS="0.3 0.5"
+for t in $THRESHOLDS; do close_run "c$t" --confidence-threshold $t; done
+for f in $FRONTIERS; do
+  for t in $FRONTIER_THRESHOLDS; do close_run "${f}_c$t" --confidence-threshold $t --frontier-choice $f; done
 done
 python - <<'PY'
 import json
+import os
 from pathlib import Path
 
 from stratxplore.data.io import atomic_write, write_json_atomic
@@ -23,11 +26,11 @@ from stratxplore.data.io import atomic_write, write_json_atomic
 seen = json.loads(Path("results/kidnap_val_seen.json").read_text())
 base = seen["results"]
 rows = [("neural (no switch)", base["neural"]), ("stratxplore, c_thresh 0.0 (chosen)", base["stratxplore"])]
-for t in ("0.1", "0.2", "0.3", "0.4", "0.5", "0.6", "0.7"):
+for t in os.environ["THRESHOLDS"].split():
     rows.append((f"stratxplore, c_thresh {t}",
                  json.loads(Path(f"runs/close_sweep/c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
-for f in ("nearest", "confidence", "planner"):
-    for t in ("0.3", "0.5"):
+for f in os.environ["FRONTIERS"].split():
+    for t in os.environ["FRONTIER_THRESHOLDS"].split():
         rows.append((f"stratxplore, c_thresh {t}, {f} frontier",
                      json.loads(Path(f"runs/close_sweep/{f}_c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
 planner = base["neural"]["scenarios"]["close"]["d_sr"]["mean"]
