@@ -15,6 +15,7 @@ from stratxplore.experiments.kidnap import (
     draw,
     kidnap_markdown,
     kidnap_metrics,
+    kidnap_outcomes,
     kidnap_runs,
     kidnap_step,
     kidnap_study,
@@ -203,9 +204,15 @@ def test_the_study_on_a_few_real_episodes(factory, val_seen, graphs):
     baseline = results["heuristic"]["baseline"]
     assert baseline["kidnapped"] == 0 and baseline["spl_without_jump"] == pytest.approx(baseline["spl"], abs=0.01)
     assert all(isinstance(r["seconds"], float) and r["seconds"] >= 0 for r in results.values())
+    for row in results["heuristic"]["scenarios"].values():  # the outcomes of a run add up
+        for run in row["runs"]:
+            o = run["outcomes"]
+            assert o["kidnapped"] == run["kidnapped"]
+            assert o["lost"] == o["landed_in_reach"] + o["reached_later"] + o["never_in_reach"]
     table = kidnap_markdown(results, "val_seen", (0, 1))
     assert "StratXplore (paper)" in table and "| heuristic+recovery |" in table
     assert "Wall time of each agent's study (2 seeds, baseline included): heuristic " in table
+    assert "| heuristic | guiding | " in table.split("What the kidnap changed")[1]
 
 
 def test_spl_without_the_jump_leaves_out_only_the_jump(ladder):
@@ -218,3 +225,35 @@ def test_spl_without_the_jump_leaves_out_only_the_jump(ladder):
     walked = 1 + jump + ladder.distance("v9", "v4")
     assert m["sr"] == 100 and m["spl"] == pytest.approx(100 * 4 / walked)
     assert m["spl_without_jump"] == pytest.approx(100 * 4 / max(walked - jump, 4))
+
+
+def test_what_a_kidnap_changed_is_sorted_by_what_happened_after_the_jump(ladder):
+    """On the ladder with the goal v4: each episode solved without a kidnap and failed with one falls in one cause,
+    and an episode the kidnap turned into a success counts as gained."""
+    graphs = {"toy": ladder}
+    eps = [Episode(f"toy_{i}", "toy", i, ("v0", "v1", "v2", "v3", "v4"), 0.0, "walk") for i in range(5)]
+
+    def walk(*nodes):
+        return [[v, 0.0, 0.0] for v in nodes]
+
+    def jumped(i, nodes, frm, to):
+        return {"instr_id": f"toy_{i}", "trajectory": walk(*nodes),
+                "kidnap": {"step": 1, "from": frm, "to": to, "scenario": "close", "seed": 0}}
+
+    solved = walk("v0", "v1", "v2", "v3", "v4")
+    plain = [{"instr_id": f"toy_{i}", "trajectory": solved} for i in range(4)]
+    plain.append({"instr_id": "toy_4", "trajectory": walk("v0", "v5")})  # failed without a kidnap
+    kidnapped = [
+        jumped(0, ["v0", "v1", "v9", "v8", "v7"], "v1", "v9"),  # v9 is 2.5 m from v4: landed in reach, walked away
+        jumped(1, ["v0", "v1", "v6", "v7", "v8", "v9", "v8", "v7"], "v1", "v6"),  # reached v9 later, ended at v7
+        jumped(2, ["v0", "v1", "v6", "v5"], "v1", "v6"),  # never within 3 m of v4 after the jump
+        jumped(3, ["v0", "v1", "v6", "v7", "v8", "v9", "v4"], "v1", "v6"),  # kidnapped, still solved
+        jumped(4, ["v0", "v5", "v9", "v4"], "v5", "v9"),  # failed without, solved with
+    ]
+    assert ladder.distance("v9", "v4") < 3.0 <= ladder.distance("v8", "v4")
+    out = kidnap_outcomes(plain, kidnapped, eps, graphs)
+    assert out == {"kidnapped": 5, "lost": 3, "gained": 1, "landed_in_reach": 1, "reached_later": 1,
+                   "never_in_reach": 1}
+    # An episode left as it was (stopped before step k) counts nowhere.
+    kidnapped[2] = {"instr_id": "toy_2", "trajectory": solved}
+    assert kidnap_outcomes(plain, kidnapped, eps, graphs)["lost"] == 2

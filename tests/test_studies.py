@@ -73,6 +73,7 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert planner["by_direction"]["stop"]["states"] == 6 and planner["first_step"]["states"] == 6
     assert sum(planner["decisions_per_episode"].values()) == 6
     assert sum(v["states"] for v in planner["first_step_by_opening"].values()) == 6
+    assert sum(v["states"] for v in planner["first_step_by_view"].values()) == 6  # a first move is to a neighbour
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
                  "--train-episodes", "3", "--max-steps", "1", "--mirror-ensemble", "--json", str(out),
@@ -87,3 +88,27 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert confidence["steps"] >= 6 and (auc is None or 0 <= auc <= 1)
     assert sum(r["steps"] for r in confidence["reliability"]) == confidence["steps"]
     assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_right_first_moves_view_is_empty_exactly_where_no_annotated_object_lies_in_it(source, graphs, val_seen):
+    from stratxplore.agents.neural import NeuralPolicy
+    from stratxplore.data.objects import load_objects
+    from stratxplore.env.batch import BatchEnv
+    from stratxplore.experiments.planner_study import target_view_objects
+
+    policy = NeuralPolicy.from_checkpoint(CHECKPOINT, source, graphs)
+    objects = load_objects(source)
+    episodes = val_seen[:40]
+    observations = BatchEnv(graphs).reset(episodes)
+    policy.reset(observations)
+    policy.inputs(observations)  # the agents' maps now hold the start and its neighbours
+    seen = []
+    for o, ep in zip(observations, episodes):
+        graph = graphs[ep.scan]
+        k = 1 + policy.maps[o.instr_id].nodes.index(ep.path[1])
+        hop = next(h for h in graph.hops[graph.node(ep.start)] if h.target == graph.node(ep.path[1]))
+        annotated = any(hop.view in obj.views for obj in objects.get((ep.scan, ep.start), []))
+        assert target_view_objects(policy, o, k) is annotated, ep.instr_id
+        seen.append(annotated)
+        assert target_view_objects(policy, o, 0) is None  # a stop has no view
+    assert 0 < sum(seen) < len(seen)  # both kinds occur on real first moves

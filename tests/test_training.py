@@ -367,3 +367,21 @@ def test_the_fused_optimizer_takes_adamws_steps():
     for a, b, w in zip(ours, loop, start):
         assert not torch.equal(a, w)
         torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-7)
+
+
+def test_a_run_on_sighted_views_trains_and_runs_on_them(tmp_path, glove_obs, source, graphs, val_seen):
+    """``view_objects=sighted``: the trainer's policy reads the views with the objects in sight, and the
+    checkpoint's planner reads them again at inference; an unknown choice is refused."""
+    from stratxplore.agents.neural import NeuralPolicy
+
+    trainer = small_trainer(tmp_path / "run", glove_obs, source, view_objects="sighted", train_episodes=4,
+                            val_episodes=2, val_splits=("val_seen",))
+    ep = val_seen[0]
+    sighted = trainer.policy.views(ep.scan, ep.start)
+    assert sighted[:, -1].sum() > glove_obs.views(ep.scan, ep.start)[:, -1].sum()
+    trainer.train()
+    policy = NeuralPolicy.from_checkpoint(tmp_path / "run" / "best.weights.pt", source, graphs,
+                                          observations=lambda name: glove_obs)
+    assert np.array_equal(policy.views(ep.scan, ep.start), sighted)
+    with pytest.raises(ValueError, match="view_objects must be one of"):
+        replace(TINY, view_objects="all")

@@ -40,6 +40,18 @@ def store_views(path: str | os.PathLike, feature_dim: int | None = None) -> View
     return lambda scan, viewpoint: np.array(store.get(scan, viewpoint), dtype=np.float32)
 
 
+def object_views(objects: ObjectObservations, source: DataSource, graphs, view_objects: str) -> Views:
+    """The planner's view features from the object annotations: the objects listed at each viewpoint
+    (``"annotated"``), or those and the objects in sight beyond them (``"sighted"``, ``features/sightlines.py``)."""
+    if view_objects == "annotated":
+        return objects.views
+    if view_objects == "sighted":
+        from ..features.sightlines import SightedObjects
+
+        return SightedObjects(source, graphs, objects.objects, objects.vocab.rows, objects.vocab.vectors).views
+    raise ValueError(f"view_objects must be 'annotated' or 'sighted', got {view_objects!r}")
+
+
 def local_context(config: ModelConfig, source: DataSource, graphs, observations: ObjectObservations):
     """The local branch's context when it is not the panorama: the BEV grid's cells or one token per object;
     None for the panorama (the 36 views)."""
@@ -95,7 +107,8 @@ class NeuralPolicy:
                 return ObjectObservations(source, make_embedder(name))
         objects = observations(run.get("embedding", "minilm"))
         features = features or run.get("features")
-        views = objects.views if features is None else store_views(Path(features), model.config.feature_dim)
+        views = (object_views(objects, source, graphs, run.get("view_objects", "annotated")) if features is None
+                 else store_views(Path(features), model.config.feature_dim))
         policy = cls(model, views, graphs, context=local_context(model.config, source, graphs, objects),
                      coverage=features is None, step_limit=step_limit, mirror_ensemble=mirror_ensemble)
         policy.observations = objects

@@ -14,7 +14,9 @@ class Connectivity:
     """The included viewpoints of one scan.
 
     ``positions[i]`` is viewpoint ``ids[i]``'s camera position (x, y, z; z up, metres), ``heights[i]`` the
-    camera's height above the floor, ``navigable[i, j]`` whether the agent may move from i to j.
+    camera's height above the floor, ``navigable[i, j]`` whether the agent may move from i to j, ``visible[i, j]``
+    whether camera j is in sight of camera i (the simulator's ``visible``; None where a caller built the graph by
+    hand).
     """
 
     scan: str
@@ -22,6 +24,7 @@ class Connectivity:
     positions: np.ndarray  # (N, 3) float64
     heights: np.ndarray  # (N,) float64
     navigable: np.ndarray  # (N, N) bool
+    visible: np.ndarray | None = None  # (N, N) bool
 
 
 def connectivity_file(scan: str) -> str:
@@ -52,7 +55,9 @@ def parse_connectivity(records, scan: str, where: str) -> Connectivity:
     heights = np.array([records[i]["height"] for i in keep], dtype=np.float64)
     unobstructed = np.array([records[i]["unobstructed"] for i in keep], dtype=bool)[:, keep]
     np.fill_diagonal(unobstructed, False)
-    return Connectivity(scan, ids, positions, heights, unobstructed)
+    visible = np.array([records[i].get("visible", [False] * n) for i in keep], dtype=bool)[:, keep]
+    np.fill_diagonal(visible, False)
+    return Connectivity(scan, ids, positions, heights, unobstructed, visible)
 
 
 def _check_record(rec, i: int, n: int, where: str, seen: set[str]) -> None:

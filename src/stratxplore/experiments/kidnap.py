@@ -207,6 +207,45 @@ def kidnap_metrics(trajectories: list[dict], episodes: Sequence[Episode], graphs
             "episodes": len(report.instr_ids)}
 
 
+def jump_leg(walked: Sequence[int], graph: NavGraph, kidnap: Mapping[str, str]) -> int:
+    """Where a kidnapped trajectory (node indices) jumps: the index ``i`` of its leg ``walked[i] -> walked[i + 1]``
+    from the kidnap's ``from`` to its ``to``, the first such leg (a kidnap happens once, at step k; a Visited kidnap
+    to a neighbour may repeat the leg later as a move)."""
+    leap = (graph.node(kidnap["from"]), graph.node(kidnap["to"]))
+    for i, leg in enumerate(zip(walked, walked[1:])):
+        if leg == leap:
+            return i
+    raise ValueError(f"the trajectory never goes from {kidnap['from']} to {kidnap['to']}, its kidnap")
+
+
+def kidnap_outcomes(plain: Sequence[dict], kidnapped: Sequence[dict], episodes: Sequence[Episode],
+                    graphs: Mapping[str, NavGraph], success_radius: float = 3.0) -> dict:
+    """What one kidnapped run changed, episode by episode, against the same agent without a kidnap: how many
+    episodes it turned into failures (``lost``) and into successes (``gained``), and each lost one by what happened
+    after the jump: it landed within ``success_radius`` of the goal and walked away (``landed_in_reach``), came
+    within it later and ended elsewhere (``reached_later``), or never came within it (``never_in_reach``). The
+    first two are stopping decisions: the agent stood where stopping would have succeeded."""
+    by_id, before = {ep.instr_id: ep for ep in episodes}, {t["instr_id"]: t for t in plain}
+    out = dict.fromkeys(("kidnapped", "lost", "gained", "landed_in_reach", "reached_later", "never_in_reach"), 0)
+    for t in kidnapped:
+        if "kidnap" not in t:
+            continue
+        ep = by_id[t["instr_id"]]
+        graph = graphs[ep.scan]
+        to_goal = graph.distances[:, graph.node(ep.goal)]
+        walked = [graph.node(v) for v, *_ in t["trajectory"]]
+        after = walked[jump_leg(walked, graph, t["kidnap"]) + 1:]
+        solved_before = to_goal[graph.node(before[t["instr_id"]]["trajectory"][-1][0])] < success_radius
+        solved = to_goal[after[-1]] < success_radius
+        out["kidnapped"] += 1
+        out["gained"] += solved and not solved_before
+        if solved_before and not solved:
+            out["lost"] += 1
+            near = to_goal[after] < success_radius
+            out["landed_in_reach" if near[0] else "reached_later" if near.any() else "never_in_reach"] += 1
+    return {k: int(v) for k, v in out.items()}
+
+
 def kidnap_study(agents: Mapping[str, Callable[[], Agent]], episodes: Sequence[Episode],
                  graphs: Mapping[str, NavGraph], scenarios: Sequence[str] = SCENARIOS, seeds: Sequence[int] = (0, 1, 2),
                  max_steps: int = 15, radius: float = 3.0, progress: bool = True,
@@ -226,12 +265,15 @@ def kidnap_study(agents: Mapping[str, Callable[[], Agent]], episodes: Sequence[E
             for seed in seeds:
                 if save is not None:
                     save(name, scenario, seed, kidnapped[scenario, seed])
-                runs.append(kidnap_metrics(kidnapped[scenario, seed], episodes, graphs))
+                runs.append({**kidnap_metrics(kidnapped[scenario, seed], episodes, graphs),
+                             "outcomes": kidnap_outcomes(plain, kidnapped[scenario, seed], episodes, graphs)})
             d_sr = [r["sr"] - baseline["sr"] for r in runs]
             d_spl = [r["spl"] - baseline["spl"] for r in runs]
             rows[scenario] = {"runs": runs, "d_sr": _spread(d_sr), "d_spl": _spread(d_spl),
                               "d_spl_without_jump": _spread([r["spl_without_jump"] - baseline["spl"] for r in runs]),
-                              "kidnapped": [r["kidnapped"] for r in runs]}
+                              "kidnapped": [r["kidnapped"] for r in runs],
+                              "outcomes": {k: round(float(np.mean([r["outcomes"][k] for r in runs])), 1)
+                                           for k in runs[0]["outcomes"]}}
         out[name] = {"baseline": baseline, "scenarios": rows, "seconds": round(time.perf_counter() - started, 1)}
     return out
 
@@ -265,6 +307,16 @@ def kidnap_markdown(results: Mapping[str, dict], split: str, seeds: Sequence[int
             d = r["scenarios"][s]
             lines.append(f"| {name} | {s} | {', '.join(map(str, d['kidnapped']))} | "
                          f"{d['d_spl_without_jump']['mean']:+.2f} |")
+    lines += ["", "What the kidnap changed, episode by episode (mean over the seeds): the episodes it made fail, of "
+              "those the agent solved without it, by what happened after the jump (within 3 m of the goal = where "
+              "stopping succeeds), and the episodes it made succeed:", "",
+              "| agent | scenario | lost | landed within 3 m of the goal, walked away | came within 3 m later, "
+              "ended elsewhere | never within 3 m | gained |", "|---|---|---:|---:|---:|---:|---:|"]
+    for name, r in results.items():
+        for s in scenarios:
+            o = r["scenarios"][s]["outcomes"]
+            lines.append(f"| {name} | {s} | {o['lost']:.1f} | {o['landed_in_reach']:.1f} | {o['reached_later']:.1f} "
+                         f"| {o['never_in_reach']:.1f} | {o['gained']:.1f} |")
     timed = ", ".join(f"{name} {r['seconds'] / 60:.1f} min" for name, r in results.items())
     lines += ["", f"Wall time of each agent's study ({len(seeds)} seeds, baseline included): {timed}."]
     return "\n".join(lines)

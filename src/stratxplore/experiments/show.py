@@ -11,6 +11,7 @@ import numpy as np
 from ..data.r2r import Episode
 from ..env.graph import NavGraph
 from ..eval.evaluate import evaluate
+from .kidnap import jump_leg
 
 PANEL_INCHES, DPI = 8.0, 100  # each floor's panel is 800 pixels wide
 
@@ -54,8 +55,7 @@ def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGrap
     targets = {e["target"] for e in record.get("recovery", [])}
     kidnap = record.get("kidnap")
     leap = (graph.node(kidnap["from"]), graph.node(kidnap["to"])) if kidnap else None
-    # The kidnap is drawn as an arrow, not as a leg the agent walked.
-    jump = next((i for i, leg in enumerate(zip(walked, walked[1:])) if leg == leap), None)
+    jump = jump_leg(walked, graph, kidnap) if kidnap else None  # drawn as an arrow, not as a leg the agent walked
     for ax, floor in zip(axes[0], shown):
         on = level == floor
         rows, cols = np.nonzero(graph.navigable & on[:, None] & on[None, :])

@@ -28,14 +28,29 @@ FOCAL = (IMAGE_HEIGHT / 2) / math.tan(math.radians(30))  # 415.69 px
 CX, CY = IMAGE_WIDTH / 2, IMAGE_HEIGHT / 2
 
 
-def pixel_rays(views: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(n, 3) unit world-frame directions through pixels (u right, v down) of the given views."""
+def view_axes(views: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n, 3) each: the world-frame forward, right and up axes of the given views' cameras."""
     h, e = VIEW_HEADINGS[views], VIEW_ELEVATIONS[views]
     forward = np.stack([np.sin(h) * np.cos(e), np.cos(h) * np.cos(e), np.sin(e)], -1)
     right = np.stack([np.cos(h), -np.sin(h), np.zeros_like(h)], -1)
     up = np.stack([-np.sin(h) * np.sin(e), -np.cos(h) * np.sin(e), np.cos(e)], -1)
+    return forward, right, up
+
+
+def pixel_rays(views: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(n, 3) unit world-frame directions through pixels (u right, v down) of the given views."""
+    forward, right, up = view_axes(views)
     d = forward + ((u - CX) / FOCAL)[:, None] * right - ((v - CY) / FOCAL)[:, None] * up
     return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def view_pixels(views: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a point at world ``offset`` (3,) from the camera lands in each of the given views: pixel ``u``,
+    ``v`` and its depth along the view's axis (the inverse of ``pixel_rays``; meaningless where depth <= 0)."""
+    forward, right, up = view_axes(views)
+    depth = forward @ offset
+    safe = np.where(depth > 0, depth, 1.0)
+    return CX + FOCAL * (right @ offset) / safe, CY - FOCAL * (up @ offset) / safe, depth
 
 
 def intersect_rays(origins: np.ndarray, directions: np.ndarray,

@@ -15,9 +15,10 @@ from .objects3d import ScanObjects, group_by_scan, place_objects
 class SceneObjects:
     """Placed objects of every scan, computed on first use."""
 
-    def __init__(self, source: DataSource, graphs: Mapping[str, NavGraph]):
+    def __init__(self, source: DataSource, graphs: Mapping[str, NavGraph], objects: Mapping | None = None):
+        """``objects``: the annotations, when the caller has them loaded already."""
         self.graphs = graphs
-        self._by_scan = group_by_scan(load_objects(source))
+        self._by_scan = group_by_scan(load_objects(source) if objects is None else objects)
         self._placed: dict[str, ScanObjects] = {}
 
     def __getitem__(self, scan: str) -> ScanObjects:

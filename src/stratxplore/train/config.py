@@ -65,6 +65,9 @@ class TrainConfig:
     teacher_cache_mb: int = 4096  # keep the teacher-forced rows of each path (0: rebuild them every batch)
     device: str = "cpu"  # "cuda" or "cuda:1": the model and every batch tensor go there
     features: str | None = None  # an HDF5 store of (36, D) view features in the DUET layout, instead of objects
+    # The objects in the view features: those listed at each viewpoint (within about 3 m of it), or those and the
+    # objects in sight beyond them ("sighted", features/sightlines.py).
+    view_objects: Literal["annotated", "sighted"] = "annotated"
     # Pre-training task mix: relative weights of MLM, SAP, MRC, DP, and OG (REVERIE object grounding).
     pretrain_tasks: dict[str, float] = field(default_factory=lambda: {"mlm": 1.0, "sap": 1.0, "mrc": 1.0, "dp": 1.0})
     pretrain_steps: int = 1000
@@ -72,7 +75,8 @@ class TrainConfig:
     def __post_init__(self):
         for name, allowed in (("dataset", ("r2r", "r4r")), ("recipe", ("duet", "teacher_forced", "on_policy")),
                               ("deviation_labels", ("paper", "swapped")), ("trainable", ("all", "confidence")),
-                              ("confidence_target", ("progress", "remaining", "paper", "softmax"))):
+                              ("confidence_target", ("progress", "remaining", "paper", "softmax")),
+                              ("view_objects", ("annotated", "sighted"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if not 0.0 <= self.mirror_prob <= 1.0:

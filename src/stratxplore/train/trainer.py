@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from ..agents.neural import NeuralPolicy, local_context, store_views
+from ..agents.neural import NeuralPolicy, local_context, object_views, store_views
 from ..agents.policy import PolicyAgent
 from ..data.errors import DataError
 from ..data.io import atomic_write, remove_stale_temp_files, write_json_atomic
@@ -178,7 +178,8 @@ class Trainer:
         trainable = [p for p in self.model.parameters() if p.requires_grad]
         self.optimizer = make_optimizer(trainable, config)
         self.context = local_context(config.model, self.source, self.graphs, self.observations)
-        views = (self.observations.views if config.features is None
+        views = (object_views(self.observations, self.source, self.graphs, config.view_objects)
+                 if config.features is None
                  else store_views(config.features, config.model.feature_dim))
         self.policy = NeuralPolicy(self.model, views, self.graphs, context=self.context,
                                    coverage=config.features is None)
