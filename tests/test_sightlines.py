@@ -101,3 +101,20 @@ def test_a_viewpoint_nothing_is_listed_near_gets_its_annotations_only(source, gr
                              observations.vocab.vectors, max_distance=0.0)
     ep = load_task("r2r", "val_seen", source, graphs)[0]
     assert np.array_equal(objects.views(ep.scan, ep.start), observations.views(ep.scan, ep.start))
+
+
+def test_the_annotations_list_an_object_only_near_the_viewpoint(sighted, graphs):
+    observations, objects = sighted
+    scans = sorted(graphs)[:10]
+    far = []
+    for (scan, vp), listed in observations.objects.items():
+        if scan not in scans:
+            continue
+        placed, camera = objects.scenes[scan], graphs[scan].positions[graphs[scan].node(vp)]
+        where = {oid: i for i, oid in enumerate(placed.ids)}
+        far += [np.linalg.norm(placed.positions[where[o.object_id]] - camera)
+                for o in listed if o.object_id in where]
+    median, p90 = np.percentile(far, [50, 90])
+    print(f"\nlisted objects on {len(scans)} scans: {len(far)}, median {median:.2f} m, 90th percentile {p90:.2f} m "
+          "from the viewpoint that lists them")
+    assert p90 < 3.0

@@ -1,7 +1,7 @@
 """What the neural planner has learned, state by state: teacher-forced step accuracy, by where the right next node
 lies (ahead, to the side, behind the agent), at the first step (also by the move the instruction's opening words
-name, and by whether the view toward the right move holds an annotated object), the left/right swap test, and when
-it stops.
+name, and by whether the view toward the right move holds an object), the left/right swap test, and when it
+stops.
 
 The swap test: in teacher-forced states whose right node lies to the side and whose instruction says "left" or
 "right", swap the two words; a planner that reads them gives the right node less probability afterwards.
@@ -85,8 +85,9 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
 
 
 def target_view_objects(policy: NeuralPolicy, o, k: int) -> bool | None:
-    """Whether the view toward the teacher's node ``k`` holds an annotated object (its coverage channel is above
-    0), where that node is a neighbour; None for a stop, a node farther away, or features without coverage."""
+    """Whether the view toward the teacher's node ``k`` holds an object in the features the planner reads (their
+    coverage channel is above 0), where that node is a neighbour; None for a stop, a node farther away, or features
+    without coverage."""
     if k == 0 or not policy.coverage:
         return None
     graph = policy.graphs[o.scan]
@@ -129,8 +130,8 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
         "first_step": _accuracy(first),
         "first_step_by_opening": {name: _accuracy([s for s in first if s["opening"] == name])
                                   for name in [*(n for n, _ in OPENINGS), "other"]},
-        # Annotated objects lie within about 3 m of the viewpoint that lists them: a view can be empty though a
-        # camera would see a room beyond; where the right move's view is empty only geometry tells it apart.
+        # The annotations list objects within about 3 m of a viewpoint: a view can be empty though a camera would
+        # see a room beyond; where the right move's view is empty only geometry tells it apart.
         "first_step_by_view": {name: _accuracy([s for s in first if s.get("target_view_objects") is seen])
                                for name, seen in (("objects", True), ("empty", False))},
         "first_moves_behind": round(sum(s["direction"] == "behind" for s in first) / max(1, len(first)), 4),
@@ -154,7 +155,7 @@ def planner_summary(result: dict, split: str) -> str:
     lines += ["", "| the instruction opens with | first steps | accuracy |", "|---|---|---|"]
     lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["first_step_by_opening"].items()]
     lines += ["", "| the view toward the right first move | first steps | accuracy |", "|---|---|---|"]
-    lines += [f"| {'holds an annotated object' if d == 'objects' else 'holds none'} | {v['states']} | "
+    lines += [f"| {'holds an object' if d == 'objects' else 'holds none'} | {v['states']} | "
               f"{v['accuracy']} |" for d, v in result["first_step_by_view"].items()]
     lines += ["", "| decisions | " + " | ".join(map(str, result["decisions_per_episode"])) + " |",
               "|---" * (1 + len(result["decisions_per_episode"])) + "|",

@@ -1,12 +1,12 @@
 """Objects in sight beyond the annotations' reach (``view_objects: sighted``).
 
-REVERIE lists an object at a viewpoint only when it lies within about 3 m of it (median 1.4 m, 90th percentile
-2.7 m, measured with the placed objects of ``objects3d``), so 70% of the views toward an R2R episode's first move are
-empty although a camera there would see the room beyond. This adds, for a viewpoint v, every placed object within
-``max_distance`` of v's camera that is listed at a viewpoint in sight of v (the simulator's ``visible``), as the
-box it would make in each of v's views that holds its centre: its size is the median metric size of its annotated
-boxes (pixels times depth over the focal length), divided by its depth from v. With these the views toward the
-first move hold an object in 85% of val_unseen episodes at 8 m (77% at 5 m).
+REVERIE lists an object at a viewpoint only when it lies within about 3 m of it, so most views toward an R2R
+episode's first move are empty although a camera there would see the room beyond. This adds, for a viewpoint v,
+every placed object within ``max_distance`` of v's camera that is listed at a viewpoint in sight of v (the
+simulator's ``visible``), as the box it would make in each of v's views that holds its centre: its size is the
+median metric size of its annotated boxes (pixels times depth over the focal length), divided by its depth from v.
+With these the view toward the first move holds an object in 85% of val_unseen episodes, against 30%
+(``pytest tests/test_sightlines.py -s`` prints both, and how far the listed objects lie).
 
 It is an approximation of what pixels would show: an object listed at a viewpoint in sight may itself be hidden
 (behind a door frame, round a corner), and one listed nowhere in sight is never added.
@@ -91,7 +91,10 @@ class SightedObjects:
             for vp, objs in listed.items():
                 if vp in graph.index:
                     at[graph.index[vp]] = sorted({where[o.object_id] for o in objs if o.object_id in where})
-            visible = load_connectivity(self.source, scan).visible
+            connectivity = load_connectivity(self.source, scan)
+            if connectivity.ids != graph.ids:  # the flags are indexed as the graph's nodes
+                raise ValueError(f"scan {scan}: the connectivity lists its viewpoints in another order than its graph")
+            visible = connectivity.visible
             self._scans[scan] = (graph, placed, metric_sizes(graph, placed, listed), at, visible)
         return self._scans[scan]
 
