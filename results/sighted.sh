@@ -5,8 +5,8 @@
 # lr 1e-4 with a 25-update warm-up and cosine decay, half the episodes reflected, seed 1), only the views differ.
 # Judged as mirror.sh's runs: `study planner --max-steps 1` (results/first_step_runs.sh), SR / SPL on the fixed
 # 300-episode subsets validated after the epoch, and the neural agent's SR / SPL on the whole splits (`compare`).
-# usage: bash results/sighted.sh [RUNS_DIR]   (writes results/sighted.{md,json}; about 65 min per fine-tune and
-# its studies on 2 AVX2 cores; mirror2's run is reused when RUNS_DIR holds it)
+# usage: bash results/sighted.sh [RUNS_DIR]   (writes results/sighted.{md,json}; 53 min for the sighted fine-tune
+# and its studies on 2 AVX2 cores, as long again for mirror2's, which is reused when RUNS_DIR holds it)
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
 runs=${1:-runs/mirror2}
