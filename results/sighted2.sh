@@ -3,7 +3,7 @@
 # so that the episodes come in another order and another half of them is reflected. It asks whether the val_seen
 # loss of sighted.sh's one epoch is the planner still refitting to the new views. Judged as sighted.sh's runs.
 # usage: bash results/sighted2.sh [RUNS_DIR]   (writes results/sighted2.{md,json}; needs sighted.sh's runs in
-# RUNS_DIR; about 53 min on 2 AVX2 cores)
+# RUNS_DIR; 44 min on 2 AVX2 cores)
 set -euo pipefail
 runs=${1:-runs/mirror2}
 FIRST_STEP_BASE=$runs/sighted/best.weights.pt  # not exported: the init of the run below, not the table's base
