@@ -132,7 +132,7 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
                                   for name in [*(n for n, _ in OPENINGS), "other"]},
         # The annotations list objects within about 3 m of a viewpoint: a view can be empty though a camera would
         # see a room beyond; where the right move's view is empty only geometry tells it apart.
-        "first_step_by_view": {name: _accuracy([s for s in first if s.get("target_view_objects") is seen])
+        "first_step_by_view": {name: _accuracy([s for s in first if s["target_view_objects"] is seen])
                                for name, seen in (("objects", True), ("empty", False))},
         "first_moves_behind": round(sum(s["direction"] == "behind" for s in first) / max(1, len(first)), 4),
         "left_right_swap": {"states": len(swap), "moved_the_right_way": round(moved / len(swap), 4) if swap else None},

@@ -21,9 +21,13 @@ class SceneObjects:
         self._by_scan = group_by_scan(load_objects(source) if objects is None else objects)
         self._placed: dict[str, ScanObjects] = {}
 
+    def listed(self, scan: str) -> dict:
+        """``{viewpoint: [objects]}``: the annotations of one scan's viewpoints."""
+        return self._by_scan.get(scan, {})
+
     def __getitem__(self, scan: str) -> ScanObjects:
         if scan not in self._placed:
-            self._placed[scan] = place_objects(self.graphs[scan], self._by_scan.get(scan, {}))
+            self._placed[scan] = place_objects(self.graphs[scan], self.listed(scan))
         return self._placed[scan]
 
     def bev_builder(self, scan: str, embedder: TextEmbedder, config: BEVConfig = BEVConfig()) -> BEVBuilder:

@@ -85,7 +85,7 @@ class SightedObjects:
     def _scan(self, scan: str):
         if scan not in self._scans:
             graph, placed = self.graphs[scan], self.scenes[scan]
-            listed = {vp: objs for (s, vp), objs in self.objects.items() if s == scan}
+            listed = self.scenes.listed(scan)
             where = {oid: i for i, oid in enumerate(placed.ids)}
             at = [[] for _ in graph.ids]  # node -> placed objects listed there
             for vp, objs in listed.items():
