@@ -27,9 +27,11 @@ lines = [f"| run | {' | '.join(columns.values())} | train first step | val_seen 
          "|---|" + "---:|" * (len(columns) + 5 + 2 * whole)]
 for name in names:
     seen, unseen = (json.loads((runs / name / f"first_{s}.json").read_text()) for s in ("val_seen", "val_unseen"))
-    config = runs / name / "config.yaml"  # the committed row has none: the base checkpoint's own configuration
+    # A run's config.yaml; an averaged run (soups.sh) has only its weights file; the committed row neither, so
+    # the base checkpoint's own configuration.
+    config, weights = runs / name / "config.yaml", runs / name / "best.weights.pt"
     train = (from_dict(yaml.safe_load(config.read_text()), str(config), saved=True) if config.is_file()
-             else load_checkpoint(BASE)["config"])
+             else load_checkpoint(weights if weights.is_file() else BASE)["config"])
     values = {field: getattr(train.model, field) if hasattr(train.model, field) else getattr(train, field)
               for field in columns}
     history = runs / name / "val_history.json"

@@ -4,7 +4,7 @@
 # climb of val_seen from one epoch to two (39.28 to 42.02 SR) goes on past the committed planner. Judged as
 # sighted.sh's runs.
 # usage: bash results/sighted3.sh [RUNS_DIR]   (writes results/sighted3.{md,json}; needs sighted2.sh's runs in
-# RUNS_DIR; 44 min on 2 AVX2 cores)
+# RUNS_DIR; 52 min on 2 AVX2 cores)
 set -euo pipefail
 runs=${1:-runs/mirror2}
 FIRST_STEP_BASE=$runs/sighted2/best.weights.pt  # not exported: the init of the run below, not the table's base

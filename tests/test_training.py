@@ -10,6 +10,7 @@ import torch
 
 from conftest import TINY, tiny_policy
 from stratxplore.agents.policy import PolicyAgent
+from stratxplore.cli import main
 from stratxplore.data.errors import DataError
 from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.evaluate import evaluate
@@ -385,3 +386,43 @@ def test_a_run_on_sighted_views_trains_and_runs_on_them(tmp_path, glove_obs, sou
     assert np.array_equal(policy.views(ep.scan, ep.start), sighted)
     with pytest.raises(ValueError, match="view_objects must be one of"):
         replace(TINY, view_objects="all")
+
+
+def test_averaged_weights_are_the_mean_of_the_files_and_load_as_a_planner(tmp_path):
+    from stratxplore.model import StratXplorePlanner
+    from stratxplore.model.weights import load_planner
+    from stratxplore.train.checkpoint import average_weights, save_weights
+
+    paths = []
+    for seed in (0, 1, 2):
+        torch.manual_seed(seed)
+        paths.append(save_weights(tmp_path / f"{seed}.weights.pt", TINY, StratXplorePlanner(TINY.model)))
+    out = average_weights(paths, tmp_path / "soup.weights.pt")
+    model, state = load_planner(out)
+    assert main(["average", *map(str, paths), "--out", str(tmp_path / "cli.weights.pt")]) == 0
+    by_cli = torch.load(tmp_path / "cli.weights.pt", weights_only=True)["model"]
+    assert all(torch.equal(by_cli[k], v) for k, v in torch.load(out, weights_only=True)["model"].items())
+    weights = [torch.load(p, weights_only=True)["model"] for p in paths]
+    for name, tensor in model.state_dict().items():
+        if name in weights[0] and tensor.is_floating_point():
+            torch.testing.assert_close(tensor, (weights[0][name] + weights[1][name] + weights[2][name]) / 3)
+    assert state["config"] == torch.load(paths[0], weights_only=True)["config"]
+    assert state["metrics"]["averaged"] == [str(p) for p in paths]
+
+
+def test_weights_of_other_inputs_or_shapes_are_not_averaged(tmp_path):
+    from stratxplore.model import StratXplorePlanner
+    from stratxplore.train.checkpoint import average_weights, save_weights
+
+    base = save_weights(tmp_path / "a.weights.pt", TINY, StratXplorePlanner(TINY.model))
+    sighted = save_weights(tmp_path / "b.weights.pt", replace(TINY, view_objects="sighted"),
+                           StratXplorePlanner(TINY.model))
+    with pytest.raises(DataError, match="b.weights.pt.*'view_objects' differs"):
+        average_weights([base, sighted], tmp_path / "soup.weights.pt")
+    wider = replace(TINY, model=replace(TINY.model, hidden=2 * TINY.model.hidden))
+    with pytest.raises(DataError, match="'model' differs"):
+        average_weights([base, save_weights(tmp_path / "c.weights.pt", wider, StratXplorePlanner(wider.model))],
+                        tmp_path / "soup.weights.pt")
+    assert not (tmp_path / "soup.weights.pt").exists()
+    with pytest.raises(ValueError, match="at least two"):
+        average_weights([base], tmp_path / "soup.weights.pt")

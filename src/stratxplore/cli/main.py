@@ -129,6 +129,12 @@ def build_parser() -> argparse.ArgumentParser:
                             "swapped deviation labels (docs/recovery.md)")
         p.set_defaults(func=_train if name == "train" else _pretrain)
 
+    p = sub.add_parser("average", parents=[common], help="the mean of several weights files of one planner (weight "
+                                                         "averaging over a run's epochs, or a soup of fine-tunes)")
+    p.add_argument("weights", type=Path, nargs="+", help="weights or checkpoint files with one configuration")
+    p.add_argument("--out", type=Path, required=True, help="the averaged weights file")
+    p.set_defaults(func=_average)
+
     p = sub.add_parser("evaluate", parents=[common], help="score leaderboard trajectories")
     _task_args(p)
     p.add_argument("predictions", type=Path, help="leaderboard JSON: [{instr_id, trajectory}, ...]")
@@ -487,6 +493,13 @@ def _train(args) -> int:
     state = trainer.train()
     if trainer.rank == 0:
         print(json.dumps({"epochs": state["epoch"], "steps": state["step"], "history": state["history"]}))
+    return 0
+
+
+def _average(args) -> int:
+    from ..train.checkpoint import average_weights
+
+    print(average_weights(args.weights, args.out))
     return 0
 
 

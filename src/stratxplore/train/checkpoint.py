@@ -16,8 +16,12 @@ from ..model.layers import CrossModalLayer
 from ..model.weights import load_weights, read_state, trainable_state
 from .config import TrainConfig, config_differences, dump_config, from_dict, to_dict
 
-__all__ = ["load_checkpoint", "load_matching_weights", "load_weights", "rng_state", "save_checkpoint",
-           "save_weights", "set_rng_state"]
+__all__ = ["average_weights", "load_checkpoint", "load_matching_weights", "load_weights", "rng_state",
+           "save_checkpoint", "save_weights", "set_rng_state"]
+
+# The fields of a run that a planner reads at inference (``NeuralPolicy.from_checkpoint``): weights averaged over
+# files must agree on them, or the mean would be read with inputs one of them never saw.
+INFERENCE_FIELDS = ("model", "embedding", "features", "view_objects")
 
 
 def python_rng(state: tuple) -> dict:
@@ -72,6 +76,37 @@ def save_weights(path: str | Path, config: TrainConfig, model, metrics: dict | N
     state = {"config": to_dict(config), "model": trainable_state(model), "metrics": plain(metrics or {})}
     atomic_write(Path(path), lambda f: torch.save(state, f), binary=True)
     return Path(path)
+
+
+def average_weights(paths: list[str | Path], out: str | Path) -> Path:
+    """The element-wise mean of the weights of several files of one planner, written to ``out`` as a weights file
+    with the first file's configuration: stochastic weight averaging over a run's epochs (Izmailov et al., 2018) or
+    a uniform "model soup" of fine-tunes from one start (Wortsman et al., 2022). The mean of weights is only a
+    model when they share a start, so use it on a run's own epochs or fine-tunes of one checkpoint.
+    Tensors that are not floating point (counters, index buffers) must be equal in every file."""
+    if len(paths) < 2:
+        raise ValueError("average_weights needs at least two files")
+    states = [read_state(p) for p in paths]
+    first, keys = states[0], set(states[0]["model"])
+    for path, state in zip(paths[1:], states[1:]):
+        for field in INFERENCE_FIELDS:
+            if state["config"].get(field) != first["config"].get(field):
+                raise DataError(str(path), None, f"its {field!r} differs from {paths[0]}'s, so their weights do not "
+                                "mean the same thing")
+        if set(state["model"]) != keys:
+            raise DataError(str(path), None, f"holds other weights than {paths[0]} "
+                            f"(e.g. {sorted(set(state['model']) ^ keys)[:3]})")
+        for name in keys:
+            a, b = first["model"][name], state["model"][name]
+            if a.shape != b.shape or (not a.is_floating_point() and not torch.equal(a, b)):
+                raise DataError(str(path), name, f"does not match {paths[0]} (shape {tuple(b.shape)} against "
+                                f"{tuple(a.shape)}, or an integer tensor that differs)")
+    model = {name: (torch.stack([s["model"][name].double() for s in states]).mean(0).to(tensor.dtype)
+                    if tensor.is_floating_point() else tensor)
+             for name, tensor in first["model"].items()}
+    state = {"config": first["config"], "model": model, "metrics": {"averaged": [str(p) for p in paths]}}
+    atomic_write(Path(out), lambda f: torch.save(state, f), binary=True)
+    return Path(out)
 
 
 def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict:
