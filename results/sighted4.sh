@@ -4,7 +4,7 @@
 # 39.28, 42.02, 42.61 SR over three epochs; it asks whether a fourth passes the committed planner's 43.78. Judged
 # as sighted.sh's runs.
 # usage: bash results/sighted4.sh [RUNS_DIR]   (writes results/sighted4.{md,json}; needs sighted3.sh's runs in
-# RUNS_DIR; about 52 min on 2 AVX2 cores, as sighted3.sh)
+# RUNS_DIR; 55 min on 2 AVX2 cores)
 set -euo pipefail
 runs=${1:-runs/mirror2}
 FIRST_STEP_BASE=$runs/sighted3/best.weights.pt  # not exported: the init of the run below, not the table's base
