@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Weight averaging (`stratxplore average`), no training: the mean of the weights of fine-tunes that share a start.
-# soup_sighted is the three sighted epochs (sighted.sh, sighted2.sh, sighted3.sh: one run of three epochs, each
+# soup_sighted is the three sighted epochs (sighted.sh, then sighted_epoch.sh 2 and 3: one run of three epochs, each
 # from the last), stochastic weight averaging over epochs; soup_annotated is the committed planner and its
 # mirrored fine-tune (mirror2.sh). Judged as sighted.sh's runs: first steps and the whole splits, chosen on val_seen.
 # usage: bash results/soups.sh [RUNS_DIR]   (writes results/soups.{md,json}; needs the runs of mirror2.sh and the
