@@ -51,6 +51,54 @@ def test_explorations_respect_cap_and_cooldown(confidences, cap, cooldown, thres
     assert all(confidences[t] < threshold for t in fired)  # it never fires while a candidate is confident
 
 
+def test_a_lost_agent_that_would_rather_stop_stops_instead_of_exploring():
+    """``stop_threshold`` (not the paper's): where the switch fires, the planner's stop probability decides between
+    stopping here and exploring; it is read only where the switch fires."""
+    def decide(stop_threshold, stop_probability, confidence=0.1):
+        module = RecoveryModule(np.zeros((0, 2)), 2, RecoveryConfig(stop_threshold=stop_threshold))
+        module.step(StepInput("a0", ["a1", "s0"], [0.6, 0.4], [0.9, 0.9]))
+        return module.step(StepInput("a1", ["a2", "s1"], [0.6, 0.4], [confidence, confidence],
+                                     stop_probability=stop_probability))
+
+    assert decide(0.3, 0.4).stop and not decide(0.3, 0.4).explore
+    assert decide(0.3, 0.3).stop  # at the threshold
+    assert decide(0.3, 0.2).explore and not decide(0.3, 0.2).stop
+    assert decide(None, 0.99).explore  # the paper: always explore
+    assert decide(0.3, None).explore  # a planner without a stop probability
+    assert not decide(0.3, 0.99, confidence=0.9).stop  # a confident candidate: the planner acts
+    with pytest.raises(ValueError):
+        RecoveryConfig(stop_threshold=1.5)
+
+
+def test_the_wrapped_agent_stops_where_the_switch_says_stop(val_seen, graphs, source, minilm):
+    """A planner unsure of every move and fairly sure it should stop: with ``stop_threshold`` the episode ends at
+    its first decision the switch reads, without it the agent explores."""
+    from stratxplore.agents.policy import PolicyOutput
+    from stratxplore.agents.recovery_agent import RecoveryAgent
+    from stratxplore.features.provider import ObjectObservations
+
+    class Unsure:
+        name = "unsure"
+
+        def reset(self, observations):
+            pass
+
+        def evaluate(self, observations):
+            return [PolicyOutput(np.full(len(o.candidates), 1 / len(o.candidates)), np.full(len(o.candidates), 0.1),
+                                 False, stop_probability=0.4) for o in observations]
+
+    observations = ObjectObservations(source, minilm)
+    for threshold, steps in ((0.3, {0}), (None, None)):
+        agent = RecoveryAgent(Unsure(), observations, RecoveryConfig(stop_threshold=threshold))
+        trajectories = run_agent(agent, val_seen[:3], graphs, max_steps=4, progress=False)
+        if steps is None:
+            assert all(len(t["trajectory"]) > 1 for t in trajectories)
+            assert all(agent.logs[t["instr_id"]].stop_step is None for t in trajectories)
+        else:
+            assert all(len(t["trajectory"]) == 1 for t in trajectories)  # stopped where it started
+            assert {agent.logs[t["instr_id"]].stop_step for t in trajectories} == steps
+
+
 def test_bad_switch_options_are_errors():
     with pytest.raises(ValueError):
         RecoveryConfig(max_explorations=-1)

@@ -183,7 +183,8 @@ class NeuralPolicy:
                 best = max(stop_here, key=stop_here.get)
                 target, choice = (0, None) if best == o.viewpoint else (target, m.route(o.viewpoint, best))
             nodes = {v: float(probs[i, k + 1]) for k, v in enumerate(m.nodes)}
-            results.append(PolicyOutput(scores, conf[i, :n].astype(float), target == 0, choice, nodes))
+            results.append(PolicyOutput(scores, conf[i, :n].astype(float), target == 0, choice, nodes,
+                                        float(probs[i, 0])))
         return results
 
     def evaluate(self, observations: Sequence[Observation]) -> list[PolicyOutput]:

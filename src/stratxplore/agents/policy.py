@@ -19,6 +19,7 @@ class PolicyOutput:
     # (a planner over the whole graph may pick a frontier further away: a route to walk)
     node_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its probability of each node
     # of its map, far frontiers included (``frontier_choice="planner"`` explores the one it rates highest)
+    stop_probability: float | None = None  # its probability of stopping here, where it has one
 
     def action(self, observation: Observation):
         """What the policy wants done: None to stop, else a viewpoint or a route."""

@@ -20,6 +20,7 @@ class EpisodeLog:
     explorations: int = 0
     decisions: list[Decision] = field(default_factory=list)  # the steps where the switch fired
     steps: list[int] = field(default_factory=list)  # ... their step numbers
+    stop_step: int | None = None  # where the switch fired and stopped instead (``stop_threshold``)
 
     def record(self, top: int = 8) -> list[dict]:
         """The explorations as JSON (``run`` adds them to each trajectory as ``"recovery"``; ``show`` draws them):
@@ -70,8 +71,11 @@ class RecoveryAgent:
                 action_scores=out.action_scores, confidences=out.confidences,
                 lengths=[c.rel_distance for c in o.candidates],
                 knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views],
-                frontier_scores=out.node_scores))
-            if decision.explore:
+                frontier_scores=out.node_scores, stop_probability=out.stop_probability))
+            if decision.stop:
+                self.logs[o.instr_id].stop_step = o.step
+                actions.append(None)
+            elif decision.explore:
                 log = self.logs[o.instr_id]
                 log.explorations += 1
                 log.decisions.append(decision)
@@ -85,7 +89,7 @@ class RecoveryAgent:
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
-                 "frontier_choice", "frontier_weights")
+                 "frontier_choice", "frontier_weights", "stop_threshold")
 
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:

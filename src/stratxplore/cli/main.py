@@ -364,6 +364,9 @@ def _switch_args(p):
                         "when it was last a candidate (confidence), the one the planner scores highest over its "
                         "whole map when the switch fires (planner), or a learned score (learned: `study recovery "
                         "--calibrate` fits it); random and nearest are ablations")
+    g.add_argument("--stop-threshold", type=float,
+                   help="not the paper's: where the switch fires and the planner's stop probability is at least "
+                        "this, stop instead of exploring")
 
 
 def _switch_overrides(args) -> dict:

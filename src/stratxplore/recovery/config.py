@@ -24,6 +24,9 @@ class RecoveryConfig:
     max_explorations: int | None = None  # explorations per episode; None: no cap
     cooldown: int = 0  # steps after an exploration in which the switch does not fire
     free_routes: bool = False  # a route to a frontier is not charged to the policy's move budget
+    # Not the paper's: when the switch fires where the planner's stop probability is at least this, stop instead
+    # of exploring (every move looking wrong can mean the agent stands at the goal); None: always explore.
+    stop_threshold: float | None = None
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"
@@ -50,6 +53,8 @@ class RecoveryConfig:
     def __post_init__(self):
         if not 0 <= self.confidence_threshold <= 1:
             raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
+        if self.stop_threshold is not None and not 0 <= self.stop_threshold <= 1:
+            raise ValueError(f"stop_threshold must be in [0, 1] or None, got {self.stop_threshold}")
         if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0:
             raise ValueError("gamma and novelty_gate must be >= 0 and novelty_cap >= 1")
         if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:

@@ -2,7 +2,8 @@
 
 Any policy that, per step, gives action scores over its candidates and a recovery confidence per candidate can use
 it: hand each step to ``RecoveryModule.step``; when it returns ``explore``, walk ``route`` (the known path to the
-chosen frontier, one action), otherwise act as the policy wanted.
+chosen frontier, one action); when it returns ``stop`` (only with ``RecoveryConfig.stop_threshold``), stop;
+otherwise act as the policy wanted.
 """
 
 import zlib
@@ -36,6 +37,7 @@ class StepInput:
     candidate_knowledge: np.ndarray | None = None  # (n, D) the direction knowledge toward each candidate
     frontier_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its score of each node
     # now, far frontiers included (read by ``frontier_choice="planner"`` and ``"learned"``)
+    stop_probability: float | None = None  # the planner's probability of stopping here (``stop_threshold``)
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,7 @@ class Decision:
     explore: bool
     route: list[str] = field(default_factory=list)  # nodes to walk, the current one excluded; the target last
     selection: FrontierSelection | None = None
+    stop: bool = False  # the switch fired and the planner would rather stop here (``stop_threshold``)
 
 
 class RecoveryModule:
@@ -69,7 +72,10 @@ class RecoveryModule:
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
         decision = Decision(False)
-        if self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold):
+        fires = self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold)
+        if fires and self._stops(inp):
+            decision = Decision(False, stop=True)
+        elif fires:
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
                                                      inp.node, self.config, inp.frontier_scores), inp)
             # No frontier left: nothing to explore, the planner acts.
@@ -103,6 +109,10 @@ class RecoveryModule:
         else:  # nearest: the fewest metres along the known graph (selection measured them); ties: the scores' order
             target = nodes[int(np.argmin([f.distance for f in selection.ranked]))]
         return replace(selection, target=target, path=self.memory.path(here, target))
+
+    def _stops(self, inp: StepInput) -> bool:
+        threshold = self.config.stop_threshold
+        return threshold is not None and inp.stop_probability is not None and inp.stop_probability >= threshold
 
     def _may_explore(self) -> bool:
         cap, cooldown = self.config.max_explorations, self.config.cooldown
