@@ -22,6 +22,7 @@ import os
 from pathlib import Path
 
 from stratxplore.data.io import atomic_write, write_json_atomic
+from stratxplore.experiments.kidnap import close_sweep_table
 
 seen = json.loads(Path("results/kidnap_val_seen.json").read_text())
 base = seen["results"]
@@ -35,21 +36,12 @@ for f in os.environ["FRONTIERS"].split():
                      json.loads(Path(f"runs/close_sweep/{f}_c{t}/kidnap.json").read_text())["results"]["stratxplore"]))
 planner = base["neural"]["scenarios"]["close"]["d_sr"]["mean"]
 kidnapped = sorted({n for _, r in rows for n in r["scenarios"]["close"]["kidnapped"]})
+table, rows_json = close_sweep_table(rows)
 lines = [f"Close kidnaps on val_seen (seeds 0, 1, 2; {', '.join(map(str, kidnapped))} of {seen['episodes']:,} "
          "episodes kidnapped per run) against the switch's threshold and frontier choice. The issue's target, "
          f"a loss at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR. The loss is against each "
-         "agent's own SR without a kidnap; the last column is the SR with the kidnap.",
-         "", "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's | SR kidnapped |",
-         "|---|---:|---:|---:|---:|---:|---:|"]
-table = {}
-for name, r in rows:
-    c = r["scenarios"]["close"]
-    d = c["d_sr"]
-    lines.append(f"| {name} | {r['baseline']['sr']:.2f} | {r['baseline']['spl']:.2f} | {d['mean']:+.2f} "
-                 f"({d['min']:+.1f}..{d['max']:+.1f}) | {c['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} "
-                 f"| {r['baseline']['sr'] + d['mean']:.2f} |")
-    table[name] = {"baseline": r["baseline"], "close": c}
+         "agent's own SR without a kidnap; the last column is the SR with the kidnap.", "", *table]
 atomic_write(Path("results/kidnap_close_sweep.md"), lambda f: f.write("\n".join(lines) + "\n"))
-write_json_atomic(Path("results/kidnap_close_sweep.json"), table, indent=2)
+write_json_atomic(Path("results/kidnap_close_sweep.json"), rows_json, indent=2)
 print("\n".join(lines))
 PY

@@ -6,7 +6,7 @@
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, the chosen switch's other settings,
 # beside the planner alone and the chosen switch (c_thresh 0.0) of results/kidnap_val_seen.json; then the rows
 # picked there (UNSEEN: c_thresh:P) on val_unseen, beside results/kidnap.json's.
-# -> results/kidnap_stop_sweep.{md,json} (2.4 min per val_seen run, 5 per val_unseen run, on 2 AVX2 cores; 39 min)
+# -> results/kidnap_stop_sweep.{md,json} (2.4 min per val_seen run, 4.3 per val_unseen run, on 2 AVX2 cores; 38 min)
 set -euo pipefail
 export THRESHOLDS=${THRESHOLDS:-"0.0 0.3 0.5"} STOPS=${STOPS:-"0.05 0.1 0.2 0.3"} UNSEEN=${UNSEEN:-"0.3:0.05 0.5:0.05"}
 close_run() {  # close_run SPLIT C_THRESH P
@@ -23,6 +23,7 @@ import os
 from pathlib import Path
 
 from stratxplore.data.io import atomic_write, write_json_atomic
+from stratxplore.experiments.kidnap import close_sweep_table
 
 
 def table(split, study, sweep, runs):
@@ -32,17 +33,9 @@ def table(split, study, sweep, runs):
               json.loads(Path(f"runs/{sweep}/c{t}_stop{s}/kidnap.json").read_text())["results"]["stratxplore"])
              for t, s in runs]
     planner = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"]
-    lines = [f"Close kidnaps on {split} (seeds 0, 1, 2; {study['episodes']:,} episodes). The issue's target, a "
-             f"loss at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR here.", "",
-             "| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's | SR kidnapped |",
-             "|---|---:|---:|---:|---:|---:|---:|"]
-    for name, r in rows:
-        base, d = r["baseline"], r["scenarios"]["close"]["d_sr"]
-        lines.append(f"| {name} | {base['sr']:.2f} | {base['spl']:.2f} | {d['mean']:+.2f} ({d['min']:+.1f}.."
-                     f"{d['max']:+.1f}) | {r['scenarios']['close']['d_spl']['mean']:+.2f} | "
-                     f"{d['mean'] / planner:.0%} | {base['sr'] + d['mean']:.2f} |")
-    return lines, {name: {"baseline": r["baseline"], "close": r["scenarios"]["close"]} for name, r in rows}
-
+    table, rows_json = close_sweep_table(rows)
+    return [f"Close kidnaps on {split} (seeds 0, 1, 2; {study['episodes']:,} episodes). The issue's target, a loss "
+            f"at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR here.", "", *table], rows_json
 
 grid = [(t, s) for t in os.environ["THRESHOLDS"].split() for s in os.environ["STOPS"].split()]
 seen, seen_json = table("val_seen", json.loads(Path("results/kidnap_val_seen.json").read_text()), "stop_sweep", grid)

@@ -71,8 +71,8 @@ def test_a_lost_agent_that_would_rather_stop_stops_instead_of_exploring():
 
 
 def test_the_wrapped_agent_stops_where_the_switch_says_stop(val_seen, graphs, source, minilm):
-    """A planner unsure of every move and fairly sure it should stop: with ``stop_threshold`` the episode ends at
-    its first decision the switch reads, without it the agent explores."""
+    """A planner unsure of every move and fairly sure it should stop, yet never stopping itself: with
+    ``stop_threshold`` each episode ends where it starts, at the switch's first decision; without, it explores."""
     from stratxplore.agents.policy import PolicyOutput
     from stratxplore.agents.recovery_agent import RecoveryAgent
     from stratxplore.features.provider import ObjectObservations
@@ -87,16 +87,12 @@ def test_the_wrapped_agent_stops_where_the_switch_says_stop(val_seen, graphs, so
             return [PolicyOutput(np.full(len(o.candidates), 1 / len(o.candidates)), np.full(len(o.candidates), 0.1),
                                  False, stop_probability=0.4) for o in observations]
 
-    observations = ObjectObservations(source, minilm)
-    for threshold, steps in ((0.3, {0}), (None, None)):
-        agent = RecoveryAgent(Unsure(), observations, RecoveryConfig(stop_threshold=threshold))
-        trajectories = run_agent(agent, val_seen[:3], graphs, max_steps=4, progress=False)
-        if steps is None:
-            assert all(len(t["trajectory"]) > 1 for t in trajectories)
-            assert all(agent.logs[t["instr_id"]].stop_step is None for t in trajectories)
-        else:
-            assert all(len(t["trajectory"]) == 1 for t in trajectories)  # stopped where it started
-            assert {agent.logs[t["instr_id"]].stop_step for t in trajectories} == steps
+    def path_lengths(threshold):
+        agent = RecoveryAgent(Unsure(), ObjectObservations(source, minilm), RecoveryConfig(stop_threshold=threshold))
+        return [len(t["trajectory"]) for t in run_agent(agent, val_seen[:3], graphs, max_steps=4, progress=False)]
+
+    assert path_lengths(0.3) == [1, 1, 1]
+    assert all(n > 1 for n in path_lengths(None))
 
 
 def test_bad_switch_options_are_errors():

@@ -20,7 +20,6 @@ class EpisodeLog:
     explorations: int = 0
     decisions: list[Decision] = field(default_factory=list)  # the steps where the switch fired
     steps: list[int] = field(default_factory=list)  # ... their step numbers
-    stop_step: int | None = None  # where the switch fired and stopped instead (``stop_threshold``)
 
     def record(self, top: int = 8) -> list[dict]:
         """The explorations as JSON (``run`` adds them to each trajectory as ``"recovery"``; ``show`` draws them):
@@ -73,7 +72,6 @@ class RecoveryAgent:
                 knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views],
                 frontier_scores=out.node_scores, stop_probability=out.stop_probability))
             if decision.stop:
-                self.logs[o.instr_id].stop_step = o.step
                 actions.append(None)
             elif decision.explore:
                 log = self.logs[o.instr_id]

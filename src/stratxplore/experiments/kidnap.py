@@ -320,3 +320,19 @@ def kidnap_markdown(results: Mapping[str, dict], split: str, seeds: Sequence[int
     timed = ", ".join(f"{name} {r['seconds'] / 60:.1f} min" for name, r in results.items())
     lines += ["", f"Wall time of each agent's study ({len(seeds)} seeds, baseline included): {timed}."]
     return "\n".join(lines)
+
+
+def close_sweep_table(rows: Sequence[tuple[str, Mapping]]) -> tuple[list[str], dict]:
+    """The table of a sweep of switches against Close kidnaps (``results/kidnap_*_sweep.sh``): ``rows`` are (name,
+    one agent's entry of a study's ``results``), the planner alone first, whose loss the others are measured
+    against. Returns the markdown lines and, per row, its baseline and Close entry."""
+    planner = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"]
+    lines = ["| agent | SR | SPL | Close: dSR (min..max) | dSPL | loss / planner's | SR kidnapped |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for name, r in rows:
+        base, close = r["baseline"], r["scenarios"]["close"]
+        d = close["d_sr"]
+        lines.append(f"| {name} | {base['sr']:.2f} | {base['spl']:.2f} | {d['mean']:+.2f} ({d['min']:+.1f}.."
+                     f"{d['max']:+.1f}) | {close['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} "
+                     f"| {base['sr'] + d['mean']:.2f} |")
+    return lines, {name: {"baseline": r["baseline"], "close": r["scenarios"]["close"]} for name, r in rows}
