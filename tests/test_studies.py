@@ -61,6 +61,24 @@ def test_an_instructions_opening_names_its_first_move():
     assert opening("Turn leftover pizza") == "other"
 
 
+def test_the_compass_takes_the_candidate_nearest_the_named_turn_and_each_branch_its_own_best():
+    import math
+
+    import torch
+
+    from stratxplore.experiments.planner_study import COMPASS, branch_choices, compass_choice
+
+    headings = torch.tensor([0.3, 1.4, -1.7, 3.0])  # ahead, right, left, behind (radians, clockwise positive)
+    angles = torch.stack([headings.cos(), headings.sin()], 1)
+    assert [compass_choice(angles, COMPASS[name]) for name in ("straight", "turn right", "turn left",
+                                                                 "turn around")] == [1, 2, 3, 4]
+    assert compass_choice(angles, -math.pi) == 4  # -180 degrees is behind too
+    out = {"global_logits": torch.tensor([[0.0, 1.0, 5.0], [2.0, 1.0, 0.0]]),
+           "local_logits": torch.tensor([[0.0, 2.0, 1.0], [3.0, 0.0, float("-inf")]])}
+    batch = {"node_allowed": torch.tensor([[True, True, False], [True, True, True]])}
+    assert branch_choices(batch, out) == {"global": [1, 0], "local": [1, 0]}  # node 2 of row 0 is not allowed
+
+
 def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     out = tmp_path / "planner.json"
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
@@ -74,6 +92,8 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert sum(planner["decisions_per_episode"].values()) == 6
     assert sum(v["states"] for v in planner["first_step_by_opening"].values()) == 6
     assert sum(v["states"] for v in planner["first_step_by_view"].values()) == 6  # a first move is to a neighbour
+    assert all(0 <= v <= 1 for v in planner["first_step_by_branch"].values())
+    assert planner["first_step_by_opening"]["other"]["compass"] is None  # no turn named, no compass
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
                  "--train-episodes", "3", "--max-steps", "1", "--mirror-ensemble", "--json", str(out),

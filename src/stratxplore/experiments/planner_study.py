@@ -1,7 +1,9 @@
 """What the neural planner has learned, state by state: teacher-forced step accuracy, by where the right next node
 lies (ahead, to the side, behind the agent), at the first step (also by the move the instruction's opening words
 name, and by whether the view toward the right move holds an object), the left/right swap test, and when it
-stops.
+stops. Two references for the first step: each branch alone (its own scores' best, the global branch over the
+map, the local one over stop and the candidates), and a compass that reads only the opening's turn (the
+candidate nearest the direction it names).
 
 The swap test: in teacher-forced states whose right node lies to the side and whose instruction says "left" or
 "right", swap the two words; a planner that reads them gives the right node less probability afterwards.
@@ -29,6 +31,10 @@ OPENINGS = (("turn around", re.compile(r"^\W*(turn|spin|head)\s+(around|back)\b"
             ("turn right", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?right\b",
                                       re.IGNORECASE)),
             ("straight", re.compile(r"^\W*(walk|go|head|move|continue)\s+(straight|forward)\b", re.IGNORECASE)))
+
+
+# The direction each opening names, relative to the agent's heading (clockwise positive: right is +90 degrees).
+COMPASS = {"turn around": math.pi, "turn left": -math.pi / 2, "turn right": math.pi / 2, "straight": 0.0}
 
 
 def opening(text: str) -> str:
@@ -62,14 +68,21 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                 probs = torch.softmax(out["logits"].float(), -1).cpu()
             target = teacher_targets(policy, active, batch, graphs)
             pose = batch["node_pose"].cpu()
+            branch = branch_choices(batch, out)
+            slot = batch["first_hop"].cpu().gather(1, target[:, None]).squeeze(1).tolist()  # local slot toward it
+            angle = batch["local_angle"].cpu()
             rows = []
             for i, (o, k) in enumerate(zip(active, target.tolist())):
                 where = "stop" if k == 0 else direction(float(pose[i, k, 0]), float(pose[i, k, 1]))
                 swappable = where == "side" and SIDES.search(o.episode.instruction) is not None
+                named = opening(o.episode.instruction)
+                compass = (None if named not in COMPASS or o.step > 0 or k == 0 else
+                           compass_choice(angle[i, 1:1 + len(o.candidates)], COMPASS[named]) == slot[i])
                 states.append({"step": o.step, "direction": where, "correct": int(probs[i].argmax()) == k,
-                               "p_target": float(probs[i, k]), "p_swapped": None,
-                               "opening": opening(o.episode.instruction),
-                               "target_view_objects": target_view_objects(policy, o, k)})
+                               "p_target": float(probs[i, k]), "p_swapped": None, "opening": named,
+                               "target_view_objects": target_view_objects(policy, o, k),
+                               "global_correct": branch["global"][i] == k,
+                               "local_correct": branch["local"][i] == slot[i], "compass_correct": compass})
                 if swappable:
                     rows.append((i, len(states) - 1, k))
             if rows:
@@ -82,6 +95,21 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                        for o, k in zip(active, target.tolist())}
             obs = env.step([actions.get(o.instr_id) for o in obs])
     return states
+
+
+def branch_choices(batch: dict, out: dict) -> dict[str, list[int]]:
+    """Each branch's own best choice per row: the global branch's node (0 = stop) among the allowed ones, the local
+    branch's slot (0 = stop, else candidate slot c + 1)."""
+    allowed = batch["node_allowed"].to(out["global_logits"].device)
+    global_best = out["global_logits"].float().masked_fill(~allowed, float("-inf")).argmax(-1)
+    return {"global": global_best.tolist(), "local": out["local_logits"].float().argmax(-1).tolist()}
+
+
+def compass_choice(candidate_angles: torch.Tensor, heading: float) -> int:
+    """The slot (1-based) of the candidate whose relative heading (``candidate_angles`` (C, >=2): cos h, sin h)
+    lies nearest ``heading``."""
+    gap = torch.cos(torch.atan2(candidate_angles[:, 1], candidate_angles[:, 0]) - heading)  # 1 = on the heading
+    return int(gap.argmax()) + 1
 
 
 def target_view_objects(policy: NeuralPolicy, o, k: int) -> bool | None:
@@ -104,9 +132,22 @@ def _swapped_probabilities(policy: NeuralPolicy, batch: dict, observations, rows
     return torch.softmax(policy.forward(sub, swapped)["logits"].float(), -1).cpu()
 
 
+def _by_opening(first: list[dict]) -> dict:
+    """First-step accuracy by the instruction's opening, beside the compass's where the opening names a turn."""
+    result = {}
+    for name in [*(n for n, _ in OPENINGS), "other"]:
+        opened = [s for s in first if s["opening"] == name]
+        compass = [s["compass_correct"] for s in opened if s["compass_correct"] is not None]
+        result[name] = {**_accuracy(opened), "compass": _share(compass)}
+    return result
+
+
+def _share(flags: list[bool]) -> float | None:
+    return round(sum(flags) / len(flags), 4) if flags else None
+
+
 def _accuracy(states: list[dict]) -> dict:
-    return {"states": len(states),
-            "accuracy": round(sum(s["correct"] for s in states) / len(states), 4) if states else None}
+    return {"states": len(states), "accuracy": _share([s["correct"] for s in states])}
 
 
 def planner_study(split_states: list[dict], train_states: list[dict], steps: list[Step], split: str) -> dict:
@@ -128,8 +169,8 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
         "by_direction": {d: _accuracy([s for s in split_states if s["direction"] == d])
                          for d in ("ahead", "side", "behind", "stop")},
         "first_step": _accuracy(first),
-        "first_step_by_opening": {name: _accuracy([s for s in first if s["opening"] == name])
-                                  for name in [*(n for n, _ in OPENINGS), "other"]},
+        "first_step_by_branch": {name: _share([s[f"{name}_correct"] for s in first]) for name in ("global", "local")},
+        "first_step_by_opening": _by_opening(first),
         # The annotations list objects within about 3 m of a viewpoint: a view can be empty though a camera would
         # see a room beyond; where the right move's view is empty only geometry tells it apart.
         "first_step_by_view": {name: _accuracy([s for s in first if s["target_view_objects"] is seen])
@@ -142,18 +183,20 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
 
 
 def planner_summary(result: dict, split: str) -> str:
-    tf, swap = result["teacher_forced_accuracy"], result["left_right_swap"]
+    tf, swap, branch = result["teacher_forced_accuracy"], result["left_right_swap"], result["first_step_by_branch"]
     lines = [f"## Planner on {split}", "",
              f"teacher-forced step accuracy: train {tf['train']['accuracy']} ({tf['train']['states']} states), "
              f"{split} {tf[split]['accuracy']} ({tf[split]['states']} states)",
              f"first step: {result['first_step']['accuracy']} ({100 * result['first_moves_behind']:.1f}% of first "
-             "right moves lie behind)",
+             f"right moves lie behind); each branch alone: global {branch['global']}, local {branch['local']}",
              f"left/right swap lowers the right node's probability in {swap['moved_the_right_way']} of "
              f"{swap['states']} sideways states", "",
              "| right next node | states | accuracy |", "|---|---|---|"]
     lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["by_direction"].items()]
-    lines += ["", "| the instruction opens with | first steps | accuracy |", "|---|---|---|"]
-    lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["first_step_by_opening"].items()]
+    lines += ["", "| the instruction opens with | first steps | accuracy | compass (the candidate nearest the turn "
+              "it names) |", "|---|---|---|---|"]
+    lines += [f"| {d} | {v['states']} | {v['accuracy']} | {'' if v['compass'] is None else v['compass']} |"
+              for d, v in result["first_step_by_opening"].items()]
     lines += ["", "| the view toward the right first move | first steps | accuracy |", "|---|---|---|"]
     lines += [f"| {'holds an object' if d == 'objects' else 'holds none'} | {v['states']} | "
               f"{v['accuracy']} |" for d, v in result["first_step_by_view"].items()]
