@@ -7,6 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from conftest import TINY, make_graph, tiny_policy
 from stratxplore.agents.mirror import mirror_rows, swap_left_right
@@ -119,6 +120,53 @@ def test_the_first_step_weight_scales_the_action_loss_of_the_first_decisions_onl
         assert weighted_stats["steps"] == stats["steps"]  # every step counted once in the average
         assert torch.allclose(weighted * stats["steps"], plain * stats["steps"] + 2.0 * first_sum, atol=1e-4)
     assert first_stats["steps"] == len(episodes) < stats["steps"]
+
+
+def test_the_branch_weight_adds_each_branch_s_own_cross_entropy():
+    # Two rows; nodes: stop, then map nodes 1-3 (node 3 not allowed in row 0). Row 0's teacher node 2 is reached
+    # through candidate slot 1; row 1's teacher says stop (local slot 0).
+    out = {"logits": torch.tensor([[0.1, 0.2, 0.3, 0.4], [0.5, 0.1, 0.0, -0.2]]),
+           "global_logits": torch.tensor([[0.0, 1.0, 2.0, 9.0], [1.0, 0.0, 0.5, 0.2]]),
+           "local_logits": torch.tensor([[0.3, 1.5, -0.5], [2.0, 0.0, float("-inf")]])}
+    batch = {"node_allowed": torch.tensor([[True, True, True, False], [True, True, True, True]]),
+             "first_hop": torch.tensor([[0, 2, 1, 1], [0, 1, 1, 1]]), "local_step": torch.tensor([0, 3])}
+    target = torch.tensor([2, 0])
+    fused = imitation.ActionLoss()(out, batch, target)
+    assert torch.isclose(fused, F.cross_entropy(out["logits"], target, reduction="sum"))
+    with_branches = imitation.ActionLoss(branch_weight=0.5)(out, batch, target)
+    global_ce = -torch.log_softmax(torch.tensor([0.0, 1.0, 2.0]), 0)[2] - torch.log_softmax(
+        torch.tensor([1.0, 0.0, 0.5, 0.2]), 0)[0]  # node 3 of row 0 takes no probability
+    local_ce = -torch.log_softmax(torch.tensor([0.3, 1.5, -0.5]), 0)[1] - torch.log_softmax(
+        torch.tensor([2.0, 0.0]), 0)[0]
+    assert torch.isclose(with_branches, fused + 0.5 * (global_ce + local_ce))
+    # The first-step weight scales a first decision's whole action loss, its branches' included.
+    both = imitation.ActionLoss(first_step_weight=3.0, branch_weight=0.5)(out, batch, target)
+    row0 = imitation.ActionLoss(branch_weight=0.5)({k: v[:1] for k, v in out.items()},
+                                                   {k: v[:1] for k, v in batch.items()}, target[:1])
+    assert torch.isclose(both, with_branches + 2.0 * row0)
+
+
+def test_the_local_branch_s_target_is_the_candidate_toward_the_teacher_s_node(glove_obs, graphs, val_seen):
+    policy = tiny_policy(glove_obs.views, graphs)
+    env = BatchEnv(graphs)
+    obs = env.reset(val_seen[:8])
+    policy.reset(obs)
+    checked = 0
+    for _ in range(4):
+        active = [o for o in obs if not o.done]
+        batch = policy.inputs(active)
+        target = teacher_targets(policy, active, batch, graphs)
+        slot = batch["first_hop"].gather(1, target[:, None]).squeeze(1)
+        for i, (o, k) in enumerate(zip(active, target.tolist())):
+            if k == 0:
+                assert slot[i] == 0
+                continue
+            route = policy.maps[o.instr_id].action(o.viewpoint, k)
+            assert o.candidates[int(slot[i]) - 1].viewpoint_id == route[0]
+            checked += 1
+        actions = {o.instr_id: policy.maps[o.instr_id].action(o.viewpoint, k) for o, k in zip(active, target.tolist())}
+        obs = env.step([actions.get(o.instr_id) for o in obs])
+    assert checked >= 8
 
 
 def test_cached_teacher_rows_give_the_loss_of_a_fresh_rollout_for_every_instruction_of_a_path(glove_obs, graphs,

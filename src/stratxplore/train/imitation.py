@@ -14,7 +14,8 @@ Per batch (``recipe="duet"``, DUET's recipe) two rollouts:
 states the deployed planner reaches (where its confidence is judged).
 
 Loss: ``lambda * CE(action) + (1 - lambda) * confidence loss``, each averaged over agent-steps, the sampled steps
-weighted by ``sample_weight`` and the first decision's CE by ``first_step_weight``. The confidence target is
+weighted by ``sample_weight``, the first decision's CE by ``first_step_weight`` (``ActionLoss``, which can also
+supervise each branch's own scores: ``branch_weight``). The confidence target is
 ``"progress"`` (``recovery.targets.progress_targets``, binary cross-entropy), ``"remaining"``
 (``recovery.targets.remaining_targets``: the paper's target measured to the reference not yet passed, binary
 cross-entropy) or ``"paper"`` (``1 - d_c / d_max``, d_c the candidate's distance to the nearest reference node, mean
@@ -94,6 +95,33 @@ def confidence_loss(out: dict, batch: dict, conf_target: torch.Tensor, variant: 
     return ((per_slot * mask).sum(1) / mask.sum(1).clamp(min=1)).sum()
 
 
+@dataclass(frozen=True)
+class ActionLoss:
+    """The action loss of a group of rows, summed over them (the caller averages over agent-steps).
+
+    ``first_step_weight``: the CE of each episode's first decision counts this many times.
+    ``branch_weight``: each branch's own scores are supervised too, with this weight each: the global branch's
+    over the map's nodes (the teacher's node) and the local branch's over stop and the candidates (the first hop
+    toward it). The fused scores mix the two per state (DUET's dynamic fusion), so neither branch alone must
+    place the teacher's node first; at the first decision each alone is right far less often than the mix."""
+
+    first_step_weight: float = 1.0
+    branch_weight: float = 0.0
+
+    def __call__(self, out: dict, batch: dict, target: torch.Tensor) -> torch.Tensor:
+        ce = F.cross_entropy(out["logits"].float(), target, reduction="none")  # (R,)
+        if self.branch_weight:
+            allowed = batch["node_allowed"].to(target.device)
+            global_logits = out["global_logits"].float().masked_fill(~allowed, float("-inf"))
+            slot = batch["first_hop"].to(target.device).gather(1, target[:, None]).squeeze(1)  # 0 = stop
+            ce = ce + self.branch_weight * (F.cross_entropy(global_logits, target, reduction="none")
+                                            + F.cross_entropy(out["local_logits"].float(), slot, reduction="none"))
+        if self.first_step_weight != 1.0:  # each step still counts once in the average's steps
+            first = (batch["local_step"].to(target.device) == 0).float()
+            ce = ce * (1 + (self.first_step_weight - 1) * first)
+        return ce.sum()
+
+
 @dataclass
 class Supervision:
     """What one rollout contributes: summed losses over its agent-steps, and how many there were."""
@@ -105,14 +133,9 @@ class Supervision:
 
     @staticmethod
     def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str,
-           first_step_weight: float = 1.0) -> "Supervision":
+           action: ActionLoss | None = None) -> "Supervision":
         target = target.to(out["logits"].device)
-        if first_step_weight == 1.0:
-            ce = F.cross_entropy(out["logits"].float(), target, reduction="sum")
-        else:  # the first decisions count more in the sum; each step still counts once in the average's steps
-            first = (batch["local_step"].to(target.device) == 0).float()
-            weight = 1 + (first_step_weight - 1) * first
-            ce = (F.cross_entropy(out["logits"].float(), target, reduction="none") * weight).sum()
+        ce = (action or ActionLoss())(out, batch, target)
         conf = confidence_loss(out, batch, conf_target, variant)
         correct = int((out["logits"].detach().argmax(-1) == target).sum())
         return Supervision(ce, conf, len(target), correct)
@@ -169,7 +192,7 @@ class TeacherCache:
 
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
-                   cache: TeacherCache | None = None, first_step_weight: float = 1.0,
+                   cache: TeacherCache | None = None, action: ActionLoss | None = None,
                    mirror: frozenset[str] = frozenset()) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
     times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it. The
@@ -179,7 +202,7 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
             raise ValueError("the mirror augmentation needs the batched teacher-forced forward")
         total = None
         for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max):
-            part = Supervision.of(policy.model(batch), batch, target, conf, variant, first_step_weight)
+            part = Supervision.of(policy.model(batch), batch, target, conf, variant, action)
             total = part if total is None else total + part
         return total
     known = {ep.instr_id: cache.get(ep) for ep in episodes} if cache is not None else {}
@@ -194,7 +217,7 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     batch, target, conf = stack([(episode_inputs(policy, ep, known[ep.instr_id][0], ep.instr_id in mirror),
                                   *known[ep.instr_id][1:]) for ep in episodes])
     return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant,
-                     first_step_weight)
+                     action)
 
 
 def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict, torch.Tensor, torch.Tensor]:
@@ -204,14 +227,14 @@ def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict
 
 
 def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
-              variant: str, first_step_weight: float = 1.0) -> Supervision:
+              variant: str, action: ActionLoss | None = None) -> Supervision:
     """The planner's losses over the rows of ``batch`` (states of one or more steps), in ``buckets`` forwards
     over rows of similar graph size."""
     total = None
     for group in size_buckets(batch["node_mask"].sum(1).cpu(), buckets):
         part, t, c = trim(take(batch, group.to(policy.device))), target[group], conf[group]
         part_sup = Supervision.of(policy.model(part), part, t, c[:, :part["cand_mask"].shape[1]], variant,
-                                  first_step_weight)
+                                  action)
         total = part_sup if total is None else total + part_sup
     return total
 
@@ -299,7 +322,7 @@ def trim(batch: dict) -> dict:
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
             variant: str, d_max: float, seed: int, buckets: int = 1, greedy: bool = False,
-            head_only: bool = False, first_step_weight: float = 1.0) -> Supervision:
+            head_only: bool = False, action: ActionLoss | None = None) -> Supervision:
     """Act by samples over stop and the current candidates (``greedy``: act as the deployed planner does, its best
     node anywhere on the map); the teacher labels every state reached. Each episode draws from its own generator,
     seeded by ``seed`` and its instr_id, so the samples do not depend on which process or batch row it is in. The
@@ -333,7 +356,7 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
         features, mask, conf = (concat_padded(list(t)) for t in zip(*head_inputs))
         total = head_supervision(policy.model, features, mask, conf, variant)
     else:
-        total = supervise(policy, *stack(steps), buckets, variant, first_step_weight)
+        total = supervise(policy, *stack(steps), buckets, variant, action)
     return Supervision(total.ce, total.conf, total.steps, correct)
 
 
@@ -372,7 +395,7 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     processes afterwards, so the update is the one of the whole batch in one process."""
     kind, head_only = config.confidence_target, config.trainable == "confidence"
     rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, buckets=config.forward_buckets,
-                   first_step_weight=config.first_step_weight)
+                   action=ActionLoss(config.first_step_weight, config.branch_weight))
     parts = []
     if config.recipe in ("teacher_forced", "duet"):
         parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
