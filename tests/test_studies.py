@@ -79,6 +79,20 @@ def test_the_compass_takes_the_candidate_nearest_the_named_turn_and_each_branch_
     assert branch_choices(batch, out) == {"global": [1, 0], "local": [1, 0]}  # node 2 of row 0 is not allowed
 
 
+def test_the_planner_study_of_the_train_split_reports_its_states_once():
+    from stratxplore.experiments.planner_study import planner_study, planner_summary
+
+    def state(correct):
+        return {"step": 0, "direction": "ahead", "correct": correct, "p_target": 0.5, "p_swapped": None,
+                "opening": "other", "target_view_objects": None, "global_correct": correct, "local_correct": correct,
+                "compass_correct": None}
+
+    split_states = [state(True), state(True), state(False)]  # the split's own states: 2 of 3
+    result = planner_study(split_states, [state(False)], [Step("a", 0, 0.0, 0.5, True)], "train")
+    assert result["teacher_forced_accuracy"] == {"train": {"states": 3, "accuracy": 0.6667}}
+    assert planner_summary(result, "train").count("train 0.6667 (3 states)") == 1
+
+
 def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     out = tmp_path / "planner.json"
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",

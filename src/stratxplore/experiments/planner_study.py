@@ -165,7 +165,9 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
         by_step.setdefault(s.step, []).append(s.stopped)
     first = [s for s in split_states if s["step"] == 0]
     return {
-        "teacher_forced_accuracy": {"train": _accuracy(train_states), split: _accuracy(split_states)},
+        # On train itself the split is the train sample.
+        "teacher_forced_accuracy": {"train": _accuracy(split_states if split == "train" else train_states),
+                                    split: _accuracy(split_states)},
         "by_direction": {d: _accuracy([s for s in split_states if s["direction"] == d])
                          for d in ("ahead", "side", "behind", "stop")},
         "first_step": _accuracy(first),
@@ -184,9 +186,9 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
 
 def planner_summary(result: dict, split: str) -> str:
     tf, swap, branch = result["teacher_forced_accuracy"], result["left_right_swap"], result["first_step_by_branch"]
+    sample = "" if split == "train" else f"train {tf['train']['accuracy']} ({tf['train']['states']} states), "
     lines = [f"## Planner on {split}", "",
-             f"teacher-forced step accuracy: train {tf['train']['accuracy']} ({tf['train']['states']} states), "
-             f"{split} {tf[split]['accuracy']} ({tf[split]['states']} states)",
+             f"teacher-forced step accuracy: {sample}{split} {tf[split]['accuracy']} ({tf[split]['states']} states)",
              f"first step: {result['first_step']['accuracy']} ({100 * result['first_moves_behind']:.1f}% of first "
              f"right moves lie behind); each branch alone: global {branch['global']}, local {branch['local']}",
              f"left/right swap lowers the right node's probability in {swap['moved_the_right_way']} of "
@@ -216,6 +218,6 @@ def run_planner_study(checkpoint, split: str, source, graphs, episodes: int | No
     policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble)
     sample = split_sample(source, graphs, split, episodes)
     states = teacher_forced_states(policy, sample, graphs, max_steps, progress=progress)
-    train = teacher_forced_states(policy, split_sample(source, graphs, "train", train_episodes), graphs, max_steps,
-                                  progress=progress)
+    train = [] if split == "train" else teacher_forced_states(
+        policy, split_sample(source, graphs, "train", train_episodes), graphs, max_steps, progress=progress)
     return planner_study(states, train, greedy_steps(policy, sample, graphs, max_steps, progress=progress), split)
