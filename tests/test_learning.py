@@ -123,13 +123,12 @@ def test_the_first_step_weight_scales_the_action_loss_of_the_first_decisions_onl
 
 
 def test_the_branch_weight_adds_each_branch_s_own_cross_entropy():
-    # Two rows; nodes: stop, then map nodes 1-3 (node 3 not allowed in row 0). Row 0's teacher node 2 is reached
-    # through candidate slot 1; row 1's teacher says stop (local slot 0).
-    out = {"logits": torch.tensor([[0.1, 0.2, 0.3, 0.4], [0.5, 0.1, 0.0, -0.2]]),
-           "global_logits": torch.tensor([[0.0, 1.0, 2.0, 9.0], [1.0, 0.0, 0.5, 0.2]]),
+    # Two rows; nodes: stop, then map nodes 1-3 (node 3 not allowed in row 0: the planner gives it -inf). Row 0's
+    # teacher node 2 is reached through candidate slot 1; row 1's teacher says stop (local slot 0).
+    out = {"logits": torch.tensor([[0.1, 0.2, 0.3, float("-inf")], [0.5, 0.1, 0.0, -0.2]]),
+           "global_logits": torch.tensor([[0.0, 1.0, 2.0, float("-inf")], [1.0, 0.0, 0.5, 0.2]]),
            "local_logits": torch.tensor([[0.3, 1.5, -0.5], [2.0, 0.0, float("-inf")]])}
-    batch = {"node_allowed": torch.tensor([[True, True, True, False], [True, True, True, True]]),
-             "first_hop": torch.tensor([[0, 2, 1, 1], [0, 1, 1, 1]]), "local_step": torch.tensor([0, 3])}
+    batch = {"first_hop": torch.tensor([[0, 2, 1, 1], [0, 1, 1, 1]]), "local_step": torch.tensor([0, 3])}
     target = torch.tensor([2, 0])
     fused = imitation.ActionLoss()(out, batch, target)
     assert torch.isclose(fused, F.cross_entropy(out["logits"], target, reduction="sum"))
@@ -156,7 +155,7 @@ def test_the_local_branch_s_target_is_the_candidate_toward_the_teacher_s_node(gl
         active = [o for o in obs if not o.done]
         batch = policy.inputs(active)
         target = teacher_targets(policy, active, batch, graphs)
-        slot = batch["first_hop"].gather(1, target[:, None]).squeeze(1)
+        slot = imitation.first_hop_slots(batch, target)
         for i, (o, k) in enumerate(zip(active, target.tolist())):
             if k == 0:
                 assert slot[i] == 0

@@ -73,10 +73,9 @@ def test_the_compass_takes_the_candidate_nearest_the_named_turn_and_each_branch_
     assert [compass_choice(angles, COMPASS[name]) for name in ("straight", "turn right", "turn left",
                                                                  "turn around")] == [1, 2, 3, 4]
     assert compass_choice(angles, -math.pi) == 4  # -180 degrees is behind too
-    out = {"global_logits": torch.tensor([[0.0, 1.0, 5.0], [2.0, 1.0, 0.0]]),
+    out = {"global_logits": torch.tensor([[0.0, 1.0, float("-inf")], [2.0, 1.0, 0.0]]),  # node 2 of row 0 not allowed
            "local_logits": torch.tensor([[0.0, 2.0, 1.0], [3.0, 0.0, float("-inf")]])}
-    batch = {"node_allowed": torch.tensor([[True, True, False], [True, True, True]])}
-    assert branch_choices(batch, out) == {"global": [1, 0], "local": [1, 0]}  # node 2 of row 0 is not allowed
+    assert branch_choices(out) == {"global": [1, 0], "local": [1, 0]}
 
 
 def test_the_planner_study_of_the_train_split_reports_its_states_once():

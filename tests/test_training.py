@@ -41,6 +41,7 @@ def test_output_shapes_and_masks(glove_obs, graphs, val_seen, revisit):
         for v, k in m.index.items():
             allowed = v not in m.visited_at or (revisit and v != o.viewpoint)
             assert torch.isfinite(out["logits"][i, k + 1]) == allowed
+            assert torch.isfinite(out["global_logits"][i, k + 1]) == allowed  # each branch masked as the mix
         assert torch.isinf(out["logits"][i, len(m.nodes) + 1:]).all() and torch.isfinite(out["logits"][i, 0])
         conf = out["confidence"][i, :len(o.candidates)]
         assert ((conf > 0) & (conf < 1)).all()

@@ -22,7 +22,7 @@ from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
-from ..train.imitation import teacher_targets
+from ..train.imitation import first_hop_slots, teacher_targets
 from .step_log import Step, greedy_steps, split_sample
 
 # How an instruction opens, for the first decision: it names the first turn, or leaves it to the scene.
@@ -68,8 +68,8 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                 probs = torch.softmax(out["logits"].float(), -1).cpu()
             target = teacher_targets(policy, active, batch, graphs)
             pose = batch["node_pose"].cpu()
-            branch = branch_choices(batch, out)
-            slot = batch["first_hop"].cpu().gather(1, target[:, None]).squeeze(1).tolist()  # local slot toward it
+            branch = branch_choices(out)
+            slot = first_hop_slots(batch, target).tolist()
             angle = batch["local_angle"].cpu()
             rows = []
             for i, (o, k) in enumerate(zip(active, target.tolist())):
@@ -97,12 +97,10 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
     return states
 
 
-def branch_choices(batch: dict, out: dict) -> dict[str, list[int]]:
+def branch_choices(out: dict) -> dict[str, list[int]]:
     """Each branch's own best choice per row: the global branch's node (0 = stop) among the allowed ones, the local
     branch's slot (0 = stop, else candidate slot c + 1)."""
-    allowed = batch["node_allowed"].to(out["global_logits"].device)
-    global_best = out["global_logits"].float().masked_fill(~allowed, float("-inf")).argmax(-1)
-    return {"global": global_best.tolist(), "local": out["local_logits"].float().argmax(-1).tolist()}
+    return {name: out[f"{name}_logits"].float().argmax(-1).tolist() for name in ("global", "local")}
 
 
 def compass_choice(candidate_angles: torch.Tensor, heading: float) -> int:

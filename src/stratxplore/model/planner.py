@@ -2,6 +2,7 @@
 
 Inputs are a dict of tensors built by ``agents.neural_state`` (shapes below); outputs:
 - ``logits`` (B, N): fused scores over the agent's graph nodes, index 0 = stop, -inf where not allowed;
+- ``global_logits`` (B, N), ``local_logits`` (B, 1 + C): each branch's own scores (masked alike; 0 = stop);
 - ``confidence`` (B, C): recovery confidence S_conf = sigmoid(FFN_c(C_t)) per candidate (``confidence_input``:
   C_t alone, the paper's, or with the global states of the candidate's node and of the stop token; what the head
   read is ``confidence_input`` (B, C, H or 3H), so that the head can be trained alone on a frozen planner);
@@ -66,6 +67,8 @@ class StratXplorePlanner(nn.Module):
                                                             batch["cand_mask"]], 1), float("-inf"))
         fused, sigma = self.fusion(g[:, 0], loc[:, 0], global_logits, local_logits, batch["first_hop"])
         fused = fused.masked_fill(~batch["node_allowed"], float("-inf"))
+        # Each branch's own scores, masked as the fused ones are (after the fusion, which needs them finite).
+        global_logits = global_logits.masked_fill(~batch["node_allowed"], float("-inf"))
         conf_in = cand
         if self.config.confidence_input == "local+global":
             at_node = torch.gather(g, 1, batch["cand_node"].unsqueeze(-1).expand(-1, -1, g.shape[-1]))  # (B, C, H)

@@ -111,15 +111,19 @@ class ActionLoss:
     def __call__(self, out: dict, batch: dict, target: torch.Tensor) -> torch.Tensor:
         ce = F.cross_entropy(out["logits"].float(), target, reduction="none")  # (R,)
         if self.branch_weight:
-            allowed = batch["node_allowed"].to(target.device)
-            global_logits = out["global_logits"].float().masked_fill(~allowed, float("-inf"))
-            slot = batch["first_hop"].to(target.device).gather(1, target[:, None]).squeeze(1)  # 0 = stop
-            ce = ce + self.branch_weight * (F.cross_entropy(global_logits, target, reduction="none")
-                                            + F.cross_entropy(out["local_logits"].float(), slot, reduction="none"))
+            ce = ce + self.branch_weight * (
+                F.cross_entropy(out["global_logits"].float(), target, reduction="none")
+                + F.cross_entropy(out["local_logits"].float(), first_hop_slots(batch, target), reduction="none"))
         if self.first_step_weight != 1.0:  # each step still counts once in the average's steps
             first = (batch["local_step"].to(target.device) == 0).float()
             ce = ce * (1 + (self.first_step_weight - 1) * first)
         return ce.sum()
+
+
+def first_hop_slots(batch: dict, target: torch.Tensor) -> torch.Tensor:
+    """(R,) the local branch's slot toward each row's node ``target`` (R,): its first hop's candidate slot + 1, or 0
+    for stop."""
+    return batch["first_hop"].to(target.device).gather(1, target[:, None]).squeeze(1)
 
 
 @dataclass
@@ -133,9 +137,9 @@ class Supervision:
 
     @staticmethod
     def of(out: dict, batch: dict, target: torch.Tensor, conf_target: torch.Tensor, variant: str,
-           action: ActionLoss | None = None) -> "Supervision":
+           action: ActionLoss = ActionLoss()) -> "Supervision":
         target = target.to(out["logits"].device)
-        ce = (action or ActionLoss())(out, batch, target)
+        ce = action(out, batch, target)
         conf = confidence_loss(out, batch, conf_target, variant)
         correct = int((out["logits"].detach().argmax(-1) == target).sum())
         return Supervision(ce, conf, len(target), correct)
@@ -192,7 +196,7 @@ class TeacherCache:
 
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
-                   cache: TeacherCache | None = None, action: ActionLoss | None = None,
+                   cache: TeacherCache | None = None, action: ActionLoss = ActionLoss(),
                    mirror: frozenset[str] = frozenset()) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
     times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it. The
@@ -227,7 +231,7 @@ def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict
 
 
 def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
-              variant: str, action: ActionLoss | None = None) -> Supervision:
+              variant: str, action: ActionLoss = ActionLoss()) -> Supervision:
     """The planner's losses over the rows of ``batch`` (states of one or more steps), in ``buckets`` forwards
     over rows of similar graph size."""
     total = None
@@ -322,7 +326,7 @@ def trim(batch: dict) -> dict:
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
             variant: str, d_max: float, seed: int, buckets: int = 1, greedy: bool = False,
-            head_only: bool = False, action: ActionLoss | None = None) -> Supervision:
+            head_only: bool = False, action: ActionLoss = ActionLoss()) -> Supervision:
     """Act by samples over stop and the current candidates (``greedy``: act as the deployed planner does, its best
     node anywhere on the map); the teacher labels every state reached. Each episode draws from its own generator,
     seeded by ``seed`` and its instr_id, so the samples do not depend on which process or batch row it is in. The
