@@ -13,17 +13,4 @@
 # training per run on 2 cores with bfloat16, then 16 min of studies for the committed row and one run)
 set -euo pipefail
 source "$(dirname "$0")/first_step_runs.sh"
-runs=${1:-runs/branch_loss}
-common=(recipe=duet epochs=1 lr=0.0001 warmup_steps=25 val_episodes=300 val_full_at_end=false
-        model.text_adapter_layers=1 mirror_prob=0.5 seed=1)
-names="committed branch0.5"
-first_step_run "$runs" committed
-first_step_run "$runs" branch0.5 configs/default.yaml "${common[@]}" branch_weight=0.5
-if [ "${CONTROL:-0}" = 1 ]; then
-  first_step_run "$runs" plain configs/default.yaml "${common[@]}" branch_weight=0
-  names="committed plain branch0.5"
-fi
-# shellcheck disable=SC2086
-whole_splits "$runs" $names
-# shellcheck disable=SC2086
-python "$(dirname "$0")/first_step_table.py" "$runs" results/branch_loss "branch_weight:branch weight" $names
+option_vs_control "${1:-runs/branch_loss}" results/branch_loss branch_weight "branch weight" branch0.5 0.5

@@ -1,5 +1,5 @@
-# Sourced by results/first_step.sh, local_depth.sh and first_step_levers.sh: fine-tunes of the committed planner,
-# each judged by its first decisions.
+# Sourced by results/first_step.sh, local_depth.sh, first_step_levers.sh and the fine-tunes after them: fine-tunes of
+# the committed planner, each judged by its first decisions.
 #   first_step_run RUNS NAME [CONFIG KEY=VALUE...]
 # trains RUNS/NAME from the committed weights with CONFIG and the overrides (unless RUNS/NAME/best.weights.pt is
 # there; NAME "committed" stands for the committed checkpoint itself), then runs `study planner --max-steps 1` on
@@ -36,4 +36,24 @@ whole_splits() {
         --checkpoint "$ckpt" --quiet --json "$runs/$name/neural_$split.json" > /dev/null
     done
   done
+}
+
+# option_vs_control RUNS OUT FIELD LABEL NAME VALUE: the committed row and RUNS/NAME, a fine-tune of the committed
+# checkpoint at stage 7's recipe (mirror2.sh's: DUET's two rollouts, one epoch at batch 64, lr 1e-4, half the
+# episodes reflected, seed 1) with FIELD=VALUE, and with CONTROL=1 its control RUNS/plain (FIELD=0), judged at the
+# first step and by the neural agent on the whole splits -> OUT.{md,json} (FIELD's column headed LABEL).
+option_vs_control() {
+  local runs=$1 out=$2 field=$3 label=$4 name=$5 value=$6 names="committed $5"
+  local recipe=(recipe=duet epochs=1 lr=0.0001 warmup_steps=25 val_episodes=300 val_full_at_end=false
+                model.text_adapter_layers=1 mirror_prob=0.5 seed=1)
+  first_step_run "$runs" committed
+  first_step_run "$runs" "$name" configs/default.yaml "${recipe[@]}" "$field=$value"
+  if [ "${CONTROL:-0}" = 1 ]; then
+    first_step_run "$runs" plain configs/default.yaml "${recipe[@]}" "$field=0"
+    names="committed plain $name"
+  fi
+  # shellcheck disable=SC2086
+  whole_splits "$runs" $names
+  # shellcheck disable=SC2086
+  python "$(dirname "$0")/first_step_table.py" "$runs" "$out" "$field:$label" $names
 }

@@ -26,6 +26,7 @@ from stratxplore.recovery.targets import (
     remaining_targets,
 )
 from stratxplore.train import imitation
+from stratxplore.train.first_view_dropout import blind_starts, hide_first_views
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
 from stratxplore.train.mirror import mirrored
 from stratxplore.train.trainer import lr_factor
@@ -722,6 +723,41 @@ def test_the_mirror_augmentation_reflects_the_chosen_episodes_of_the_loss(glove_
     with pytest.raises(ValueError, match="batched"):
         imitation.teacher_forced(policy, [ep], graphs, max_steps=3, variant="progress", d_max=3.0, batched=False,
                                  mirror=frozenset([ep.instr_id]))
+
+
+def test_first_view_dropout_hides_the_views_of_the_chosen_episodes_first_decision_only(glove_obs, graphs, val_seen):
+    episodes = val_seen[:6]
+    policy = tiny_policy(glove_obs.views, graphs)
+    policy.model.eval()
+    steps = imitation.teacher_rollout(policy, episodes[:1], graphs, max_steps=15, variant="progress", d_max=3.0)
+    rows = imitation.episode_rows(steps, episodes[:1])[episodes[0].instr_id][0]
+    hidden = hide_first_views(rows)
+    assert len(rows["local_step"]) > 2 and rows["local_step"][0] == 0
+    for key in rows:
+        if key in ("node_feats", "local_feats"):
+            assert rows[key][0].abs().sum() > 0 and hidden[key][0].abs().sum() == 0, key
+            assert torch.equal(hidden[key][1:], rows[key][1:]), key
+        else:
+            assert torch.equal(hidden[key], rows[key]), key
+    # Through the loss: every episode blind changes it; in houses whose views hold nothing, it changes nothing.
+    config = replace(TINY, recipe="teacher_forced")
+    plain, _ = imitation_loss(policy, episodes, graphs, config, seed=0)
+    blind, _ = imitation_loss(policy, episodes, graphs, replace(config, first_view_dropout=1.0), seed=0)
+    assert not torch.allclose(plain, blind)
+    empty = tiny_policy(lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32), graphs)
+    empty.model.load_state_dict(policy.model.state_dict())
+    empty.model.eval()
+    assert torch.allclose(imitation_loss(empty, episodes, graphs, config, seed=0)[0],
+                          imitation_loss(empty, episodes, graphs, replace(config, first_view_dropout=1.0), seed=0)[0])
+    # Drawn per episode and seed, independently of the mirror augmentation's draw.
+    many = val_seen[:400]
+    half = blind_starts(many, 7, 0.5)
+    assert half == blind_starts(list(reversed(many)), 7, 0.5) and 150 < len(half) < 250
+    assert half != mirrored(many, 7, 0.5)
+    with pytest.raises(ValueError, match=r"first_view_dropout must be in \[0, 1\]"):
+        replace(TINY, first_view_dropout=-0.1)
+    with pytest.raises(ValueError, match="batched"):
+        replace(TINY, first_view_dropout=0.5, batched_forward=False)
 
 
 def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_instr_id(glove_obs, graphs, val_seen):

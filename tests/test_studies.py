@@ -84,11 +84,14 @@ def test_the_planner_study_of_the_train_split_reports_its_states_once():
     def state(correct):
         return {"step": 0, "direction": "ahead", "correct": correct, "p_target": 0.5, "p_swapped": None,
                 "opening": "other", "target_view_objects": None, "global_correct": correct, "local_correct": correct,
-                "compass_correct": None}
+                "compass_correct": None, "blind_correct": not correct,
+                "averaged_correct": correct}
 
     split_states = [state(True), state(True), state(False)]  # the split's own states: 2 of 3
     result = planner_study(split_states, [state(False)], [Step("a", 0, 0.0, 0.5, True)], "train")
     assert result["teacher_forced_accuracy"] == {"train": {"states": 3, "accuracy": 0.6667}}
+    assert result["first_step_without_views"] == result["first_step_by_opening"]["other"]["without_views"] == 0.3333
+    assert result["first_step_averaged"] == 0.6667
     assert planner_summary(result, "train").count("train 0.6667 (3 states)") == 1
 
 
@@ -107,6 +110,7 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert sum(v["states"] for v in planner["first_step_by_view"].values()) == 6  # a first move is to a neighbour
     assert all(0 <= v <= 1 for v in planner["first_step_by_branch"].values())
     assert planner["first_step_by_opening"]["other"]["compass"] is None  # no turn named, no compass
+    assert 0 <= planner["first_step_without_views"] <= 1 and 0 <= planner["first_step_averaged"] <= 1
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
                  "--train-episodes", "3", "--max-steps", "1", "--mirror-ensemble", "--json", str(out),

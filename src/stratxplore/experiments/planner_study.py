@@ -22,6 +22,7 @@ from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
+from ..train.first_view_dropout import hide_first_views
 from ..train.imitation import first_hop_slots, teacher_targets
 from .step_log import Step, greedy_steps, split_sample
 
@@ -51,8 +52,10 @@ def direction(cos_h: float, sin_h: float) -> str:
 def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
                           max_steps: int = 15, batch_size: int = 32, progress: bool = True) -> list[dict]:
     """Every state of teacher-forced rollouts: the step, where the teacher's node lies ("stop" at the goal),
-    whether the planner's best node is the teacher's, and for the swap test the teacher node's probability
-    with the instruction as written and with left and right swapped (None where the test does not apply)."""
+    whether the planner's best node is the teacher's (at the first step also with the views hidden, as
+    first-view dropout trains it, and by the mean of both passes' probabilities), and for the swap test the
+    teacher node's probability with the instruction as written and with left and right swapped (None where the
+    test does not apply)."""
     model, env, states = policy.model, BatchEnv(graphs), []
     model.eval()
     for start in tqdm(range(0, len(episodes), batch_size), desc="teacher-forced", unit="batch", disable=not progress):
@@ -66,6 +69,7 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                 batch = policy.inputs(active)
                 out = policy.forward(batch, [o.episode.instruction for o in active])
                 probs = torch.softmax(out["logits"].float(), -1).cpu()
+                hidden = _probabilities_without_views(policy, batch, active) if active[0].step == 0 else None
             target = teacher_targets(policy, active, batch, graphs)
             pose = batch["node_pose"].cpu()
             branch = branch_choices(out)
@@ -82,7 +86,10 @@ def teacher_forced_states(policy: NeuralPolicy, episodes: Sequence[Episode], gra
                                "p_target": float(probs[i, k]), "p_swapped": None, "opening": named,
                                "target_view_objects": target_view_objects(policy, o, k),
                                "global_correct": branch["global"][i] == k,
-                               "local_correct": branch["local"][i] == slot[i], "compass_correct": compass})
+                               "local_correct": branch["local"][i] == slot[i], "compass_correct": compass,
+                               "blind_correct": None if hidden is None else int(hidden[i].argmax()) == k,
+                               "averaged_correct": (None if hidden is None
+                                                    else int((probs[i] + hidden[i]).argmax()) == k)})
                 if swappable:
                     rows.append((i, len(states) - 1, k))
             if rows:
@@ -122,6 +129,12 @@ def target_view_objects(policy: NeuralPolicy, o, k: int) -> bool | None:
     return None if hop is None else bool(policy.views(o.scan, o.viewpoint)[hop.view, -1] > 0)
 
 
+def _probabilities_without_views(policy: NeuralPolicy, batch: dict, observations) -> torch.Tensor:
+    """(B, N) the planner's probabilities at a first decision with every view and node feature hidden."""
+    out = policy.forward(hide_first_views(batch), [o.episode.instruction for o in observations])
+    return torch.softmax(out["logits"].float(), -1).cpu()
+
+
 def _swapped_probabilities(policy: NeuralPolicy, batch: dict, observations, rows: list[int]) -> torch.Tensor:
     swapped = [swap_left_right(o.episode.instruction) for o in observations]
     text, mask = padded_text([policy.tokenizer.encode(t, MAX_TEXT) for t in swapped])
@@ -136,7 +149,8 @@ def _by_opening(first: list[dict]) -> dict:
     for name in [*(n for n, _ in OPENINGS), "other"]:
         opened = [s for s in first if s["opening"] == name]
         compass = [s["compass_correct"] for s in opened if s["compass_correct"] is not None]
-        result[name] = {**_accuracy(opened), "compass": _share(compass)}
+        result[name] = {**_accuracy(opened), "compass": _share(compass),
+                        "without_views": _share([s["blind_correct"] for s in opened])}
     return result
 
 
@@ -170,6 +184,9 @@ def planner_study(split_states: list[dict], train_states: list[dict], steps: lis
                          for d in ("ahead", "side", "behind", "stop")},
         "first_step": _accuracy(first),
         "first_step_by_branch": {name: _share([s[f"{name}_correct"] for s in first]) for name in ("global", "local")},
+        "first_step_without_views": _share([s["blind_correct"] for s in first]),
+        # The mean of the planner's probabilities with the views and with them hidden.
+        "first_step_averaged": _share([s["averaged_correct"] for s in first]),
         "first_step_by_opening": _by_opening(first),
         # The annotations list objects within about 3 m of a viewpoint: a view can be empty though a camera would
         # see a room beyond; where the right move's view is empty only geometry tells it apart.
@@ -188,15 +205,17 @@ def planner_summary(result: dict, split: str) -> str:
     lines = [f"## Planner on {split}", "",
              f"teacher-forced step accuracy: {sample}{split} {tf[split]['accuracy']} ({tf[split]['states']} states)",
              f"first step: {result['first_step']['accuracy']} ({100 * result['first_moves_behind']:.1f}% of first "
-             f"right moves lie behind); each branch alone: global {branch['global']}, local {branch['local']}",
+             f"right moves lie behind); each branch alone: global {branch['global']}, local {branch['local']}; "
+             f"with every view hidden: {result['first_step_without_views']}, both averaged: "
+             f"{result['first_step_averaged']}",
              f"left/right swap lowers the right node's probability in {swap['moved_the_right_way']} of "
              f"{swap['states']} sideways states", "",
              "| right next node | states | accuracy |", "|---|---|---|"]
     lines += [f"| {d} | {v['states']} | {v['accuracy']} |" for d, v in result["by_direction"].items()]
-    lines += ["", "| the instruction opens with | first steps | accuracy | compass (the candidate nearest the turn "
-              "it names) |", "|---|---|---|---|"]
-    lines += [f"| {d} | {v['states']} | {v['accuracy']} | {'' if v['compass'] is None else v['compass']} |"
-              for d, v in result["first_step_by_opening"].items()]
+    lines += ["", "| the instruction opens with | first steps | accuracy | views hidden | compass (the candidate "
+              "nearest the turn it names) |", "|---|---|---|---|---|"]
+    lines += [f"| {d} | {v['states']} | {v['accuracy']} | {v['without_views']} | "
+              f"{'' if v['compass'] is None else v['compass']} |" for d, v in result["first_step_by_opening"].items()]
     lines += ["", "| the view toward the right first move | first steps | accuracy |", "|---|---|---|"]
     lines += [f"| {'holds an object' if d == 'objects' else 'holds none'} | {v['states']} | "
               f"{v['accuracy']} |" for d, v in result["first_step_by_view"].items()]

@@ -41,6 +41,9 @@ class TrainConfig:
     # The mirror augmentation (train/mirror.py): each episode's teacher-forced rows seen reflected left to right,
     # "left" and "right" swapped in its instruction, with this probability per batch; 0 = off.
     mirror_prob: float = 0.0
+    # First-view dropout (train/first_view_dropout.py): each episode's first teacher-forced decision seen without
+    # its views (view and node features zeroed), with this probability per batch; 0 = off.
+    first_view_dropout: float = 0.0
     # "progress" (BCE), "remaining" (1 - d_c / d_max to the reference not yet passed, BCE), the paper's
     # 1 - d_c / d_max (MSE), or the released code's softmax over -d_c (MSE).
     confidence_target: Literal["progress", "remaining", "paper", "softmax"] = "progress"
@@ -82,8 +85,11 @@ class TrainConfig:
                               ("view_objects", ("annotated", "sighted"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if not 0.0 <= self.mirror_prob <= 1.0:
-            raise ValueError(f"mirror_prob must be in [0, 1], got {self.mirror_prob}")
+        for name in ("mirror_prob", "first_view_dropout"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.first_view_dropout and not self.batched_forward:
+            raise ValueError("first_view_dropout hides views in the batched teacher-forced rows only")
         if self.mirror_prob and (self.model.local_branch != "panorama" or not self.batched_forward):
             raise ValueError("mirror_prob reflects the batched teacher-forced rows of the panorama branch only "
                              f"(local_branch {self.model.local_branch!r}, batched_forward {self.batched_forward})")

@@ -39,6 +39,7 @@ from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
 from ..recovery.targets import confidence_targets, progress_targets, remaining_reference, remaining_targets
 from .config import TrainConfig
+from .first_view_dropout import blind_starts, hide_first_views
 from .mirror import mirrored
 
 
@@ -197,13 +198,15 @@ class TeacherCache:
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
                    max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
                    cache: TeacherCache | None = None, action: ActionLoss = ActionLoss(),
-                   mirror: frozenset[str] = frozenset()) -> Supervision:
+                   mirror: frozenset[str] = frozenset(), blind: frozenset[str] = frozenset()) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
     times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it. The
-    episodes named in ``mirror`` are seen reflected left to right (``train.mirror``; batched only)."""
+    episodes named in ``mirror`` are seen reflected left to right (``train.mirror``), those in ``blind`` make their
+    first decision without views (``train.first_view_dropout``); both batched only."""
     if not batched:
-        if mirror:
-            raise ValueError("the mirror augmentation needs the batched teacher-forced forward")
+        if mirror or blind:
+            raise ValueError("the mirror augmentation and first-view dropout need the batched teacher-forced "
+                             "forward")
         total = None
         for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max):
             part = Supervision.of(policy.model(batch), batch, target, conf, variant, action)
@@ -218,8 +221,8 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
             if cache is not None:
                 cache.put(ep, fresh[ep.instr_id])
     # Episode-major, whether the rows are fresh or cached, so that a resumed run sums them in the same order.
-    batch, target, conf = stack([(episode_inputs(policy, ep, known[ep.instr_id][0], ep.instr_id in mirror),
-                                  *known[ep.instr_id][1:]) for ep in episodes])
+    batch, target, conf = stack([(episode_inputs(policy, ep, known[ep.instr_id][0], ep.instr_id in mirror,
+                                                 ep.instr_id in blind), *known[ep.instr_id][1:]) for ep in episodes])
     return supervise(policy, {k: v.to(policy.device) for k, v in batch.items()}, target, conf, buckets, variant,
                      action)
 
@@ -277,8 +280,11 @@ def episode_rows(steps, episodes: Sequence[Episode]) -> dict[str, tuple[dict, to
     return out
 
 
-def episode_inputs(policy: NeuralPolicy, ep: Episode, rows: dict, reflect: bool) -> dict:
-    """An episode's teacher-forced rows with its instruction, or both reflected left to right."""
+def episode_inputs(policy: NeuralPolicy, ep: Episode, rows: dict, reflect: bool, blind: bool = False) -> dict:
+    """An episode's teacher-forced rows with its instruction, or both reflected left to right; ``blind``: its first
+    decision without views."""
+    if blind:
+        rows = hide_first_views(rows)
     if not reflect:
         return with_text(rows, policy.text_ids(ep))
     return with_text(mirror_rows(rows), policy.tokenizer.encode(swap_left_right(ep.instruction), MAX_TEXT))
@@ -403,7 +409,8 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     parts = []
     if config.recipe in ("teacher_forced", "duet"):
         parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
-                                     mirror=mirrored(episodes, seed, config.mirror_prob), **rollout), 1.0))
+                                     mirror=mirrored(episodes, seed, config.mirror_prob),
+                                     blind=blind_starts(episodes, seed, config.first_view_dropout), **rollout), 1.0))
     if config.recipe == "on_policy":
         parts.append((sampled(policy, episodes, graphs, seed=seed, greedy=True, head_only=head_only, **rollout), 1.0))
     if config.recipe in ("duet", "on_policy"):

@@ -12,9 +12,15 @@ from ..data.r2r import Episode
 
 
 def mirrored(episodes: Sequence[Episode], seed: int, prob: float) -> frozenset[str]:
-    """The instr_ids of ``episodes`` seen reflected in the batch of ``seed``: each with probability ``prob``, from a
-    hash of (seed, instr_id), so the choice does not depend on the process or the batch row."""
+    """The instr_ids of ``episodes`` seen reflected in the batch of ``seed``."""
+    return drawn("mirror", episodes, seed, prob)
+
+
+def drawn(augmentation: str, episodes: Sequence[Episode], seed: int, prob: float) -> frozenset[str]:
+    """The instr_ids of ``episodes`` that ``augmentation`` changes in the batch of ``seed``: each with probability
+    ``prob``, from a hash of (augmentation, seed, instr_id), so the choice depends neither on the process nor on the
+    batch row, and two augmentations draw independently."""
     if prob <= 0:
         return frozenset()
     return frozenset(ep.instr_id for ep in episodes
-                     if zlib.crc32(f"mirror:{seed}:{ep.instr_id}".encode()) < prob * 2 ** 32)
+                     if zlib.crc32(f"{augmentation}:{seed}:{ep.instr_id}".encode()) < prob * 2 ** 32)
