@@ -38,18 +38,19 @@ whole_splits() {
   done
 }
 
-# option_vs_control RUNS OUT FIELD LABEL NAME VALUE: the committed row and RUNS/NAME, a fine-tune of the committed
-# checkpoint at stage 7's recipe (mirror2.sh's: DUET's two rollouts, one epoch at batch 64, lr 1e-4, half the
-# episodes reflected, seed 1) with FIELD=VALUE, and with CONTROL=1 its control RUNS/plain (FIELD=0), judged at the
-# first step and by the neural agent on the whole splits -> OUT.{md,json} (FIELD's column headed LABEL).
+# option_vs_control RUNS OUT FIELD LABEL NAME VALUE [CONTROL_VALUE]: the committed row and RUNS/NAME, a fine-tune of
+# the committed checkpoint at stage 7's recipe (mirror2.sh's: DUET's two rollouts, one epoch at batch 64, lr 1e-4,
+# half the episodes reflected, seed 1) with FIELD=VALUE, and with CONTROL=1 its control RUNS/plain
+# (FIELD=CONTROL_VALUE, 0 unless given), judged at the first step and by the neural agent on the whole splits ->
+# OUT.{md,json} (FIELD's column headed LABEL).
 option_vs_control() {
-  local runs=$1 out=$2 field=$3 label=$4 name=$5 value=$6 names="committed $5"
+  local runs=$1 out=$2 field=$3 label=$4 name=$5 value=$6 control=${7:-0} names="committed $5"
   local recipe=(recipe=duet epochs=1 lr=0.0001 warmup_steps=25 val_episodes=300 val_full_at_end=false
                 model.text_adapter_layers=1 mirror_prob=0.5 seed=1)
   first_step_run "$runs" committed
   first_step_run "$runs" "$name" configs/default.yaml "${recipe[@]}" "$field=$value"
   if [ "${CONTROL:-0}" = 1 ]; then
-    first_step_run "$runs" plain configs/default.yaml "${recipe[@]}" "$field=0"
+    first_step_run "$runs" plain configs/default.yaml "${recipe[@]}" "$field=$control"
     names="committed plain $name"
   fi
   # shellcheck disable=SC2086

@@ -1,7 +1,7 @@
 """The table of results/first_step_runs.sh's runs: first-step accuracies and SR / SPL on the 300-episode subsets.
 usage: python results/first_step_table.py RUNS OUT FIELD:LABEL[,FIELD:LABEL...] NAME...
 writes OUT.md and OUT.json; each FIELD is a model or training option the runs differ in (its column is headed
-LABEL). Where every run's study has the first step with the views hidden (`study planner` since first-view
+LABEL; a model option may be written with --set's "model." prefix). Where every run's study has the first step with the views hidden (`study planner` since first-view
 dropout), it and the mean of both passes are two more columns per split; where every run has the neural agent's
 metrics on the whole splits (RUNS/NAME/neural_SPLIT.json, from `compare --json`), their SR / SPL are two more."""
 
@@ -36,8 +36,8 @@ for name in names:
     config, weights = runs / name / "config.yaml", runs / name / "best.weights.pt"
     train = (from_dict(yaml.safe_load(config.read_text()), str(config), saved=True) if config.is_file()
              else load_checkpoint(weights if weights.is_file() else BASE)["config"])
-    values = {field: getattr(train.model, field) if hasattr(train.model, field) else getattr(train, field)
-              for field in columns}
+    values = {field: getattr(train.model, f) if hasattr(train.model, f := field.removeprefix("model."))
+              else getattr(train, f) for field in columns}
     history = runs / name / "val_history.json"
     last = json.loads(history.read_text())[-1] if history.is_file() else {}
     rows[name] = {**values,
