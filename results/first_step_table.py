@@ -1,9 +1,10 @@
 """The table of results/first_step_runs.sh's runs: first-step accuracies and SR / SPL on the 300-episode subsets.
 usage: python results/first_step_table.py RUNS OUT FIELD:LABEL[,FIELD:LABEL...] NAME...
 writes OUT.md and OUT.json; each FIELD is a model or training option the runs differ in (its column is headed
-LABEL; a model option may be written with --set's "model." prefix). Where every run's study has the first step with the views hidden (`study planner` since first-view
-dropout), it and the mean of both passes are two more columns per split; where every run has the neural agent's
-metrics on the whole splits (RUNS/NAME/neural_SPLIT.json, from `compare --json`), their SR / SPL are two more."""
+LABEL; a model option may be written with --set's "model." prefix). Where every run's study has the first step
+with the views hidden (`study planner` since first-view dropout), it and the mean of both passes are two more
+columns per split; where every run has the neural agent's metrics on the whole splits (RUNS/NAME/neural_SPLIT.json,
+from `compare --json`), their SR / SPL are two more."""
 
 import json
 import os

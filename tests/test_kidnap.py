@@ -253,7 +253,31 @@ def test_what_a_kidnap_changed_is_sorted_by_what_happened_after_the_jump(ladder)
     assert ladder.distance("v9", "v4") < 3.0 <= ladder.distance("v8", "v4")
     out = kidnap_outcomes(plain, kidnapped, eps, graphs)
     assert out == {"kidnapped": 5, "lost": 3, "gained": 1, "landed_in_reach": 1, "reached_later": 1,
-                   "never_in_reach": 1}
+                   "never_in_reach": 1, "explored": 0, "explored_without": 0}
     # An episode left as it was (stopped before step k) counts nowhere.
     kidnapped[2] = {"instr_id": "toy_2", "trajectory": solved}
     assert kidnap_outcomes(plain, kidnapped, eps, graphs)["lost"] == 2
+
+
+def test_explorations_are_counted_from_the_kidnap_step_with_and_without_the_kidnap(ladder):
+    """An exploration before the kidnap's step does not count; one at it does (the first decision where the agent
+    lands); the run without the kidnap is read over the same episodes from the same step."""
+    graphs = {"toy": ladder}
+    eps = [Episode(f"toy_{i}", "toy", i, ("v0", "v1", "v2", "v3", "v4"), 0.0, "walk") for i in range(3)]
+    solved = [[v, 0.0, 0.0] for v in ("v0", "v1", "v2", "v3", "v4")]
+
+    def explorations(*steps):
+        return [{"step": s, "target": "v5", "route": ["v5"], "frontiers": []} for s in steps]
+
+    plain = [{"instr_id": "toy_0", "trajectory": solved, "recovery": explorations(3)},
+             {"instr_id": "toy_1", "trajectory": solved, "recovery": explorations(0)},
+             {"instr_id": "toy_2", "trajectory": solved, "recovery": []}]
+    jump = {"step": 2, "from": "v2", "to": "v9", "scenario": "close", "seed": 0}
+    kidnapped = [{"instr_id": f"toy_{i}", "trajectory": solved[:3] + [["v9", 0.0, 0.0], ["v4", 0.0, 0.0]],
+                  "kidnap": jump, "recovery": r} for i, r in enumerate([explorations(2), explorations(1), []])]
+    out = kidnap_outcomes(plain, kidnapped, eps, graphs)
+    assert (out["kidnapped"], out["explored"], out["explored_without"]) == (3, 1, 1)
+    # A trajectory of an agent without the module has no log: nothing explored.
+    assert kidnap_outcomes([{k: v for k, v in t.items() if k != "recovery"} for t in plain],
+                           [{k: v for k, v in t.items() if k != "recovery"} for t in kidnapped],
+                           eps, graphs)["explored"] == 0

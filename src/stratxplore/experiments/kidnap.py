@@ -224,13 +224,19 @@ def kidnap_outcomes(plain: Sequence[dict], kidnapped: Sequence[dict], episodes: 
     episodes it turned into failures (``lost``) and into successes (``gained``), and each lost one by what happened
     after the jump: it landed within ``success_radius`` of the goal and walked away (``landed_in_reach``), came
     within it later and ended elsewhere (``reached_later``), or never came within it (``never_in_reach``). The
-    first two are stopping decisions: the agent stood where stopping would have succeeded."""
+    first two are stopping decisions: the agent stood where stopping would have succeeded. And for an agent with
+    the recovery module, in how many kidnapped episodes it explored at or after the kidnap's step (``explored``),
+    and in how many of the same episodes it did so without the kidnap (``explored_without``): whether being
+    relocated is what sets the switch off."""
     by_id, before = {ep.instr_id: ep for ep in episodes}, {t["instr_id"]: t for t in plain}
-    out = dict.fromkeys(("kidnapped", "lost", "gained", "landed_in_reach", "reached_later", "never_in_reach"), 0)
+    out = dict.fromkeys(("kidnapped", "lost", "gained", "landed_in_reach", "reached_later", "never_in_reach",
+                         "explored", "explored_without"), 0)
     for t in kidnapped:
         if "kidnap" not in t:
             continue
-        ep = by_id[t["instr_id"]]
+        ep, step = by_id[t["instr_id"]], t["kidnap"]["step"]
+        out["explored"] += _explored_from(t, step)
+        out["explored_without"] += _explored_from(before[t["instr_id"]], step)
         graph = graphs[ep.scan]
         to_goal = graph.distances[:, graph.node(ep.goal)]
         walked = [graph.node(v) for v, *_ in t["trajectory"]]
@@ -244,6 +250,11 @@ def kidnap_outcomes(plain: Sequence[dict], kidnapped: Sequence[dict], episodes: 
             near = to_goal[after] < success_radius
             out["landed_in_reach" if near[0] else "reached_later" if near.any() else "never_in_reach"] += 1
     return {k: int(v) for k, v in out.items()}
+
+
+def _explored_from(trajectory: Mapping, step: int) -> bool:
+    """Whether the recovery module explored at decision ``step`` or later (its log: ``runner.run_agent``)."""
+    return any(e["step"] >= step for e in trajectory.get("recovery", ()))
 
 
 def kidnap_study(agents: Mapping[str, Callable[[], Agent]], episodes: Sequence[Episode],
@@ -311,12 +322,14 @@ def kidnap_markdown(results: Mapping[str, dict], split: str, seeds: Sequence[int
               "those the agent solved without it, by what happened after the jump (within 3 m of the goal = where "
               "stopping succeeds), and the episodes it made succeed:", "",
               "| agent | scenario | lost | landed within 3 m of the goal, walked away | came within 3 m later, "
-              "ended elsewhere | never within 3 m | gained |", "|---|---|---:|---:|---:|---:|---:|"]
+              "ended elsewhere | never within 3 m | gained | recovery explored from step k: kidnapped "
+              "(without the kidnap) |", "|---|---|---:|---:|---:|---:|---:|---:|"]
     for name, r in results.items():
         for s in scenarios:
             o = r["scenarios"][s]["outcomes"]
             lines.append(f"| {name} | {s} | {o['lost']:.1f} | {o['landed_in_reach']:.1f} | {o['reached_later']:.1f} "
-                         f"| {o['never_in_reach']:.1f} | {o['gained']:.1f} |")
+                         f"| {o['never_in_reach']:.1f} | {o['gained']:.1f} | {o['explored']:.1f} "
+                         f"({o['explored_without']:.1f}) |")
     timed = ", ".join(f"{name} {r['seconds'] / 60:.1f} min" for name, r in results.items())
     lines += ["", f"Wall time of each agent's study ({len(seeds)} seeds, baseline included): {timed}."]
     return "\n".join(lines)
