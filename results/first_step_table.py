@@ -24,6 +24,14 @@ splits = ("val_seen", "val_unseen")
 whole = all((runs / name / f"neural_{s}.json").is_file() for name in names for s in splits)
 blind = all("first_step_averaged" in json.loads((runs / name / f"first_{s}.json").read_text())
             for name in names for s in splits)
+
+
+def option(train, field: str):
+    """A model option (with or without --set's "model." prefix) or a training one of a run's configuration."""
+    name = field.removeprefix("model.")
+    return getattr(train.model, name) if hasattr(train.model, name) else getattr(train, name)
+
+
 rows = {}
 lines = [f"| run | {' | '.join(columns.values())} | train first step | val_seen first step | val_unseen first step "
          + ("| val_seen views hidden / averaged | val_unseen views hidden / averaged " if blind else "")
@@ -37,8 +45,7 @@ for name in names:
     config, weights = runs / name / "config.yaml", runs / name / "best.weights.pt"
     train = (from_dict(yaml.safe_load(config.read_text()), str(config), saved=True) if config.is_file()
              else load_checkpoint(weights if weights.is_file() else BASE)["config"])
-    values = {field: getattr(train.model, f) if hasattr(train.model, f := field.removeprefix("model."))
-              else getattr(train, f) for field in columns}
+    values = {field: option(train, field) for field in columns}
     history = runs / name / "val_history.json"
     last = json.loads(history.read_text())[-1] if history.is_file() else {}
     rows[name] = {**values,
