@@ -17,7 +17,16 @@ from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
-from stratxplore.model.layers import CrossModalLayer, FastDropout, Linear, TextLayer, attend, grid_rows, on_grid_rows
+from stratxplore.model.layers import (
+    CrossModalLayer,
+    FastDropout,
+    Linear,
+    TextLayer,
+    Tokens,
+    attend,
+    grid_rows,
+    on_grid_rows,
+)
 from stratxplore.recovery.targets import (
     confidence_targets,
     off_course,
@@ -228,7 +237,10 @@ def test_the_local_branch_updating_only_stop_and_candidates_gives_the_same_outpu
         full, fast = model(batch, pretraining=True), model(batch)
     width = 1 + batch["cand_mask"].shape[1]
     assert full["local"].shape[1] == batch["local_mask"].shape[1] > width == fast["local"].shape[1]
-    assert torch.allclose(full["local"][:, :width], fast["local"], atol=1e-5)
+    updated = torch.as_tensor(batch["local_mask"][:, :width] & (batch["local_kind"][:, :width] < 2))
+    assert not updated.all()  # some rows have fewer candidates than the widest: views follow their last one
+    assert torch.allclose(full["local"][:, :width][updated], fast["local"][updated], atol=1e-5)
+    assert not fast["local"][~updated].any()  # the views among the first tokens are not computed
     for key in ("logits", "confidence"):
         assert torch.allclose(full[key], fast[key], atol=1e-5), key
     assert "deviation" in full and "deviation" not in fast
@@ -363,13 +375,57 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     for b in (None, bias):
         out, out_other = layer(x, mask, text, text_mask, b), layer(other, mask, text, text_mask, b)
         assert torch.allclose(out[mask], out_other[mask], atol=1e-6)
-    # The same bits as the layer written out with a full (B, heads, N, N) additive mask of zeros and -inf (+ bias).
+    # At the real tokens, the layer written out on the padded tokens with a full (B, heads, N, N) additive mask of
+    # zeros and -inf (+ bias); zeros at the padding, where nothing is computed.
     for b in (None, bias):
         additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf"))
         h = layer.norms[0](x + attend(layer.self_attn, layer.heads, x, x, additive if b is None else additive + b))
         h = layer.norms[1](h + layer.attend_text(h, text, text_mask))
-        assert torch.equal(layer(x, mask, text, text_mask, b), layer.norms[2](h + layer.ffn(h)))
+        out = layer(x, mask, text, text_mask, b)
+        assert torch.allclose(out[mask], layer.norms[2](h + layer.ffn(h))[mask], atol=1e-6)
+        assert not out[~mask].any()
     assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
+
+
+def test_packed_tokens_are_the_real_ones_in_order_and_unpack_with_zeros_at_the_padding():
+    x = torch.arange(2 * 4 * 3, dtype=torch.float32).reshape(2, 4, 3)
+    mask = torch.tensor([[True, True, False, False], [True, False, True, True]])
+    tokens = Tokens(mask)
+    assert torch.equal(tokens.pack(x), x[mask])
+    unpacked = tokens.unpack(tokens.pack(x))
+    assert torch.equal(unpacked[mask], x[mask]) and not unpacked[~mask].any()
+    assert torch.equal(tokens.map(lambda rows: rows + 1, x)[mask], x[mask] + 1)
+
+
+def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded_tokens():
+    """Against nn.MultiheadAttention and the FFN run on every token, padding included: the padding reaches
+    neither a real token's output nor any gradient."""
+    torch.manual_seed(0)
+    layer = CrossModalLayer(32, 4, 0.0).eval()
+    x, text = torch.randn(4, 7, 32), torch.randn(2, 9, 32, requires_grad=True)
+    mask, text_mask = torch.ones(4, 7, dtype=torch.bool), torch.ones(2, 9, dtype=torch.bool)
+    mask[1, 4:], mask[3, 2:], text_mask[0, 5:] = False, False, False
+    index = torch.tensor([0, 1, 0, 1])
+
+    def padded(x, text):
+        h = x + layer.self_attn(x, x, x, key_padding_mask=~mask, need_weights=False)[0]
+        h = layer.norms[0](h)
+        t = text[index]
+        h = layer.norms[1](h + layer.cross_attn(h, t, t, key_padding_mask=~text_mask[index], need_weights=False)[0])
+        return layer.norms[2](h + layer.ffn(h))
+
+    params = [p for p in layer.parameters()]
+    out = layer(x, mask, text, text_mask, text_index=index)
+    expected = padded(x, text)
+    assert torch.allclose(out[mask], expected[mask], atol=1e-5)
+    weights = torch.randn(out.shape)  # a loss on the real tokens only
+    grads = torch.autograd.grad((out * weights)[mask].sum(), [text, *params])
+    expected_grads = torch.autograd.grad((expected * weights)[mask].sum(), [text, *params])
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, expected_grads))
+    assert not grads[0][0, 5:].any()  # nothing flows to the instruction's padding
+    with torch.autocast("cpu", dtype=torch.bfloat16):  # packed rows padded to the grid's sizes, as in training
+        low = layer(x, mask, text, text_mask, text_index=index)
+    assert torch.allclose(low[mask].float(), expected[mask], atol=0.1) and not low[~mask].any()
 
 
 def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_others_load_as_saved():

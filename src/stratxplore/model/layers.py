@@ -13,6 +13,11 @@ row count of a batch of rollouts changes every batch.
 Several rows may share one instruction (the steps of a teacher-forced rollout in one batch): ``text`` holds each
 distinct instruction once and ``text_index`` (B,) says which one a row reads, so its keys and values are projected
 once per instruction, not once per row.
+
+The row-wise work (projections, FFN, LayerNorm, dropout) runs on the real tokens alone, packed (``Tokens``); only
+the attention sees the padding, through its mask. In a training batch of rollouts a third of the graph's tokens
+are padding, and more than half of the instruction's (padded to the longest): together with the local branch's
+views it is almost a third of a training batch's products. A layer's output is zero at the padding.
 """
 
 import torch
@@ -33,19 +38,23 @@ class CrossModalLayer(nn.Module):
 
     def forward(self, x, mask, text, text_mask, bias=None, text_index=None, queries=None):
         """x (B, N, H), mask (B, N) True = real token, text (U, L, H), text_mask (U, L), bias (B, heads, N, N),
-        text_index (B,) into the U instructions (None: U = B, row i reads instruction i). ``queries``: update only
-        the first Q tokens (keys and values still from all N), -> (B, Q, H); the same outputs there as without."""
-        n = x.shape[1]
-        q = n if queries is None else min(queries, n)
+        text_index (B,) into the U instructions (None: U = B, row i reads instruction i). ``queries`` (B, Q) True
+        = a real token to update among the first Q (keys and values still from all N), -> (B, Q, H): the same
+        outputs there as without, and zeros at the other tokens, as at the padding."""
+        q = x.shape[1] if queries is None else queries.shape[1]
+        keys = Tokens(mask)
+        rows = keys if queries is None else Tokens(queries)
         blocked = (~mask)[:, None, None, :]  # (B, 1, 1, N)
         if bias is None:  # one row of the mask per batch row, broadcast over heads and queries by the kernel
             float_mask = torch.zeros(blocked.shape, device=x.device).masked_fill(blocked, float("-inf"))
         else:  # (B, h, Q, N); filling the bias gives the bits of (0 or -inf) + bias without a tensor of zeros
             float_mask = bias[:, :, :q].float().masked_fill(blocked, float("-inf"))
-        x_q = x if q == n else x[:, :q]
-        x = self.norms[0](x_q + self.drop(attend(self.self_attn, self.heads, x_q, x, float_mask)))
-        x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index)))
-        return self.norms[2](x + self.drop(on_grid_rows(self.ffn, x)))
+        x_keys = keys.pack(x)  # (T, H)
+        x = x_keys if queries is None else rows.pack(x[:, :q])  # (T_Q, H)
+        x = self.norms[0](x + self.drop(attend(self.self_attn, self.heads, x, x_keys, float_mask, rows=rows,
+                                               source_rows=keys)))
+        x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index, rows)))
+        return rows.unpack(self.norms[2](x + self.drop(on_grid_rows(self.ffn, x))))
 
     def start_near_identity(self) -> None:
         """Zero the output maps of the three residual branches, so that the layer passes its input through its
@@ -56,38 +65,70 @@ class CrossModalLayer(nn.Module):
                 out.weight.zero_()
                 out.bias.zero_()
 
-    def attend_text(self, x, text, text_mask, text_index=None):
-        """``cross_attn`` with keys and values projected once per instruction. x (B, N, H), text (U, L, H)."""
+    def attend_text(self, x, text, text_mask, text_index=None, rows=None):
+        """``cross_attn`` with keys and values projected once per instruction, at its real tokens. x (B, N, H),
+        or with ``rows`` (a ``Tokens``) its real tokens packed (T, H); text (U, L, H)."""
         mask = text_mask if text_index is None else text_mask[text_index]
-        return attend(self.cross_attn, self.heads, x, text, mask[:, None, None, :], text_index)
+        words = Tokens(text_mask)
+        return attend(self.cross_attn, self.heads, x, words.pack(text), mask[:, None, None, :], text_index, rows,
+                      words)
 
 
-def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, index=None):
+def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, index=None, rows=None, source_rows=None):
     """``attn``'s weights and arithmetic (nn.MultiheadAttention's): queries from x (B, Q, H), keys and values
     from ``source`` (U, S, H), row i reading ``source[index[i]]`` (None: U = B, row i its own), ``mask``
-    (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H).
+    (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H). With ``rows`` (``source_rows``), a
+    ``Tokens``, x (source) holds only its real tokens, packed, and so does the output: the projections run on
+    those alone, and only the attention itself sees the padding.
 
     The projections may run in bfloat16 (autocast); the attention itself always runs in float32, where a
     CPU's fused kernel is several times faster in its backward than in bfloat16."""
-    (b, nq, hidden), w, bias = x.shape, attn.in_proj_weight, attn.in_proj_bias
+    hidden, w, bias = attn.embed_dim, attn.in_proj_weight, attn.in_proj_bias
     if x is source:  # one product for all three (autocast casts the whole weight once per forward)
         q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
     else:
         q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
         kv = padded_linear(source, w[hidden:], bias[hidden:])  # (U, S, 2H)
-    with torch.autocast(x.device.type, enabled=False):
+    with torch.autocast(q.device.type, enabled=False):
         q, kv = q.float(), kv.float()
+        if rows is not None:
+            q = rows.unpack(q)
+        if source_rows is not None:
+            kv = source_rows.unpack(kv)
         if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
             # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
             kv = kv.index_select(0, index)  # (B, S, 2H)
         k, v = kv.chunk(2, -1)
+        b, nq = q.shape[:2]
 
         def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
             return t.reshape(b, -1, heads, hidden // heads).transpose(1, 2)
 
         out = F.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=mask)
-    out = out.transpose(1, 2).reshape(b, nq, hidden)
+        out = out.transpose(1, 2).reshape(b, nq, hidden)
+        if rows is not None:
+            out = rows.pack(out)
     return padded_linear(out, attn.out_proj.weight, attn.out_proj.bias)
+
+
+class Tokens:
+    """The real tokens of a padded batch, from its (B, N) mask: ``pack`` keeps them, (B, N, D) -> (T, D), and
+    ``unpack`` puts T rows back, with zeros at the padding."""
+
+    def __init__(self, mask: torch.Tensor):
+        self.shape = mask.shape
+        self.index = mask.reshape(-1).nonzero().squeeze(1)  # (T,) into the B * N flattened tokens
+
+    def pack(self, x: torch.Tensor) -> torch.Tensor:
+        return x.reshape(-1, x.shape[-1]).index_select(0, self.index)
+
+    def unpack(self, rows: torch.Tensor) -> torch.Tensor:
+        b, n = self.shape
+        return rows.new_zeros(b * n, rows.shape[-1]).index_copy(0, self.index, rows).view(b, n, -1)
+
+    def map(self, fn, x: torch.Tensor) -> torch.Tensor:
+        """``fn`` (a row-wise map) of the real tokens of x (B, N, D), zeros at the padding."""
+        return self.unpack(fn(self.pack(x)))
 
 
 class TextLayer(nn.Module):
@@ -108,10 +149,13 @@ class TextLayer(nn.Module):
                 out.bias.zero_()
 
     def forward(self, x, mask):
-        """x (U, L, H), mask (U, L) True = real token -> (U, L, H)."""
+        """x (U, L, H), mask (U, L) True = real token -> (U, L, H), zeros at the padding."""
+        words = Tokens(mask)
+        x = words.pack(x)  # (T, H)
         y = self.norms[0](x)
-        x = x + self.drop(attend(self.self_attn, self.heads, y, y, mask[:, None, None, :]))
-        return x + self.drop(on_grid_rows(self.ffn, self.norms[1](x)))
+        x = x + self.drop(attend(self.self_attn, self.heads, y, y, mask[:, None, None, :], rows=words,
+                                 source_rows=words))
+        return words.unpack(x + self.drop(on_grid_rows(self.ffn, self.norms[1](x))))
 
 
 class FastDropout(nn.Module):

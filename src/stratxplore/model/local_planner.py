@@ -29,11 +29,13 @@ class LocalPlanner(nn.Module):
     def forward(self, feats, angle, kind, mask, text, text_mask, step=None, text_index=None, queries=None):
         """feats (B, T, F), angle (B, T, 4 or 8) [cos h, sin h, cos e, sin e] or polar (then, with ``geometry``,
         a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), step (B,) -> (B, T, H).
-        ``queries``: the last layer updates only the first Q tokens (stop and candidates), -> (B, Q, H)."""
+        ``queries``: the last layer updates only the stop and candidate tokens, the first Q, -> (B, Q, H) (zeros
+        at the context tokens among them)."""
         x = self.feat(feats) + self.angle(angle) + self.kind(kind)
         if self.step is not None:
             x = x + self.step(step.clamp(max=self.max_steps + 1))[:, None]
+        updated = None if queries is None else mask[:, :queries] & (kind[:, :queries] < 2)  # (B, Q)
         for i, layer in enumerate(self.layers):
             x = layer(x, mask, text, text_mask, text_index=text_index,
-                      queries=queries if i == len(self.layers) - 1 else None)
+                      queries=updated if i == len(self.layers) - 1 else None)
         return x

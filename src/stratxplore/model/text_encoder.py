@@ -14,7 +14,7 @@ from torch import nn
 
 from ..data.io import atomic_write
 from .config import ModelConfig
-from .layers import Linear, TextLayer
+from .layers import Linear, TextLayer, Tokens
 
 # Instructions whose adapted tokens are kept at inference (about 120 KB each): far more than one batch of
 # episodes holds, so a rollout never recomputes them.
@@ -72,11 +72,11 @@ class TextEncoder(nn.Module):
         gradients) the projected and adapted tokens are cached too: they are the same at every decision step of
         an episode, and recomputing them took a sixth of a rollout's time with one adapter layer."""
         if not self.frozen:
-            return self.adapted(self.proj(self.encode_tokens(ids, mask)), mask)
+            return self.adapted(self.projected(self.encode_tokens(ids, mask), mask), mask)
         lengths = mask.sum(1).tolist()
         keys = token_keys(ids, lengths)
         if self.training or torch.is_grad_enabled():
-            return self.adapted(self.proj(self.raw(ids, mask, keys)), mask)
+            return self.adapted(self.projected(self.raw(ids, mask, keys), mask), mask)
         version = self.weights_version()
         if version != self._adapted_version or len(self._adapted) > ADAPTED_CACHE:
             self._adapted.clear()  # new weights (or a full cache): what was cached is no longer their output
@@ -85,8 +85,8 @@ class TextEncoder(nn.Module):
         if missing:
             width = max(lengths[i] for i in missing)
             sub_mask = mask[missing, :width]
-            out = self.adapted(self.proj(self.raw(ids[missing, :width], sub_mask, [keys[i] for i in missing])),
-                               sub_mask)
+            out = self.adapted(self.projected(self.raw(ids[missing, :width], sub_mask, [keys[i] for i in missing]),
+                                              sub_mask), sub_mask)
             for j, i in enumerate(missing):
                 self._adapted[keys[i]] = out[j, : lengths[i]]
         text = ids.new_zeros(ids.shape[0], ids.shape[1], self.proj.weight.shape[0], dtype=torch.float32)
@@ -115,6 +115,10 @@ class TextEncoder(nn.Module):
         (both write in place, which bumps a tensor's version) or a replaced parameter."""
         params = [*self.proj.parameters(), *self.adapter.parameters()]
         return tuple((id(p), p._version) for p in params)
+
+    def projected(self, tokens: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        """(B, L, text_dim) -> (B, L, hidden): ``proj`` at the real tokens, zeros at the padding."""
+        return Tokens(mask).map(self.proj, tokens)
 
     def adapted(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """(B, L, hidden) through ``text_adapter_layers``, which the cache stays in front of."""
