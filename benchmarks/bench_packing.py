@@ -8,7 +8,8 @@ went through them) on the same config, episodes and machine.
 
 Both sides run the same script in a fresh process (the baseline from a git worktree of REV, with that commit's
 own ``ImitationBench``), which times a second pass over the episodes (text encodings and teacher-forced rows
-cached, as from a run's second epoch). ``--rounds R`` alternates the two R times and reports the median ratio.
+cached, as from a run's second epoch), then counts the products of the first 8 batches (``FlopCounterMode``).
+``--rounds R`` alternates the two R times and reports the median ratio.
 """
 
 import argparse
@@ -21,6 +22,7 @@ BASELINE_REV = "59c303d"  # the last commit before the packed tokens
 # Runs on either commit's package and benchmarks folder: the API it uses did not change between them.
 SCRIPT = """
 import json, sys, time
+from torch.utils.flop_counter import FlopCounterMode
 sys.path.insert(0, "benchmarks")
 from _common import ImitationBench
 import stratxplore
@@ -32,7 +34,11 @@ shards = bench.shards(n)
 bench.train(shards)  # the first pass fills the caches
 start = time.perf_counter()
 bench.train(shards)
-print(json.dumps({"episodes_per_s": len(shards) * config.batch_size / (time.perf_counter() - start),
+rate = len(shards) * config.batch_size / (time.perf_counter() - start)
+counter = FlopCounterMode(display=False)  # after the timing: counting slows every operation
+with counter:
+    bench.train(shards[:8])
+print(json.dumps({"episodes_per_s": rate, "gflop_per_batch": counter.get_total_flops() / len(shards[:8]) / 1e9,
                   "code": stratxplore.__file__}))
 """
 
@@ -48,11 +54,12 @@ def main():
     rounds = []
     with Worktree(args.baseline_rev) as baseline:
         for _ in range(args.rounds):
-            theirs = baseline.run(SCRIPT, config, args.episodes)["episodes_per_s"]
-            ours = run_script(SCRIPT, config, args.episodes)["episodes_per_s"]
+            base, new = baseline.run(SCRIPT, config, args.episodes), run_script(SCRIPT, config, args.episodes)
+            theirs, ours = base["episodes_per_s"], new["episodes_per_s"]
             rounds.append((theirs, ours))
-            print(f"{args.baseline_rev} {theirs:.1f} -> current {ours:.1f} episodes/s ({ours / theirs:.2f}x)",
-                  flush=True)
+            print(f"{args.baseline_rev} {theirs:.1f} -> current {ours:.1f} episodes/s ({ours / theirs:.2f}x); "
+                  f"{base['gflop_per_batch']:.1f} -> {new['gflop_per_batch']:.1f} GFLOP a batch (forward and "
+                  f"backward, the first 8)", flush=True)
     ratios = [ours / theirs for theirs, ours in rounds]
     print(f"{args.config}, {args.episodes} episodes, {args.rounds} rounds: median {statistics.median(ratios):.2f}x "
           f"the code of {args.baseline_rev} (min {min(ratios):.2f}x, max {max(ratios):.2f}x)")
