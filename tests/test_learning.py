@@ -394,7 +394,8 @@ def test_packed_tokens_are_the_real_ones_in_order_and_unpack_with_zeros_at_the_p
     assert torch.equal(tokens.pack(x), x[mask])
     unpacked = tokens.unpack(tokens.pack(x))
     assert torch.equal(unpacked[mask], x[mask]) and not unpacked[~mask].any()
-    assert torch.equal(tokens.map(lambda rows: rows + 1, x)[mask], x[mask] + 1)
+    shifted = tokens.map(lambda rows: rows + 1, x)
+    assert torch.equal(shifted[mask], x[mask] + 1) and not shifted[~mask].any()
 
 
 def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded_tokens():
@@ -414,7 +415,7 @@ def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded
         h = layer.norms[1](h + layer.cross_attn(h, t, t, key_padding_mask=~text_mask[index], need_weights=False)[0])
         return layer.norms[2](h + layer.ffn(h))
 
-    params = [p for p in layer.parameters()]
+    params = list(layer.parameters())
     out = layer(x, mask, text, text_mask, text_index=index)
     expected = padded(x, text)
     assert torch.allclose(out[mask], expected[mask], atol=1e-5)

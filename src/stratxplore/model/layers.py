@@ -15,9 +15,9 @@ distinct instruction once and ``text_index`` (B,) says which one a row reads, so
 once per instruction, not once per row.
 
 The row-wise work (projections, FFN, LayerNorm, dropout) runs on the real tokens alone, packed (``Tokens``); only
-the attention sees the padding, through its mask. In a training batch of rollouts a third of the graph's tokens
-are padding, and more than half of the instruction's (padded to the longest): together with the local branch's
-views it is almost a third of a training batch's products. A layer's output is zero at the padding.
+the attention sees the padding, through its mask. A batch of rollouts pads every graph to its largest and every
+instruction to its longest: with the local branch's views among its first tokens, that was almost a third of a
+training batch's products (``benchmarks/bench_packing.py``). A layer's output is zero at the padding.
 """
 
 import torch
