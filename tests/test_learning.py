@@ -10,6 +10,7 @@ import torch
 import torch.nn.functional as F
 
 from conftest import TINY, make_graph, tiny_policy
+from stratxplore.agents.compass import opening_bias
 from stratxplore.agents.mirror import mirror_rows, swap_left_right
 from stratxplore.agents.neural import NeuralPolicy
 from stratxplore.data.r2r import Episode
@@ -745,6 +746,46 @@ def test_the_mirror_ensemble_judges_a_house_and_its_mirror_image_alike():
     with pytest.raises(ValueError, match="panorama"):
         NeuralPolicy(tiny_policy(views, {"toy": graph}, local_branch="objects").model, views, {"toy": graph},
                      mirror_ensemble=True).forward({}, [text])
+
+
+def test_the_opening_bias_is_beta_cos_of_each_candidate_to_the_named_turn_at_first_steps_only():
+    headings = torch.tensor([0.0, math.pi / 2, -math.pi / 2, math.pi])  # ahead, right, left, behind
+    angles = torch.stack([headings.cos(), headings.sin()], -1).expand(4, 4, 2)
+    mask = torch.tensor([[True] * 4, [True] * 4, [True] * 4, [True, True, False, False]])
+    texts = ["Turn left at the sofa.", "Walk past the sofa.", "Turn around.", "Turn right and stop."]
+    bias = opening_bias(angles, mask, torch.tensor([0, 0, 1, 0]), texts, 1.5)
+    assert torch.allclose(bias[0], torch.tensor([0.0, -1.5, 1.5, 0.0]), atol=1e-6)  # left: +beta west, -beta east
+    assert bias[1].abs().max() == 0 and bias[2].abs().max() == 0  # no named move; not the first step
+    assert torch.allclose(bias[3], torch.tensor([0.0, 1.5, 0.0, 0.0]), atol=1e-6)  # right, padding left at zero
+
+
+def test_the_opening_prior_moves_only_the_first_steps_candidate_scores():
+    """On a junction (v1 east, v2 north up stairs, v3 west; the agent faces north), "turn left" raises the west
+    node's fused score by beta and lowers the east one's by beta at the first step; the second step, and an
+    instruction that names no move, score as without the prior."""
+    graphs = {"toy": junction_with_stairs()}
+    views = lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32)  # noqa: E731
+    model = tiny_policy(views, graphs).model
+
+    def scores(instruction, beta):
+        policy, env = NeuralPolicy(model, views, graphs, opening_prior=beta), BatchEnv(graphs)
+        obs = env.reset([Episode("toy_0", "toy", 0, ("v0", "v1", "v4"), 0.0, instruction)])
+        policy.reset(obs)
+        steps = []
+        for move in ("v1", None):
+            with torch.no_grad():
+                logits = policy.forward(policy.inputs(obs), [instruction])["logits"][0]
+            steps.append(dict(zip(["stop", *policy.maps["toy_0"].nodes], logits.tolist())))
+            obs = env.step([move])
+        return steps
+
+    text = "turn left and walk up the stairs"
+    (first, second), (first_0, second_0) = scores(text, 1.5), scores(text, 0.0)
+    assert first["v0"] == first_0["v0"] == float("-inf")  # where the agent stands: no move
+    change = {node: first[node] - first_0[node] for node in first if node != "v0"}
+    assert change == pytest.approx({"stop": 0.0, "v1": -1.5, "v2": 0.0, "v3": 1.5}, abs=1e-5)
+    assert second == pytest.approx(second_0)
+    assert scores("walk up the stairs", 1.5)[0] == pytest.approx(scores("walk up the stairs", 0.0)[0])
 
 
 def test_the_mirrored_episodes_of_a_batch_are_drawn_by_seed_and_instruction(val_seen):

@@ -8,10 +8,11 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from stratxplore.agents.compass import opening
 from stratxplore.agents.mirror import swap_left_right
 from stratxplore.cli.main import main
 from stratxplore.experiments.confidence_study import confidence_study, off_course_f1, reliability, roc_auc
-from stratxplore.experiments.planner_study import direction, opening
+from stratxplore.experiments.planner_study import direction
 from stratxplore.experiments.step_log import Step
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"

@@ -31,6 +31,7 @@ class AgentOptions:
     # The planner's DUET end: an episode that reaches this many actions ends at its most stop-worthy visited node.
     step_limit: int | None = None
     mirror_ensemble: bool = False  # the planner averages each step over it and its left-right reflection
+    opening_prior: float = 0.0  # beta of the planner's first-step prior toward the opening's turn (agents.compass)
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()  # the paper's, or RecoveryConfig.released()
     # The switch chosen on val_seen by ``study recovery --calibrate``: stratxplore's saved beside its checkpoint,
@@ -115,7 +116,8 @@ class AgentFactory:
         return NeuralPolicy.from_checkpoint(Path(self.options.checkpoint), self.source, self.graphs,
                                             observations=self.observations, features=self.options.features,
                                             device=self.options.device, step_limit=self.options.step_limit,
-                                            mirror_ensemble=self.options.mirror_ensemble)
+                                            mirror_ensemble=self.options.mirror_ensemble,
+                                            opening_prior=self.options.opening_prior)
 
 
 def make_agent(name: str, source: DataSource, graphs: GraphStore, options: AgentOptions = AgentOptions()) -> Agent:

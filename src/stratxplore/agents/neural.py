@@ -21,6 +21,7 @@ from ..env.graph import NavGraph
 from ..features.provider import ObjectObservations
 from ..model.config import ModelConfig
 from ..model.weights import load_planner
+from .compass import opening_bias
 from .mirror import mirror_rows, padded_text, swap_left_right
 from .neural_state import TopoMap, collate
 from .policy import PolicyOutput
@@ -71,7 +72,8 @@ class NeuralPolicy:
     episode_fields = ("maps", "stop_probability")  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, model, views: Views, graphs: Mapping[str, NavGraph], tokenizer: WordPieceTokenizer | None = None,
-                 context=None, coverage: bool = True, step_limit: int | None = None, mirror_ensemble: bool = False):
+                 context=None, coverage: bool = True, step_limit: int | None = None, mirror_ensemble: bool = False,
+                 opening_prior: float = 0.0):
         """``views(scan, viewpoint) -> (36, F)`` gives view features (``ObjectObservations.views`` or a store);
         ``context(scan, node, heading) -> (features, positions)`` the local tokens when the local branch is not the
         panorama (the BEV grid's cells, or one token per object);
@@ -79,9 +81,11 @@ class NeuralPolicy:
         ``step_limit``: DUET's end of an episode that reaches its last action without stopping: it goes to the
         visited node where the stop probability was highest (as last scored there) and ends there.
         ``mirror_ensemble``: each step scored as it is and reflected left to right, averaged (``forward``).
+        ``opening_prior``: beta of the first step's prior toward the move the instruction's opening names
+        (``agents.compass``; 0: none, the paper's planner).
         Batch tensors go to the device the model is on."""
         self.model, self.views, self.graphs, self.context, self.coverage = model, views, graphs, context, coverage
-        self.step_limit, self.mirror_ensemble = step_limit, mirror_ensemble
+        self.step_limit, self.mirror_ensemble, self.opening_prior = step_limit, mirror_ensemble, opening_prior
         self.tokenizer = tokenizer or WordPieceTokenizer()
         self.maps: dict[str, TopoMap] = {}
         self.stop_probability: dict[str, dict[str, float]] = {}  # per episode, per visited viewpoint
@@ -93,7 +97,8 @@ class NeuralPolicy:
     def from_checkpoint(cls, path: str | os.PathLike, source: DataSource, graphs: Mapping[str, NavGraph], *,
                         observations: Callable[[str], ObjectObservations] | None = None,
                         features: str | os.PathLike | None = None, device: str = "cpu",
-                        step_limit: int | None = None, mirror_ensemble: bool = False) -> "NeuralPolicy":
+                        step_limit: int | None = None, mirror_ensemble: bool = False,
+                        opening_prior: float = 0.0) -> "NeuralPolicy":
         """The planner of a checkpoint or weights file (read weights-only), with its view features: ``features``
         (an HDF5 store), else the store the run was trained on, else the object annotations embedded as the run
         embedded them. ``observations(embedding)`` gives those (built here when not given); the policy keeps them
@@ -110,7 +115,8 @@ class NeuralPolicy:
         views = (object_views(objects, source, graphs, run.get("view_objects", "annotated")) if features is None
                  else store_views(Path(features), model.config.feature_dim))
         policy = cls(model, views, graphs, context=local_context(model.config, source, graphs, objects),
-                     coverage=features is None, step_limit=step_limit, mirror_ensemble=mirror_ensemble)
+                     coverage=features is None, step_limit=step_limit, mirror_ensemble=mirror_ensemble,
+                     opening_prior=opening_prior)
         policy.observations = objects
         return policy
 
@@ -150,12 +156,20 @@ class NeuralPolicy:
         return {k: v.to(self.device, non_blocking=True) for k, v in batch.items()}
 
     def forward(self, batch: dict, instructions: Sequence[str]) -> dict:
-        """The planner's outputs for ``batch``, one step of agents whose rows hold ``instructions``. With
-        ``mirror_ensemble`` a test-time augmentation at the cost of a second pass: the candidates' probabilities and
-        confidences are the means over the step as it is and reflected left to right (``agents.mirror``), so a turn
-        is judged the same way whichever side it lies on."""
-        if not self.mirror_ensemble:
-            return self.model(batch)
+        """The planner's outputs for ``batch``, one step of agents whose rows hold ``instructions``, with the
+        ``mirror_ensemble`` and the ``opening_prior`` where they are on."""
+        out = self.ensemble(batch, instructions) if self.mirror_ensemble else self.model(batch)
+        if not self.opening_prior:
+            return out
+        c = batch["cand_mask"].shape[1]
+        bias = opening_bias(batch["local_angle"][:, 1:1 + c], batch["cand_mask"], batch["local_step"],
+                            instructions, self.opening_prior)  # (B, C)
+        return {**out, "logits": out["logits"].float().scatter_add(1, batch["cand_node"], bias)}
+
+    def ensemble(self, batch: dict, instructions: Sequence[str]) -> dict:
+        """A test-time augmentation at the cost of a second pass: the candidates' probabilities and confidences
+        are the means over the step as it is and reflected left to right (``agents.mirror``), so a turn is judged
+        the same way whichever side it lies on."""
         if self.model.config.local_branch != "panorama":
             raise ValueError("the mirror ensemble reflects the panorama branch only (model.local_branch)")
         out = self.model(batch)

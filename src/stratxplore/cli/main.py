@@ -239,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--max-steps", type=int, default=15)
         p.add_argument("--json", type=Path, help="also write the figures as JSON here")
         p.add_argument("--device", default="cpu")
-        _mirror_arg(p)
+        _inference_args(p)
         if name == "planner":
             p.add_argument("--train-episodes", type=int, default=200, help="the train sample's size")
         else:
@@ -338,13 +338,17 @@ def _planner_args(p):
     p.add_argument("--stop-at-best", action="store_true",
                    help="DUET's end: an episode that reaches --max-steps ends at the visited node where the planner's "
                         "stop probability was highest")
-    _mirror_arg(p)
+    _inference_args(p)
 
 
-def _mirror_arg(p):
+def _inference_args(p):
     p.add_argument("--mirror-ensemble", action="store_true",
                    help="score each step as it is and reflected left to right (left/right swapped in the "
                         "instruction), averaged: a second pass per step")
+    p.add_argument("--opening-prior", type=float, default=0.0, metavar="BETA",
+                   help="at the first step, multiply the planner's probability of each candidate by "
+                        "exp(BETA cos(its heading - the heading the instruction's opening names)), where the "
+                        "opening names one (\"turn left\", \"turn around\", \"walk straight\"...); 0: none")
 
 
 def _switch_args(p):
@@ -473,7 +477,7 @@ def _factory(args, source, graphs) -> AgentFactory:
         features=getattr(args, "features", None), device=getattr(args, "device", "cpu"),
         recovery=getattr(args, "recovery", False),
         step_limit=args.max_steps if getattr(args, "stop_at_best", False) else None,
-        mirror_ensemble=getattr(args, "mirror_ensemble", False),
+        mirror_ensemble=getattr(args, "mirror_ensemble", False), opening_prior=getattr(args, "opening_prior", 0.0),
         recovery_config=RecoveryConfig.released() if released else RecoveryConfig(),
         chosen_switch=not getattr(args, "paper_switch", False), dataset=getattr(args, "dataset", "r2r"),
         recovery_overrides=_switch_overrides(args)))
@@ -745,7 +749,8 @@ def _study_planner(args) -> int:
     source, graphs = _context(args)
     result = run_planner_study(args.checkpoint, args.split, source, graphs, episodes=args.episodes,
                                train_episodes=args.train_episodes, max_steps=args.max_steps, device=args.device,
-                               mirror_ensemble=args.mirror_ensemble, progress=not args.quiet)
+                               mirror_ensemble=args.mirror_ensemble, opening_prior=args.opening_prior,
+                               progress=not args.quiet)
     print(planner_summary(result, args.split))
     if args.json:
         write_json_atomic(args.json, result, indent=2)
@@ -759,7 +764,8 @@ def _study_confidence(args) -> int:
     source, graphs = _context(args)
     result = run_confidence_study(args.checkpoint, args.split, source, graphs, episodes=args.episodes,
                                   max_steps=args.max_steps, device=args.device,
-                                  mirror_ensemble=args.mirror_ensemble, progress=not args.quiet)
+                                  mirror_ensemble=args.mirror_ensemble, opening_prior=args.opening_prior,
+                                  progress=not args.quiet)
     title = f"Recovery confidence on {args.split}"
     print(confidence_summary(result, title))
     if args.json:

@@ -92,10 +92,12 @@ def reliability_png(result: dict, path, title: str) -> None:
 
 
 def run_confidence_study(checkpoint, split: str, source, graphs, episodes: int | None = None, max_steps: int = 15,
-                         device: str = "cpu", mirror_ensemble: bool = False, progress: bool = True) -> dict:
+                         device: str = "cpu", mirror_ensemble: bool = False, opening_prior: float = 0.0,
+                         progress: bool = True) -> dict:
     """The study of a checkpoint's planner on (a fixed sample of) a split, acting greedily."""
     from ..agents.neural import NeuralPolicy
 
-    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble)
+    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble,
+                                          opening_prior=opening_prior)
     sample = split_sample(source, graphs, split, episodes)
     return confidence_study(greedy_steps(policy, sample, graphs, max_steps, progress=progress))

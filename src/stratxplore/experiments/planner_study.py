@@ -10,13 +10,13 @@ The swap test: in teacher-forced states whose right node lies to the side and wh
 """
 
 import math
-import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 
 import torch
 from tqdm import tqdm
 
+from ..agents.compass import COMPASS, OPENINGS, opening
 from ..agents.mirror import SIDES, padded_text, swap_left_right
 from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
@@ -25,22 +25,6 @@ from ..env.graph import NavGraph
 from ..train.first_view_dropout import hide_first_views
 from ..train.imitation import first_hop_slots, teacher_targets
 from .step_log import Step, greedy_steps, split_sample
-
-# How an instruction opens, for the first decision: it names the first turn, or leaves it to the scene.
-OPENINGS = (("turn around", re.compile(r"^\W*(turn|spin|head)\s+(around|back)\b", re.IGNORECASE)),
-            ("turn left", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?left\b", re.IGNORECASE)),
-            ("turn right", re.compile(r"^\W*(turn|go|head|veer|bear)\s+(to\s+(your|the)\s+)?right\b",
-                                      re.IGNORECASE)),
-            ("straight", re.compile(r"^\W*(walk|go|head|move|continue)\s+(straight|forward)\b", re.IGNORECASE)))
-
-
-# The direction each opening names, relative to the agent's heading (clockwise positive: right is +90 degrees).
-COMPASS = {"turn around": math.pi, "turn left": -math.pi / 2, "turn right": math.pi / 2, "straight": 0.0}
-
-
-def opening(text: str) -> str:
-    """The first move an instruction names in its opening words (``OPENINGS``), or "other"."""
-    return next((name for name, pattern in OPENINGS if pattern.search(text)), "other")
 
 
 def direction(cos_h: float, sin_h: float) -> str:
@@ -230,9 +214,10 @@ def planner_summary(result: dict, split: str) -> str:
 
 def run_planner_study(checkpoint, split: str, source, graphs, episodes: int | None = None, train_episodes: int = 200,
                       max_steps: int = 15, device: str = "cpu", mirror_ensemble: bool = False,
-                      progress: bool = True) -> dict:
+                      opening_prior: float = 0.0, progress: bool = True) -> dict:
     """The study of a checkpoint's planner on (a fixed sample of) a split and a train sample."""
-    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble)
+    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble,
+                                          opening_prior=opening_prior)
     sample = split_sample(source, graphs, split, episodes)
     states = teacher_forced_states(policy, sample, graphs, max_steps, progress=progress)
     train = [] if split == "train" else teacher_forced_states(

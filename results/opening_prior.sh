@@ -1,0 +1,92 @@
+#!/usr/bin/env bash
+# The opening prior (`--opening-prior BETA`, agents/compass.py; not the paper's): at the first step the committed
+# planner's probability of each candidate is multiplied by exp(BETA cos(its heading - the heading the instruction's
+# opening names)), where the opening names a move ("turn left", "turn around", "walk straight"...). BETA is chosen
+# on val_seen by first-step accuracy (`study planner --max-steps 1`; the first of equals, the smallest), then the
+# chosen one is run on both whole splits (neural and stratxplore, the switch saved beside the checkpoint) and in the
+# whole planner study of val_unseen, against the same checkpoint without it (results/default/ and
+# results/studies/planner_val_unseen.json, from `bash results/evaluate_default.sh` and `study planner`).
+# usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json}; 19 min on 2 AVX2 cores)
+set -euo pipefail
+out=${1:-runs/opening_prior}
+ckpt=results/checkpoints/default.weights.pt
+betas=(0 0.5 1 1.5 2 3)
+mkdir -p "$out"
+for beta in "${betas[@]}"; do
+  for split in val_seen val_unseen; do
+    [ -f "$out/first_${split}_${beta}.json" ] || stratxplore study planner --checkpoint "$ckpt" --split "$split" \
+      --max-steps 1 --opening-prior "$beta" --quiet --json "$out/first_${split}_${beta}.json" > /dev/null
+  done
+done
+chosen=$(python - "$out" "${betas[@]}" <<'PY'
+import json, sys
+out, betas = sys.argv[1], sys.argv[2:]
+first = [json.load(open(f"{out}/first_val_seen_{b}.json"))["first_step"]["accuracy"] for b in betas]
+print(betas[first.index(max(first))])
+PY
+)
+echo "chosen on val_seen: beta $chosen"
+if [ ! -f "$out/seconds" ]; then
+  start=$(date +%s)
+  bash "$(dirname "$0")/evaluate_default.sh" "$ckpt" "$out" --opening-prior "$chosen"
+  echo "$(( $(date +%s) - start ))" > "$out/seconds"
+fi
+[ -f "$out/planner_val_unseen.json" ] || stratxplore study planner --checkpoint "$ckpt" --split val_unseen \
+  --opening-prior "$chosen" --quiet --json "$out/planner_val_unseen.json" > /dev/null
+python - "$out" "$chosen" "${betas[@]}" <<'PY'
+import json, sys
+from pathlib import Path
+from stratxplore.agents.compass import COMPASS
+from stratxplore.data.io import atomic_write, write_json_atomic
+out, chosen, betas = Path(sys.argv[1]), sys.argv[2], sys.argv[3:]
+splits = ("val_seen", "val_unseen")
+
+
+def named(study):  # first-step accuracy where the opening names a move
+    rows = [study["first_step_by_opening"][name] for name in COMPASS]
+    states = sum(r["states"] for r in rows)
+    return round(sum(r["states"] * r["accuracy"] for r in rows) / states, 4), states
+
+
+sweep = {}
+for beta in betas:
+    studies = {s: json.loads((out / f"first_{s}_{beta}.json").read_text()) for s in splits}
+    sweep[beta] = {s: {"first_step": studies[s]["first_step"]["accuracy"], "named": named(studies[s])[0]}
+                   for s in splits}
+counts = {s: named(json.loads((out / f"first_{s}_0.json").read_text()))[1] for s in splits}
+lines = ["First-step accuracy with the opening prior, by BETA (`study planner --max-steps 1 --opening-prior BETA`), "
+         "over every first step and over those whose opening names a move "
+         f"({counts['val_seen']} of val_seen's, {counts['val_unseen']} of val_unseen's). "
+         f"BETA is chosen on val_seen: {chosen}.", "",
+         "| BETA | val_seen first step | val_seen, opening names a move | val_unseen first step "
+         "| val_unseen, opening names a move |", "|---:|---:|---:|---:|---:|"]
+for beta, r in sweep.items():
+    mark = " (chosen)" if beta == chosen else ""
+    lines.append(f"| {beta}{mark} | {r['val_seen']['first_step']} | {r['val_seen']['named']} | "
+                 f"{r['val_unseen']['first_step']} | {r['val_unseen']['named']} |")
+runs = {"without": (Path("results/default"), Path("results/studies/planner_val_unseen.json")),
+        f"BETA {chosen}": (out, out / "planner_val_unseen.json")}
+rows = {}
+for name, (metrics, planner) in runs.items():
+    row = {f"{a}_{s}": {k: round(v, 2) for k, v in json.loads((metrics / f"{a}_{s}_metrics.json").read_text()).items()
+                        if k in ("sr", "spl")} for a in ("neural", "stratxplore") for s in splits}
+    study = json.loads(planner.read_text())
+    row.update(first_step=study["first_step"]["accuracy"], behind=study["by_direction"]["behind"]["accuracy"],
+               swap=study["left_right_swap"]["moved_the_right_way"],
+               teacher_forced=study["teacher_forced_accuracy"]["val_unseen"]["accuracy"])
+    rows[name] = row
+cells = lambda r, k: f"{r[k]['sr']:.2f} / {r[k]['spl']:.2f}"  # noqa: E731
+lines += ["", "| planner | neural val_seen | stratxplore val_seen | neural val_unseen | stratxplore val_unseen "
+          "| val_unseen first step | behind | left/right swap | teacher-forced step |", "|---|" + "---:|" * 8]
+for name, r in rows.items():
+    lines.append(f"| {name} | {cells(r, 'neural_val_seen')} | {cells(r, 'stratxplore_val_seen')} | "
+                 f"{cells(r, 'neural_val_unseen')} | {cells(r, 'stratxplore_val_unseen')} | {r['first_step']} | "
+                 f"{r['behind']} | {r['swap']} | {r['teacher_forced']} |")
+seconds = int((out / "seconds").read_text())
+lines += ["", f"SR / SPL on the whole splits (max 15 actions); the planner study on the whole of val_unseen. The four "
+          f"runs with the prior took {seconds / 60:.1f} min."]
+write_json_atomic(Path("results/opening_prior.json"), {"chosen": float(chosen), "sweep": sweep, "rows": rows,
+                                                       "seconds": seconds}, indent=2)
+atomic_write(Path("results/opening_prior.md"), lambda f: f.write("\n".join(lines) + "\n"))
+print("\n".join(lines))
+PY
