@@ -128,6 +128,33 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+def test_an_overwhelming_opening_prior_makes_the_first_move_the_compasss(source, graphs, val_seen):
+    """On real episodes whose opening names a move, the committed planner with a prior far larger than its own
+    scores takes the compass's candidate at the first step, and it takes its own choice where the prior is 0."""
+    import torch
+
+    from stratxplore.agents.compass import COMPASS
+    from stratxplore.agents.neural import NeuralPolicy
+    from stratxplore.env.batch import BatchEnv
+    from stratxplore.experiments.planner_study import compass_choice
+
+    named = [e for e in val_seen if opening(e.instruction) in COMPASS][:12]
+    first = {}
+    for beta in (0.0, 1000.0):
+        policy = NeuralPolicy.from_checkpoint(CHECKPOINT, source, graphs, opening_prior=beta)
+        obs = BatchEnv(graphs).reset(named)
+        policy.reset(obs)
+        with torch.no_grad():
+            batch = policy.inputs(obs)
+            first[beta] = policy.forward(batch, [e.instruction for e in named])["logits"].argmax(-1).tolist()
+    # the node of the candidate nearest the named heading (compass_choice: a 1-based slot)
+    compass = [int(batch["cand_node"][i, compass_choice(batch["local_angle"][i, 1:1 + len(o.candidates)],
+                                                        COMPASS[opening(o.episode.instruction)]) - 1])
+               for i, o in enumerate(obs)]
+    assert first[1000.0] == compass
+    assert first[0.0] != compass  # the planner alone is not the compass on these
+
+
 def test_the_right_first_moves_view_is_empty_exactly_where_no_annotated_object_lies_in_it(source, graphs, val_seen):
     from stratxplore.agents.neural import NeuralPolicy
     from stratxplore.data.objects import load_objects
