@@ -36,11 +36,11 @@ fi
 python - "$out" "$chosen" "${betas[@]}" <<'PY'
 import json, sys
 from pathlib import Path
+sys.path.insert(0, "results")
+from option_table import SPLITS as splits, option_lines, option_rows
 from stratxplore.agents.compass import COMPASS
 from stratxplore.data.io import atomic_write, write_json_atomic
 out, chosen, betas = Path(sys.argv[1]), sys.argv[2], sys.argv[3:]
-splits = ("val_seen", "val_unseen")
-
 
 def named(study):  # first-step accuracy where the opening names a move
     rows = [study["first_step_by_opening"][name] for name in COMPASS]
@@ -64,24 +64,9 @@ for beta, r in sweep.items():
     mark = " (chosen)" if beta == chosen else ""
     lines.append(f"| {beta}{mark} | {r['val_seen']['first_step']} | {r['val_seen']['named']} | "
                  f"{r['val_unseen']['first_step']} | {r['val_unseen']['named']} |")
-runs = {"without": (Path("results/default"), Path("results/studies/planner_val_unseen.json")),
-        f"BETA {chosen}": (out, out / "planner_val_unseen.json")}
-rows = {}
-for name, (metrics, planner) in runs.items():
-    row = {f"{a}_{s}": {k: round(v, 2) for k, v in json.loads((metrics / f"{a}_{s}_metrics.json").read_text()).items()
-                        if k in ("sr", "spl")} for a in ("neural", "stratxplore") for s in splits}
-    study = json.loads(planner.read_text())
-    row.update(first_step=study["first_step"]["accuracy"], behind=study["by_direction"]["behind"]["accuracy"],
-               swap=study["left_right_swap"]["moved_the_right_way"],
-               teacher_forced=study["teacher_forced_accuracy"]["val_unseen"]["accuracy"])
-    rows[name] = row
-cells = lambda r, k: f"{r[k]['sr']:.2f} / {r[k]['spl']:.2f}"  # noqa: E731
-lines += ["", "| planner | neural val_seen | stratxplore val_seen | neural val_unseen | stratxplore val_unseen "
-          "| val_unseen first step | behind | left/right swap | teacher-forced step |", "|---|" + "---:|" * 8]
-for name, r in rows.items():
-    lines.append(f"| {name} | {cells(r, 'neural_val_seen')} | {cells(r, 'stratxplore_val_seen')} | "
-                 f"{cells(r, 'neural_val_unseen')} | {cells(r, 'stratxplore_val_unseen')} | {r['first_step']} | "
-                 f"{r['behind']} | {r['swap']} | {r['teacher_forced']} |")
+rows = option_rows({"without": (Path("results/default"), Path("results/studies/planner_val_unseen.json")),
+                    f"BETA {chosen}": (out, out / "planner_val_unseen.json")})
+lines += ["", *option_lines(rows)]
 seconds = int((out / "seconds").read_text())
 lines += ["", f"SR / SPL on the whole splits (max 15 actions); the planner study on the whole of val_unseen. The four "
           f"runs with the prior took {seconds / 60:.1f} min."]
