@@ -4,9 +4,9 @@
 # opening names)), where the opening names a move ("turn left", "turn around", "walk straight"...). BETA is chosen
 # on val_seen by first-step accuracy (`study planner --max-steps 1`; the first of equals, the smallest), then the
 # chosen one is run on both whole splits (neural and stratxplore, the switch saved beside the checkpoint) and in the
-# whole planner study of val_unseen, against the same checkpoint without it (results/default/ and
-# results/studies/planner_val_unseen.json, from `bash results/evaluate_default.sh` and `study planner`).
-# usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json}; 19 min on 2 AVX2 cores)
+# whole planner and confidence studies of val_unseen, against the same checkpoint without it (results/default/ and
+# results/studies/{planner,confidence}_val_unseen.json, from `bash results/evaluate_default.sh` and the studies).
+# usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json}; 20 min on 2 AVX2 cores)
 set -euo pipefail
 out=${1:-runs/opening_prior}
 ckpt=results/checkpoints/default.weights.pt
@@ -33,6 +33,8 @@ if [ ! -f "$out/seconds" ]; then
 fi
 [ -f "$out/planner_val_unseen.json" ] || stratxplore study planner --checkpoint "$ckpt" --split val_unseen \
   --opening-prior "$chosen" --quiet --json "$out/planner_val_unseen.json" > /dev/null
+[ -f "$out/confidence_val_unseen.json" ] || stratxplore study confidence --checkpoint "$ckpt" --split val_unseen \
+  --opening-prior "$chosen" --quiet --json "$out/confidence_val_unseen.json" > /dev/null
 python - "$out" "$chosen" "${betas[@]}" <<'PY'
 import json, sys
 from pathlib import Path
@@ -68,10 +70,15 @@ rows = option_rows({"without": (Path("results/default"), Path("results/studies/p
                     f"BETA {chosen}": (out, out / "planner_val_unseen.json")})
 lines += ["", *option_lines(rows)]
 seconds = int((out / "seconds").read_text())
+auc = {name: json.loads(path.read_text())["auc_on_course"] for name, path in
+       (("without", Path("results/studies/confidence_val_unseen.json")),
+        ("with", out / "confidence_val_unseen.json"))}
 lines += ["", f"SR / SPL on the whole splits (max 15 actions); the planner study on the whole of val_unseen. The four "
-          f"runs with the prior took {seconds / 60:.1f} min."]
+          f"runs with the prior took {seconds / 60:.1f} min. The recovery confidence's ROC AUC as a detector of "
+          f"being on course (`study confidence --split val_unseen`): {auc['with']} with the prior, {auc['without']} "
+          "without."]
 write_json_atomic(Path("results/opening_prior.json"), {"chosen": float(chosen), "sweep": sweep, "rows": rows,
-                                                       "seconds": seconds}, indent=2)
+                                                       "auc_on_course": auc, "seconds": seconds}, indent=2)
 atomic_write(Path("results/opening_prior.md"), lambda f: f.write("\n".join(lines) + "\n"))
 print("\n".join(lines))
 PY
