@@ -67,7 +67,8 @@ def test_the_compass_takes_the_candidate_nearest_the_named_turn_and_each_branch_
 
     import torch
 
-    from stratxplore.experiments.planner_study import COMPASS, branch_choices, compass_choice
+    from stratxplore.agents.compass import COMPASS, compass_choice
+    from stratxplore.experiments.planner_study import branch_choices
 
     headings = torch.tensor([0.3, 1.4, -1.7, 3.0])  # ahead, right, left, behind (radians, clockwise positive)
     angles = torch.stack([headings.cos(), headings.sin()], 1)
@@ -133,10 +134,9 @@ def test_an_overwhelming_opening_prior_makes_the_first_move_the_compasss(source,
     scores takes the compass's candidate at the first step, and it takes its own choice where the prior is 0."""
     import torch
 
-    from stratxplore.agents.compass import COMPASS
+    from stratxplore.agents.compass import COMPASS, compass_choice
     from stratxplore.agents.neural import NeuralPolicy
     from stratxplore.env.batch import BatchEnv
-    from stratxplore.experiments.planner_study import compass_choice
 
     named = [e for e in val_seen if opening(e.instruction) in COMPASS][:12]
     first = {}

@@ -1,5 +1,6 @@
-"""The move an instruction's opening words name ("turn left ...", "turn around ...", "walk straight ..."), and the
-planner's first-step prior toward it (``NeuralPolicy(opening_prior=beta)``; not the paper's).
+"""The move an instruction's opening words name ("turn left ...", "turn around ...", "walk straight ..."), the
+compass (the candidate nearest that move; a reference in ``study planner``), and the planner's first-step prior
+toward it (``NeuralPolicy(opening_prior=beta)``; not the paper's).
 
 At the first decision the agent stands where the instruction starts, so an opening that names a turn names the
 heading of the first move relative to the agent. In houses it has not seen the planner takes that turn less often
@@ -26,6 +27,13 @@ COMPASS = {"turn around": math.pi, "turn left": -math.pi / 2, "turn right": math
 def opening(text: str) -> str:
     """The first move an instruction names in its opening words (``OPENINGS``), or "other"."""
     return next((name for name, pattern in OPENINGS if pattern.search(text)), "other")
+
+
+def compass_choice(candidate_angles: torch.Tensor, heading: float) -> int:
+    """The slot (1-based) of the candidate whose relative heading (``candidate_angles`` (C, >=2): cos h, sin h)
+    lies nearest ``heading``."""
+    gap = torch.cos(torch.atan2(candidate_angles[:, 1], candidate_angles[:, 0]) - heading)  # 1 = on the heading
+    return int(gap.argmax()) + 1
 
 
 def opening_bias(candidate_angles: torch.Tensor, cand_mask: torch.Tensor, steps: torch.Tensor,

@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 import torch
 from tqdm import tqdm
 
-from ..agents.compass import COMPASS, OPENINGS, opening
+from ..agents.compass import COMPASS, OPENINGS, compass_choice, opening
 from ..agents.mirror import SIDES, padded_text, swap_left_right
 from ..agents.neural import MAX_TEXT, NeuralPolicy
 from ..data.r2r import Episode
@@ -92,13 +92,6 @@ def branch_choices(out: dict) -> dict[str, list[int]]:
     """Each branch's own best choice per row: the global branch's node (0 = stop) among the allowed ones, the local
     branch's slot (0 = stop, else candidate slot c + 1)."""
     return {name: out[f"{name}_logits"].float().argmax(-1).tolist() for name in ("global", "local")}
-
-
-def compass_choice(candidate_angles: torch.Tensor, heading: float) -> int:
-    """The slot (1-based) of the candidate whose relative heading (``candidate_angles`` (C, >=2): cos h, sin h)
-    lies nearest ``heading``."""
-    gap = torch.cos(torch.atan2(candidate_angles[:, 1], candidate_angles[:, 0]) - heading)  # 1 = on the heading
-    return int(gap.argmax()) + 1
 
 
 def target_view_objects(policy: NeuralPolicy, o, k: int) -> bool | None:
