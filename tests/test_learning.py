@@ -786,6 +786,9 @@ def test_the_opening_prior_moves_only_the_first_steps_candidate_scores():
     assert change == pytest.approx({"stop": 0.0, "v1": -1.5, "v2": 0.0, "v3": 1.5}, abs=1e-5)
     assert second == pytest.approx(second_0)
     assert scores("walk up the stairs", 1.5)[0] == pytest.approx(scores("walk up the stairs", 0.0)[0])
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="opening_prior"):
+            NeuralPolicy(model, views, graphs, opening_prior=bad)
 
 
 def test_the_mirrored_episodes_of_a_batch_are_drawn_by_seed_and_instruction(val_seen):

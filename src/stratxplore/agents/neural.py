@@ -84,6 +84,8 @@ class NeuralPolicy:
         ``opening_prior``: beta of the first step's prior toward the move the instruction's opening names
         (``agents.compass``; 0: none, the paper's planner).
         Batch tensors go to the device the model is on."""
+        if not 0.0 <= opening_prior < float("inf"):
+            raise ValueError(f"opening_prior (beta) must be a finite number >= 0, got {opening_prior}")
         self.model, self.views, self.graphs, self.context, self.coverage = model, views, graphs, context, coverage
         self.step_limit, self.mirror_ensemble, self.opening_prior = step_limit, mirror_ensemble, opening_prior
         self.tokenizer = tokenizer or WordPieceTokenizer()
