@@ -42,9 +42,9 @@ def opening_bias(candidate_angles: torch.Tensor, cand_mask: torch.Tensor, steps:
     cos h, sin h of its heading relative to the agent), at the rows of the first step (``steps`` (B,) == 0) whose
     instruction's opening names a move; zero elsewhere and at the padding (``cand_mask`` False)."""
     named = [COMPASS.get(opening(text)) for text in instructions]
-    heading = torch.tensor([0.0 if h is None else h for h in named], dtype=candidate_angles.dtype)
-    applies = torch.tensor([h is not None for h in named]) & (steps.cpu() == 0)  # (B,)
-    heading, applies = heading.to(candidate_angles.device), applies.to(candidate_angles.device)
+    device = candidate_angles.device
+    heading = torch.tensor([0.0 if h is None else h for h in named], dtype=candidate_angles.dtype, device=device)
+    applies = torch.tensor([h is not None for h in named], device=device) & (steps == 0)  # (B,)
     # cos(h - H) = cos h cos H + sin h sin H
     gap = candidate_angles[..., 0] * heading.cos()[:, None] + candidate_angles[..., 1] * heading.sin()[:, None]
     return weight * gap * (cand_mask & applies[:, None])
