@@ -7,6 +7,8 @@
 # first-step accuracies) into RUNS/NAME/first_SPLIT.json (unless there).
 # The tables in results/ were run from stage 4's weights, the default checkpoint before stage 5: set FIRST_STEP_BASE
 # to them to rerun (results/README.md's stage 4, or: git show ae259e1:results/checkpoints/default.weights.pt > F).
+# Every run here is judged without the opening prior (`--opening-prior 0`): the fine-tunes have none saved beside
+# them, and the committed row must run as they do.
 committed=${FIRST_STEP_BASE:-results/checkpoints/default.weights.pt}
 
 first_step_run() {
@@ -20,7 +22,7 @@ first_step_run() {
   fi
   for split in val_seen val_unseen; do
     [ -f "$dir/first_$split.json" ] || stratxplore study planner --checkpoint "$ckpt" --split "$split" --max-steps 1 \
-      --train-episodes 2000 --quiet --json "$dir/first_$split.json" > /dev/null
+      --train-episodes 2000 --opening-prior 0 --quiet --json "$dir/first_$split.json" > /dev/null
   done
 }
 
@@ -33,7 +35,7 @@ whole_splits() {
     [ "$name" = committed ] && ckpt=$committed
     for split in val_seen val_unseen; do
       [ -f "$runs/$name/neural_$split.json" ] || stratxplore compare --split "$split" --agents neural \
-        --checkpoint "$ckpt" --quiet --json "$runs/$name/neural_$split.json" > /dev/null
+        --checkpoint "$ckpt" --opening-prior 0 --quiet --json "$runs/$name/neural_$split.json" > /dev/null
     done
   done
 }

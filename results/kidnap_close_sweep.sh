@@ -3,12 +3,13 @@
 # (where a choice may be made), Close only, seeds 0-2: c_thresh 0.1 to 0.7 over unvisited candidates (the rest of
 # the switch as chosen), beside the planner alone and the chosen switch (c_thresh 0.0) of
 # results/kidnap_val_seen.json; then the other frontier choices (nearest, confidence, planner) at c_thresh 0.3 and 0.5.
+# Without the opening prior (`--opening-prior 0`), as kidnap_val_seen.json: the sweep came before it.
 # -> results/kidnap_close_sweep.{md,json} (1.3 to 1.6 min per run on 2 AVX2 cores; 18 min for the 13 runs)
 set -e
 close_run() {  # close_run DIR FLAGS...
   [ -f "runs/close_sweep/$1/kidnap.json" ] && return
   stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_seen --seeds 0 1 2 \
-    --agents stratxplore --scenarios close --quiet --out "runs/close_sweep/$1" "${@:2}"
+    --agents stratxplore --scenarios close --quiet --out "runs/close_sweep/$1" --opening-prior 0 "${@:2}"
 }
 # the runs, named once here and read by the table below
 export THRESHOLDS="0.1 0.2 0.3 0.4 0.5 0.6 0.7" FRONTIERS="nearest confidence planner" FRONTIER_THRESHOLDS="0.3 0.5"

@@ -5,7 +5,8 @@
 # paper's) the switch, where it fires, stops when the planner's stop probability is at least P, else explores.
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, the chosen switch's other settings,
 # beside the planner alone and the chosen switch (c_thresh 0.0) of results/kidnap_val_seen.json; then the rows
-# picked there (UNSEEN: c_thresh:P) on val_unseen, beside results/kidnap.json's.
+# picked there (UNSEEN: c_thresh:P) on val_unseen, beside results/kidnap_without_opening_prior.json's. Without the
+# opening prior (`--opening-prior 0`), as those rows: the sweep came before it.
 # -> results/kidnap_stop_sweep.{md,json} (2.4 min per val_seen run, 4.3 per val_unseen run, on 2 AVX2 cores; 38 min)
 set -euo pipefail
 export THRESHOLDS=${THRESHOLDS:-"0.0 0.3 0.5"} STOPS=${STOPS:-"0.05 0.1 0.2 0.3"} UNSEEN=${UNSEEN:-"0.3:0.05 0.5:0.05"}
@@ -13,7 +14,7 @@ close_run() {  # close_run SPLIT C_THRESH P
   local out=runs/stop_sweep$([ "$1" = val_seen ] || echo _unseen)/c$2_stop$3
   [ -f "$out/kidnap.json" ] || stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt \
     --split "$1" --seeds 0 1 2 --agents stratxplore --scenarios close --quiet --out "$out" \
-    --confidence-threshold "$2" --stop-threshold "$3"
+    --confidence-threshold "$2" --stop-threshold "$3" --opening-prior 0
 }
 for t in $THRESHOLDS; do for s in $STOPS; do close_run val_seen "$t" "$s"; done; done
 for row in $UNSEEN; do close_run val_unseen "${row%:*}" "${row#*:}"; done
@@ -39,7 +40,8 @@ def table(split, study, sweep, runs):
 
 grid = [(t, s) for t in os.environ["THRESHOLDS"].split() for s in os.environ["STOPS"].split()]
 seen, seen_json = table("val_seen", json.loads(Path("results/kidnap_val_seen.json").read_text()), "stop_sweep", grid)
-unseen, unseen_json = table("val_unseen", json.loads(Path("results/kidnap.json").read_text()), "stop_sweep_unseen",
+without_prior = json.loads(Path("results/kidnap_without_opening_prior.json").read_text())
+unseen, unseen_json = table("val_unseen", without_prior, "stop_sweep_unseen",
                             [tuple(row.split(":")) for row in os.environ["UNSEEN"].split()])
 lines = ["Where the switch fires, stop when the planner's stop probability is at least P, else explore (not the "
          "paper's; `--stop-threshold`), against Close kidnaps. The loss is against each agent's own SR without a "

@@ -2,11 +2,13 @@
 # The opening prior (`--opening-prior BETA`, agents/compass.py; not the paper's): at the first step the committed
 # planner's probability of each candidate is multiplied by exp(BETA cos(its heading - the heading the instruction's
 # opening names)), where the opening names a move ("turn left", "turn around", "walk straight"...). BETA is chosen
-# on val_seen by first-step accuracy (`study planner --max-steps 1`; the first of equals, the smallest), then the
-# chosen one is run on both whole splits (neural and stratxplore, the switch saved beside the checkpoint) and in the
-# whole planner and confidence studies of val_unseen, against the same checkpoint without it (results/default/ and
-# results/studies/{planner,confidence}_val_unseen.json, from `bash results/evaluate_default.sh` and the studies).
-# usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json}; 20 min on 2 AVX2 cores)
+# on val_seen by first-step accuracy (`study planner --max-steps 1`; the first of equals, the smallest) and saved
+# beside the checkpoint (results/checkpoints/default.policy.json), which makes it the planner's default. The chosen
+# one is then run on both whole splits (neural and stratxplore, the switch saved beside the checkpoint) and in the
+# whole planner and confidence studies of val_unseen, against the same checkpoint without it (`--opening-prior 0`,
+# results/without_opening_prior.sh).
+# usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json} and the checkpoint's
+# .policy.json; 20 min on 2 AVX2 cores, and about 10 more for the runs without the prior)
 set -euo pipefail
 out=${1:-runs/opening_prior}
 ckpt=results/checkpoints/default.weights.pt
@@ -26,6 +28,10 @@ print(betas[first.index(max(first))])
 PY
 )
 echo "chosen on val_seen: beta $chosen"
+python -c "import sys; from stratxplore.agents.neural import save_policy_settings as save
+save(sys.argv[1], float(sys.argv[2]), chosen_on='val_seen', by='first-step accuracy (study planner --max-steps 1), \
+the smallest of equals', study='results/opening_prior.md')" "$ckpt" "$chosen"
+bash "$(dirname "$0")/without_opening_prior.sh"
 if [ ! -f "$out/seconds" ]; then
   start=$(date +%s)
   bash "$(dirname "$0")/evaluate_default.sh" "$ckpt" "$out" --opening-prior "$chosen"
@@ -66,12 +72,13 @@ for beta, r in sweep.items():
     mark = " (chosen)" if beta == chosen else ""
     lines.append(f"| {beta}{mark} | {r['val_seen']['first_step']} | {r['val_seen']['named']} | "
                  f"{r['val_unseen']['first_step']} | {r['val_unseen']['named']} |")
-rows = option_rows({"without": (Path("results/default"), Path("results/studies/planner_val_unseen.json")),
+without = Path("runs/without_opening_prior")
+rows = option_rows({"without": (without, without / "planner_val_unseen.json"),
                     f"BETA {chosen}": (out, out / "planner_val_unseen.json")})
 lines += ["", *option_lines(rows)]
 seconds = int((out / "seconds").read_text())
 auc = {name: json.loads(path.read_text())["auc_on_course"] for name, path in
-       (("without", Path("results/studies/confidence_val_unseen.json")),
+       (("without", without / "confidence_val_unseen.json"),
         ("with", out / "confidence_val_unseen.json"))}
 lines += ["", f"SR / SPL on the whole splits (max 15 actions); the planner study on the whole of val_unseen. The four "
           f"runs with the prior took {seconds / 60:.1f} min. The recovery confidence's ROC AUC as a detector of "

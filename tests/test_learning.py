@@ -1,8 +1,10 @@
 """What imitation learning supervises and what the planner reads: the teacher, the sampled rollout, the batched
 forward, the geometry inputs, the two confidence targets, the learning-rate schedule and DUET's end at the limit."""
 
+import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,6 +42,8 @@ from stratxplore.train.first_view_dropout import blind_starts, hide_first_views
 from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
 from stratxplore.train.mirror import mirrored
 from stratxplore.train.trainer import lr_factor
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, graphs, val_seen):
@@ -875,3 +879,40 @@ def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_i
     assert texts[0] == texts[1] == [fresh.tokenizer.encode(second.instruction, len(texts[1][0]))]
     assert run_agent(_agent(reused), [second], graphs, max_steps=4, progress=False) == \
         run_agent(_agent(fresh), [second], graphs, max_steps=4, progress=False)
+
+
+def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_unless_told_otherwise(
+        tmp_path, source, graphs):
+    """A checkpoint with no ``.policy.json`` runs without the prior; one saved beside it is read by
+    ``from_checkpoint`` (and so by every agent and study), an explicit BETA wins, and a bad file names itself."""
+    from stratxplore.agents.neural import load_policy_settings, save_policy_settings
+    from stratxplore.data.errors import DataError
+
+    committed = ROOT / "results" / "checkpoints" / "default.weights.pt"
+    checkpoint = tmp_path / "run.weights.pt"
+    checkpoint.symlink_to(committed)
+    assert load_policy_settings(checkpoint) == {}
+    assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs).opening_prior == 0.0
+    saved = save_policy_settings(checkpoint, 1.5, chosen_on="val_seen")
+    assert saved == tmp_path / "run.policy.json"
+    assert load_policy_settings(checkpoint) == {"opening_prior": 1.5}
+    assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs).opening_prior == 1.5
+    assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs, opening_prior=0.0).opening_prior == 0.0
+    for text, problem in (('{"policy": {"opening_prior": -1}}', "finite number >= 0"),
+                          ('{"policy": {"opening_prior": "1.5"}}', "finite number >= 0"),
+                          ('{"policy": {"beta": 1.5}}', "unknown inference options"),
+                          ('{"opening_prior": 1.5}', "not a policy settings file"), ("{", "not a policy settings")):
+        saved.write_text(text)
+        with pytest.raises(DataError, match=problem) as err:
+            load_policy_settings(checkpoint)
+        assert str(saved) in str(err.value)
+    with pytest.raises(ValueError, match="opening_prior"):
+        save_policy_settings(checkpoint, float("nan"))
+    # the committed checkpoint's is the BETA its study chose on val_seen, and the agents by name run with it
+    from stratxplore.agents.factory import AgentOptions, make_agent
+
+    chosen = json.loads((ROOT / "results" / "opening_prior.json").read_text())["chosen"]
+    assert load_policy_settings(committed) == {"opening_prior": chosen}
+    assert make_agent("neural", source, graphs, AgentOptions(checkpoint=committed)).policy.opening_prior == chosen
+    off = make_agent("stratxplore", source, graphs, AgentOptions(checkpoint=committed, opening_prior=0.0))
+    assert off.policy.opening_prior == 0.0

@@ -31,7 +31,9 @@ class AgentOptions:
     # The planner's DUET end: an episode that reaches this many actions ends at its most stop-worthy visited node.
     step_limit: int | None = None
     mirror_ensemble: bool = False  # the planner averages each step over it and its left-right reflection
-    opening_prior: float = 0.0  # beta of the planner's first-step prior toward the opening's turn (agents.compass)
+    # beta of the planner's first-step prior toward the opening's turn (agents.compass); None: the one saved beside
+    # the checkpoint (``agents.neural.load_policy_settings``), else 0
+    opening_prior: float | None = None
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()  # the paper's, or RecoveryConfig.released()
     # The switch chosen on val_seen by ``study recovery --calibrate``: stratxplore's saved beside its checkpoint,

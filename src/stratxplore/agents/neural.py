@@ -5,6 +5,7 @@ View features come from the object annotations (``ObjectObservations.views``: 36
 an HDF5 store in the DUET layout (``--features``: 36 x D, any D, e.g. a user's CLIP or ViT features).
 """
 
+import json
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -13,6 +14,7 @@ import numpy as np
 import torch
 
 from ..data.errors import DataError
+from ..data.io import beside, write_json_atomic
 from ..data.r2r import Episode
 from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
@@ -84,8 +86,7 @@ class NeuralPolicy:
         ``opening_prior``: beta of the first step's prior toward the move the instruction's opening names
         (``agents.compass``; 0: none, the paper's planner).
         Batch tensors go to the device the model is on."""
-        if not 0.0 <= opening_prior < float("inf"):
-            raise ValueError(f"opening_prior (beta) must be a finite number >= 0, got {opening_prior}")
+        self.check_opening_prior(opening_prior)
         self.model, self.views, self.graphs, self.context, self.coverage = model, views, graphs, context, coverage
         self.step_limit, self.mirror_ensemble, self.opening_prior = step_limit, mirror_ensemble, opening_prior
         self.tokenizer = tokenizer or WordPieceTokenizer()
@@ -100,11 +101,14 @@ class NeuralPolicy:
                         observations: Callable[[str], ObjectObservations] | None = None,
                         features: str | os.PathLike | None = None, device: str = "cpu",
                         step_limit: int | None = None, mirror_ensemble: bool = False,
-                        opening_prior: float = 0.0) -> "NeuralPolicy":
+                        opening_prior: float | None = None) -> "NeuralPolicy":
         """The planner of a checkpoint or weights file (read weights-only), with its view features: ``features``
         (an HDF5 store), else the store the run was trained on, else the object annotations embedded as the run
         embedded them. ``observations(embedding)`` gives those (built here when not given); the policy keeps them
-        as ``.observations`` (the recovery module reads their knowledge vectors)."""
+        as ``.observations`` (the recovery module reads their knowledge vectors). ``opening_prior`` None: the one
+        chosen for the checkpoint and saved beside it (``load_policy_settings``), else 0."""
+        if opening_prior is None:
+            opening_prior = load_policy_settings(path).get("opening_prior", 0.0)
         model, state = load_planner(path, device)
         run = state["config"]
         if observations is None:
@@ -121,6 +125,11 @@ class NeuralPolicy:
                      opening_prior=opening_prior)
         policy.observations = objects
         return policy
+
+    @staticmethod
+    def check_opening_prior(beta) -> None:
+        if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0.0 <= beta < float("inf"):
+            raise ValueError(f"opening_prior (beta) must be a finite number >= 0, got {beta!r}")
 
     @property
     def device(self) -> torch.device:
@@ -213,3 +222,36 @@ class NeuralPolicy:
                 out = self.forward(batch, [o.episode.instruction for o in active])
                 outputs = dict(zip([o.instr_id for o in active], self.decode(active, batch, out)))
         return [outputs.get(o.instr_id, PolicyOutput(np.zeros(0), np.zeros(0), True)) for o in observations]
+
+
+# The inference options chosen for a checkpoint on val_seen (``results/opening_prior.sh``) live beside it, as its
+# switch does (``default.recovery.json``): the committed planner runs with them unless told otherwise.
+POLICY_FIELDS = ("opening_prior",)
+
+
+def save_policy_settings(checkpoint: str | os.PathLike, opening_prior: float, **provenance) -> Path:
+    """Write the planner's chosen inference options beside ``checkpoint`` (atomically), with how they were chosen."""
+    NeuralPolicy.check_opening_prior(opening_prior)
+    return write_json_atomic(beside(checkpoint, "policy"), {"policy": {"opening_prior": opening_prior},
+                                                            **provenance}, indent=2)
+
+
+def load_policy_settings(checkpoint: str | os.PathLike | None) -> dict:
+    """The saved inference options of ``checkpoint`` ({} when none were saved), checked as ``NeuralPolicy``
+    checks them."""
+    if checkpoint is None or not beside(checkpoint, "policy").is_file():
+        return {}
+    path = beside(checkpoint, "policy")
+    try:
+        settings = dict(json.loads(path.read_text())["policy"])
+    except (ValueError, KeyError, TypeError) as err:
+        raise DataError(str(path), "policy", f"not a policy settings file ({type(err).__name__}: {err})") from None
+    unknown = set(settings) - set(POLICY_FIELDS)
+    if unknown:
+        raise DataError(str(path), "policy", f"unknown inference options {sorted(unknown)} (known: "
+                        f"{', '.join(POLICY_FIELDS)})")
+    try:
+        NeuralPolicy.check_opening_prior(settings.get("opening_prior", 0.0))
+    except ValueError as err:
+        raise DataError(str(path), "policy", str(err)) from None
+    return settings

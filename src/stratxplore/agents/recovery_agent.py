@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from ..data.errors import DataError
+from ..data.io import beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -92,9 +93,7 @@ SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations"
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
     """``default.weights.pt`` -> ``default.recovery.json`` in the same folder."""
-    checkpoint = Path(checkpoint)
-    stem = checkpoint.name.removesuffix(".pt").removesuffix(".weights")
-    return checkpoint.with_name(stem + ".recovery.json")
+    return beside(checkpoint, "recovery")
 
 
 def save_recovery_settings(checkpoint: str | os.PathLike, config: RecoveryConfig, **provenance) -> Path:

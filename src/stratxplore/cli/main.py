@@ -345,10 +345,12 @@ def _inference_args(p):
     p.add_argument("--mirror-ensemble", action="store_true",
                    help="score each step as it is and reflected left to right (left/right swapped in the "
                         "instruction), averaged: a second pass per step")
-    p.add_argument("--opening-prior", type=float, default=0.0, metavar="BETA",
+    p.add_argument("--opening-prior", type=float, default=None, metavar="BETA",
                    help="at the first step, multiply the planner's probability of each candidate by "
                         "exp(BETA cos(its heading - the heading the instruction's opening names)), where the "
-                        "opening names one (\"turn left\", \"turn around\", \"walk straight\"...); 0: none")
+                        "opening names one (\"turn left\", \"turn around\", \"walk straight\"...); 0: none; "
+                        "default: the BETA chosen on val_seen and saved beside the checkpoint (<name>.policy.json), "
+                        "0 if none was")
 
 
 def _switch_args(p):
@@ -477,7 +479,7 @@ def _factory(args, source, graphs) -> AgentFactory:
         features=getattr(args, "features", None), device=getattr(args, "device", "cpu"),
         recovery=getattr(args, "recovery", False),
         step_limit=args.max_steps if getattr(args, "stop_at_best", False) else None,
-        mirror_ensemble=getattr(args, "mirror_ensemble", False), opening_prior=getattr(args, "opening_prior", 0.0),
+        mirror_ensemble=getattr(args, "mirror_ensemble", False), opening_prior=getattr(args, "opening_prior", None),
         recovery_config=RecoveryConfig.released() if released else RecoveryConfig(),
         chosen_switch=not getattr(args, "paper_switch", False), dataset=getattr(args, "dataset", "r2r"),
         recovery_overrides=_switch_overrides(args)))

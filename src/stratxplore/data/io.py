@@ -47,3 +47,11 @@ def remove_stale_temp_files(folder: str | os.PathLike) -> list[Path]:
     for p in stale:
         p.unlink(missing_ok=True)
     return stale
+
+
+def beside(checkpoint: str | os.PathLike, kind: str) -> Path:
+    """The settings of ``kind`` chosen for a checkpoint, a JSON file in its folder: ``default.weights.pt`` ->
+    ``default.{kind}.json`` (``recovery``: the switch; ``policy``: the planner's inference options)."""
+    checkpoint = Path(checkpoint)
+    stem = checkpoint.name.removesuffix(".pt").removesuffix(".weights")
+    return checkpoint.with_name(f"{stem}.{kind}.json")

@@ -92,7 +92,7 @@ def reliability_png(result: dict, path, title: str) -> None:
 
 
 def run_confidence_study(checkpoint, split: str, source, graphs, episodes: int | None = None, max_steps: int = 15,
-                         device: str = "cpu", mirror_ensemble: bool = False, opening_prior: float = 0.0,
+                         device: str = "cpu", mirror_ensemble: bool = False, opening_prior: float | None = None,
                          progress: bool = True) -> dict:
     """The study of a checkpoint's planner on (a fixed sample of) a split, acting greedily."""
     from ..agents.neural import NeuralPolicy
