@@ -177,3 +177,18 @@ def test_the_right_first_moves_view_is_empty_exactly_where_no_annotated_object_l
         seen.append(annotated)
         assert target_view_objects(policy, o, 0) is None  # a stop has no view
     assert 0 < sum(seen) < len(seen)  # both kinds occur on real first moves
+
+
+def test_the_reliability_pictures_title_lies_inside_the_figure():
+    """The title names the split and the AUC; on one line it ran past the figure's right edge (cut in the PNG)."""
+    from stratxplore.experiments.confidence_study import reliability_figure
+
+    result = {"reliability": [{"mean_confidence": 0.3, "on_course": 0.4, "steps": 5},
+                              {"mean_confidence": 0.8, "on_course": 0.9, "steps": 0}], "auc_on_course": 0.7589}
+    fig = reliability_figure(result, "Recovery confidence on val_unseen")
+    fig.canvas.draw()
+    title = fig.axes[0].title
+    box = title.get_window_extent(fig.canvas.get_renderer())
+    assert "0.7589" in title.get_text() and "val_unseen" in title.get_text()
+    assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and box.y1 <= fig.bbox.y1
+    assert len(fig.axes[0].lines[1].get_xdata()) == 1  # the empty bin is not drawn

@@ -74,7 +74,8 @@ def confidence_summary(result: dict, title: str) -> str:
     return "\n".join(lines)
 
 
-def reliability_png(result: dict, path, title: str) -> None:
+def reliability_figure(result: dict, title: str):
+    """The reliability curve of ``confidence_study``'s result (the bins with steps), a matplotlib figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -84,9 +85,17 @@ def reliability_png(result: dict, path, title: str) -> None:
     fig, ax = plt.subplots(figsize=(4.5, 4))
     ax.plot([0, 1], [0, 1], color="grey", lw=0.8, ls="--")
     ax.plot([r["mean_confidence"] for r in rows], [r["on_course"] for r in rows], marker="o")
+    # the AUC on a line of its own: beside the split's name it ran past the figure's edge
     ax.set(xlabel="largest candidate confidence", ylabel="share of steps on course", xlim=(0, 1), ylim=(0, 1),
-           title=f"{title} (AUC {result['auc_on_course']})")
+           title=f"{title}\nROC AUC {result['auc_on_course']}")
     fig.tight_layout()
+    return fig
+
+
+def reliability_png(result: dict, path, title: str) -> None:
+    import matplotlib.pyplot as plt
+
+    fig = reliability_figure(result, title)
     atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120), binary=True)
     plt.close(fig)
 
