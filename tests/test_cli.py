@@ -149,7 +149,18 @@ def test_train_run_and_resume_commands(tmp_path, capsys):
     for agent in ("neural", "stratxplore"):
         assert main(["run", "--agent", agent, "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",
                      "--out", str(pred), "--max-steps", "5", "--quiet"]) == 0
-        assert "wrote 1021 trajectories" in capsys.readouterr().out
+        printed = capsys.readouterr().out
+        assert "wrote 1021 trajectories" in printed and "planner: opening prior 0.0\n" in printed
+    # a BETA saved beside the checkpoint is run and said; an explicit one wins
+    from stratxplore.agents.neural import save_policy_settings
+
+    save_policy_settings(out / "best.weights.pt", 0.7)
+    run = ["run", "--agent", "neural", "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",
+           "--episodes", "4", "--out", str(pred), "--quiet"]
+    assert main(run) == 0
+    assert f"planner: opening prior 0.7 (saved in {out / 'best.policy.json'})" in capsys.readouterr().out
+    assert main([*run, "--opening-prior", "0"]) == 0
+    assert "planner: opening prior 0.0\n" in capsys.readouterr().out
     assert main(["run", "--agent", "neural", "--split", "val_seen", "--out", str(pred)]) == 1
     assert "need a checkpoint (--checkpoint)" in capsys.readouterr().err
     assert main(["pretrain", "--config", tiny, "--out", str(tmp_path / "pt"), "--quiet",

@@ -229,19 +229,24 @@ class NeuralPolicy:
 POLICY_FIELDS = ("opening_prior",)
 
 
+def policy_settings_path(checkpoint: str | os.PathLike) -> Path:
+    """``default.weights.pt`` -> ``default.policy.json`` in the same folder."""
+    return beside(checkpoint, "policy")
+
+
 def save_policy_settings(checkpoint: str | os.PathLike, opening_prior: float, **provenance) -> Path:
     """Write the planner's chosen inference options beside ``checkpoint`` (atomically), with how they were chosen."""
     NeuralPolicy.check_opening_prior(opening_prior)
-    return write_json_atomic(beside(checkpoint, "policy"), {"policy": {"opening_prior": opening_prior},
-                                                            **provenance}, indent=2)
+    return write_json_atomic(policy_settings_path(checkpoint), {"policy": {"opening_prior": opening_prior},
+                                                                **provenance}, indent=2)
 
 
 def load_policy_settings(checkpoint: str | os.PathLike | None) -> dict:
     """The saved inference options of ``checkpoint`` ({} when none were saved), checked as ``NeuralPolicy``
     checks them."""
-    if checkpoint is None or not beside(checkpoint, "policy").is_file():
+    if checkpoint is None or not policy_settings_path(checkpoint).is_file():
         return {}
-    path = beside(checkpoint, "policy")
+    path = policy_settings_path(checkpoint)
     try:
         settings = dict(json.loads(path.read_text())["policy"])
     except (ValueError, KeyError, TypeError) as err:

@@ -533,6 +533,13 @@ def _run(args) -> int:
     trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)
     print(f"wrote {len(trajectories)} trajectories to {args.out}")
+    beta = getattr(getattr(agent, "policy", None), "opening_prior", None)
+    if beta is not None:  # a planner: say which prior it ran with, as the switch's settings are said below
+        from ..agents.neural import policy_settings_path
+
+        saved = args.opening_prior is None and beta
+        print(f"planner: opening prior {float(beta)}" + (f" (saved in {policy_settings_path(args.checkpoint)})"
+                                                         if saved else ""))
     logs = getattr(agent, "logs", None)
     if logs is not None:
         config = agent.config
