@@ -9,7 +9,8 @@ went through them) on the same config, episodes and machine.
 Both sides run the same script in a fresh process (the baseline from a git worktree of REV, with that commit's
 own ``ImitationBench``), which times a second pass over the episodes (text encodings and teacher-forced rows
 cached, as from a run's second epoch), then counts the products of the first 8 batches (``FlopCounterMode``).
-``--rounds R`` alternates the two R times and reports the median ratio.
+``--rounds R`` alternates the two R times and reports the median ratio. ``--baseline-rev 98d4dd4`` measures a later
+change to the same path: the batch's instructions encoded and projected once for all the groups of rows.
 """
 
 import argparse

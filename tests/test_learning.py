@@ -23,6 +23,7 @@ from stratxplore.model.global_planner import GlobalPlanner
 from stratxplore.model.layers import (
     CrossModalLayer,
     FastDropout,
+    Instructions,
     Linear,
     TextLayer,
     Tokens,
@@ -112,12 +113,33 @@ def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_ob
     assert stats["steps"] == stats_step["steps"] > 6
     assert torch.allclose(batched, stepwise, atol=1e-5)
     assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, grads_step))
-    # In groups of rows of similar graph size, each padded to its own largest: the same loss and gradients.
+    # In groups of rows of similar graph size, each padded to its own largest, sharing the instructions' keys and
+    # values: the same loss, and the same gradients everywhere, the text's projection and cross-attention included.
+    params = [p for p in policy.model.parameters() if p.requires_grad]
+    stepwise, _ = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=False), seed=0)
+    grads_step = torch.autograd.grad(stepwise, params, allow_unused=True)
     for buckets in (3, 100):
         grouped, _ = imitation_loss(policy, val_seen[:6], graphs, replace(config, forward_buckets=buckets), seed=0)
-        grads_grouped = torch.autograd.grad(grouped, list(policy.model.global_score.parameters()))
+        grads_grouped = torch.autograd.grad(grouped, params, allow_unused=True)
         assert torch.allclose(grouped, stepwise, atol=1e-5)
-        assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads_grouped, grads_step))
+        assert [g is None for g in grads_grouped] == [g is None for g in grads_step]
+        assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads_grouped, grads_step) if a is not None)
+    text_proj = next(i for i, p in enumerate(params) if p is policy.model.text.proj.weight)
+    assert grads_step[text_proj].abs().sum() > 0  # the comparison above covers the shared projections
+
+
+def test_the_groups_of_a_batch_project_each_instruction_once_per_cross_attention(monkeypatch, glove_obs, graphs,
+                                                                                 val_seen):
+    from stratxplore.model import layers
+
+    policy = tiny_policy(glove_obs.views, graphs)
+    projected, real = [], layers.keys_values
+    monkeypatch.setattr(layers, "keys_values", lambda attn, *args: projected.append(attn) or real(attn, *args))
+    config = replace(TINY, recipe="teacher_forced", forward_buckets=3)
+    imitation_loss(policy, val_seen[:6], graphs, config, seed=0)
+    cross = [m.cross_attn for m in policy.model.modules() if isinstance(m, CrossModalLayer)]
+    of_text = [attn for attn in projected if any(attn is c for c in cross)]  # not the local self-attention's
+    assert len(cross) >= 2 and sorted(map(id, of_text)) == sorted(map(id, cross))
 
 
 def test_the_first_step_weight_scales_the_action_loss_of_the_first_decisions_only(glove_obs, graphs, val_seen):
@@ -342,7 +364,7 @@ def test_keys_and_values_per_instruction_equal_multihead_attention():
     mask[1, 5:] = False
     index = torch.tensor([0, 1, 1, 2, 0])
     expected = layer.cross_attn(x, text[index], text[index], key_padding_mask=~mask[index], need_weights=False)[0]
-    assert torch.allclose(layer.attend_text(x, text, mask, index), expected, atol=1e-6)
+    assert torch.allclose(layer.attend_text(x, Instructions(text, mask, index)), expected, atol=1e-6)
 
 
 def test_the_gradients_through_shared_instructions_are_the_same_bits_every_time():
@@ -351,7 +373,8 @@ def test_the_gradients_through_shared_instructions_are_the_same_bits_every_time(
     x, text = torch.randn(96, 9, 64), torch.randn(5, 30, 64, requires_grad=True)
     mask = torch.ones(5, 30, dtype=torch.bool)
     index = torch.randint(0, 5, (96,))
-    grads = [torch.autograd.grad(layer.attend_text(x, text, mask, index).square().sum(), text)[0] for _ in range(4)]
+    grads = [torch.autograd.grad(layer.attend_text(x, Instructions(text, mask, index)).square().sum(), text)[0]
+             for _ in range(4)]
     assert all(torch.equal(grads[0], g) for g in grads[1:])
 
 
@@ -377,19 +400,20 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     mask[1, 3:] = False
     other = x.clone()
     other[1, 3:] = torch.randn(3, 32) * 10  # what the masked tokens hold must not reach the real ones
+    words = Instructions.one_per_row(text, text_mask)
     for b in (None, bias):
-        out, out_other = layer(x, mask, text, text_mask, b), layer(other, mask, text, text_mask, b)
+        out, out_other = layer(x, mask, words, b), layer(other, mask, words, b)
         assert torch.allclose(out[mask], out_other[mask], atol=1e-6)
     # At the real tokens, the layer written out on the padded tokens with a full (B, heads, N, N) additive mask of
     # zeros and -inf (+ bias); zeros at the padding, where nothing is computed.
     for b in (None, bias):
         additive = torch.zeros(3, 4, 6, 6).masked_fill(~mask[:, None, None, :], float("-inf"))
         h = layer.norms[0](x + attend(layer.self_attn, layer.heads, x, x, additive if b is None else additive + b))
-        h = layer.norms[1](h + layer.attend_text(h, text, text_mask))
-        out = layer(x, mask, text, text_mask, b)
+        h = layer.norms[1](h + layer.attend_text(h, words))
+        out = layer(x, mask, words, b)
         assert torch.allclose(out[mask], layer.norms[2](h + layer.ffn(h))[mask], atol=1e-6)
         assert not out[~mask].any()
-    assert not torch.allclose(layer(x, mask, text, text_mask, bias)[mask], layer(x, mask, text, text_mask)[mask])
+    assert not torch.allclose(layer(x, mask, words, bias)[mask], layer(x, mask, words)[mask])
 
 
 def test_packed_tokens_are_the_real_ones_in_order_and_unpack_with_zeros_at_the_padding():
@@ -421,7 +445,7 @@ def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded
         return layer.norms[2](h + layer.ffn(h))
 
     params = list(layer.parameters())
-    out = layer(x, mask, text, text_mask, text_index=index)
+    out = layer(x, mask, Instructions(text, text_mask, index))
     expected = padded(x, text)
     assert torch.allclose(out[mask], expected[mask], atol=1e-5)
     weights = torch.randn(out.shape)  # a loss on the real tokens only
@@ -430,7 +454,7 @@ def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded
     assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, expected_grads))
     assert not grads[0][0, 5:].any()  # nothing flows to the instruction's padding
     with torch.autocast("cpu", dtype=torch.bfloat16):  # packed rows padded to the grid's sizes, as in training
-        low = layer(x, mask, text, text_mask, text_index=index)
+        low = layer(x, mask, Instructions(text, text_mask, index))
     assert torch.allclose(low[mask].float(), expected[mask], atol=0.1) and not low[~mask].any()
 
 
@@ -450,8 +474,8 @@ def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_other
     # Its three branches add nothing: it passes its input through its LayerNorms only.
     x, text = torch.randn(2, 5, TINY.model.hidden), torch.randn(2, 4, TINY.model.hidden)
     mask, text_mask = torch.ones(2, 5, dtype=torch.bool), torch.ones(2, 4, dtype=torch.bool)
-    assert torch.allclose(grown(x, mask, text, text_mask), grown.norms[2](grown.norms[1](grown.norms[0](x))),
-                          atol=1e-6)
+    out = grown(x, mask, Instructions.one_per_row(text, text_mask))
+    assert torch.allclose(out, grown.norms[2](grown.norms[1](grown.norms[0](x))), atol=1e-6)
     # Loading a stack whole leaves every layer as saved (the global branch's layers here).
     assert torch.equal(deep.global_planner.layers[0].ffn[3].weight, shallow.global_planner.layers[0].ffn[3].weight)
     assert deep.global_planner.layers[0].ffn[3].weight.any()

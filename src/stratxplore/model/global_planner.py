@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer, Linear
+from .layers import CrossModalLayer, Instructions, Linear
 
 
 class GlobalPlanner(nn.Module):
@@ -27,13 +27,13 @@ class GlobalPlanner(nn.Module):
                                     for _ in range(config.global_layers))
         self.max_steps = config.max_steps
 
-    def forward(self, feats, pose, step, kind, mask, dist, text, text_mask, text_index=None):
+    def forward(self, feats, pose, step, kind, mask, dist, words: Instructions):
         """feats (B, N, F), pose (B, N, 5 or 8), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
-        text (B, L, H) -> G (B, N, H)."""
+        ``words`` the rows' instructions -> G (B, N, H)."""
         x = self.feat(feats) + self.pose(pose) + self.step(step.clamp(max=self.max_steps + 1)) + self.kind(kind)
         bias = self.graph_bias(dist)  # (B, heads, N, N)
         for layer in self.layers:
-            x = layer(x, mask, text, text_mask, bias, text_index)
+            x = layer(x, mask, words, bias)
         return x
 
     def graph_bias(self, dist):

@@ -10,9 +10,10 @@ Under bfloat16 autocast every linear map pads its rows to a coarse grid of sizes
 oneDNN compiles a kernel for each matrix shape it meets (about 5 ms each, ten times the product itself), and the
 row count of a batch of rollouts changes every batch.
 
-Several rows may share one instruction (the steps of a teacher-forced rollout in one batch): ``text`` holds each
-distinct instruction once and ``text_index`` (B,) says which one a row reads, so its keys and values are projected
-once per instruction, not once per row.
+Several rows may share one instruction (the steps of a teacher-forced rollout in one batch): ``Instructions`` holds
+each distinct instruction once and the one each row reads, and keeps each cross-attention's keys and values of them,
+so that they are projected once per instruction, not once per row, nor once per forward when a batch's rows go
+through the planner in several groups.
 
 The row-wise work (projections, FFN, LayerNorm, dropout) runs on the real tokens alone, packed (``Tokens``); only
 the attention sees the padding, through its mask. A batch of rollouts pads every graph to its largest and every
@@ -20,9 +21,39 @@ instruction to its longest: with the local branch's views among its first tokens
 training batch's products (``benchmarks/bench_packing.py``). A layer's output is zero at the padding.
 """
 
+from dataclasses import dataclass, field, replace
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+
+@dataclass
+class Instructions:
+    """The instructions a batch of rows reads: ``text`` (U, L, H) each distinct one once, ``mask`` (U, L) True = a
+    real token, ``index`` (B,) the one row i reads. ``keys_values`` keeps, per cross-attention module, its keys and
+    values of the U instructions, computed at the first forward that asks: the groups of rows of one batch
+    (``rows``) share them, and their gradients meet there."""
+
+    text: torch.Tensor
+    mask: torch.Tensor
+    index: torch.Tensor
+    keys_values: dict = field(default_factory=dict)
+
+    @classmethod
+    def one_per_row(cls, text: torch.Tensor, mask: torch.Tensor) -> "Instructions":
+        return cls(text, mask, torch.arange(len(text), device=text.device))
+
+    def rows(self, rows: torch.Tensor) -> "Instructions":
+        """The instructions of the rows ``rows`` (B',) of the batch, sharing the projections made so far."""
+        return replace(self, index=self.index[rows])
+
+    def projected(self, attn: nn.MultiheadAttention) -> torch.Tensor:
+        """``attn``'s keys and values of the instructions, (U, L, 2H) float32, zeros at the padding."""
+        if attn not in self.keys_values:
+            words = Tokens(self.mask)
+            self.keys_values[attn] = keys_values(attn, words.pack(self.text), words)
+        return self.keys_values[attn]
 
 
 class CrossModalLayer(nn.Module):
@@ -36,11 +67,10 @@ class CrossModalLayer(nn.Module):
         self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
         self.drop = FastDropout(dropout)
 
-    def forward(self, x, mask, text, text_mask, bias=None, text_index=None, queries=None):
-        """x (B, N, H), mask (B, N) True = real token, text (U, L, H), text_mask (U, L), bias (B, heads, N, N),
-        text_index (B,) into the U instructions (None: U = B, row i reads instruction i). ``queries`` (B, Q) True
-        = a real token to update among the first Q (keys and values still from all N), -> (B, Q, H): the same
-        outputs there as without, and zeros at the other tokens, as at the padding."""
+    def forward(self, x, mask, words: Instructions, bias=None, queries=None):
+        """x (B, N, H), mask (B, N) True = real token, ``words`` the instructions of the B rows, bias (B, heads,
+        N, N). ``queries`` (B, Q) True = a real token to update among the first Q (keys and values still from all
+        N), -> (B, Q, H): the same outputs there as without, and zeros at the other tokens, as at the padding."""
         q = x.shape[1] if queries is None else queries.shape[1]
         keys = Tokens(mask)
         rows = keys if queries is None else Tokens(queries)
@@ -53,7 +83,7 @@ class CrossModalLayer(nn.Module):
         x = x_keys if queries is None else rows.pack(x[:, :q])  # (T_Q, H)
         x = self.norms[0](x + self.drop(attend(self.self_attn, self.heads, x, x_keys, float_mask, rows=rows,
                                                source_rows=keys)))
-        x = self.norms[1](x + self.drop(self.attend_text(x, text, text_mask, text_index, rows)))
+        x = self.norms[1](x + self.drop(self.attend_text(x, words, rows)))
         return rows.unpack(self.norms[2](x + self.drop(on_grid_rows(self.ffn, x))))
 
     def start_near_identity(self) -> None:
@@ -65,36 +95,50 @@ class CrossModalLayer(nn.Module):
                 out.weight.zero_()
                 out.bias.zero_()
 
-    def attend_text(self, x, text, text_mask, text_index=None, rows=None):
-        """``cross_attn`` with keys and values projected once per instruction, at its real tokens. x (B, N, H),
-        or with ``rows`` (a ``Tokens``) its real tokens packed (T, H); text (U, L, H)."""
-        mask = text_mask if text_index is None else text_mask[text_index]
-        words = Tokens(text_mask)
-        return attend(self.cross_attn, self.heads, x, words.pack(text), mask[:, None, None, :], text_index, rows,
-                      words)
+    def attend_text(self, x, words: Instructions, rows=None):
+        """``cross_attn`` to each row's instruction, its keys and values projected once per instruction
+        (``Instructions.projected``). x (B, N, H), or with ``rows`` (a ``Tokens``) its real tokens packed (T, H)."""
+        hidden, w, bias = self.cross_attn.embed_dim, self.cross_attn.in_proj_weight, self.cross_attn.in_proj_bias
+        return attention(self.cross_attn, self.heads, padded_linear(x, w[:hidden], bias[:hidden]),
+                         words.projected(self.cross_attn), words.mask[words.index][:, None, None, :], rows,
+                         words.index)
 
 
-def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, index=None, rows=None, source_rows=None):
+def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, rows=None, source_rows=None):
     """``attn``'s weights and arithmetic (nn.MultiheadAttention's): queries from x (B, Q, H), keys and values
-    from ``source`` (U, S, H), row i reading ``source[index[i]]`` (None: U = B, row i its own), ``mask``
-    (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H). With ``rows`` (``source_rows``), a
-    ``Tokens``, x (source) holds only its real tokens, packed, and so does the output: the projections run on
-    those alone, and only the attention itself sees the padding.
+    from ``source`` (B, S, H), ``mask`` (B, heads or 1, Q, S) additive or boolean (True = attend). -> (B, Q, H).
+    With ``rows`` (``source_rows``), a ``Tokens``, x (source) holds only its real tokens, packed, and so does the
+    output: the projections run on those alone, and only the attention itself sees the padding.
 
     The projections may run in bfloat16 (autocast); the attention itself always runs in float32, where a
     CPU's fused kernel is several times faster in its backward than in bfloat16."""
     hidden, w, bias = attn.embed_dim, attn.in_proj_weight, attn.in_proj_bias
     if x is source:  # one product for all three (autocast casts the whole weight once per forward)
         q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
+        with torch.autocast(q.device.type, enabled=False):
+            kv = kv.float() if source_rows is None else source_rows.unpack(kv.float())
     else:
         q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
-        kv = padded_linear(source, w[hidden:], bias[hidden:])  # (U, S, 2H)
+        kv = keys_values(attn, source, source_rows)
+    return attention(attn, heads, q, kv, mask, rows)
+
+
+def keys_values(attn: nn.MultiheadAttention, source, source_rows=None) -> torch.Tensor:
+    """``attn``'s keys and values of ``source`` (U, S, H), or with ``source_rows`` its real tokens packed (T, H):
+    -> (U, S, 2H) float32, zeros at the padding."""
+    hidden = attn.embed_dim
+    kv = padded_linear(source, attn.in_proj_weight[hidden:], attn.in_proj_bias[hidden:])
+    with torch.autocast(kv.device.type, enabled=False):
+        return kv.float() if source_rows is None else source_rows.unpack(kv.float())
+
+
+def attention(attn: nn.MultiheadAttention, heads: int, q, kv, mask, rows=None, index=None):
+    """The attention and ``attn``'s output map: queries q (B, Q, H), or with ``rows`` the real tokens packed
+    (T, H); keys and values kv (U, S, 2H) float32, row i reading ``kv[index[i]]`` (None: U = B, row i its own);
+    ``mask`` as in ``attend``. -> (B, Q, H), or (T, H) with ``rows``. Always in float32 (see ``attend``)."""
+    hidden = attn.embed_dim
     with torch.autocast(q.device.type, enabled=False):
-        q, kv = q.float(), kv.float()
-        if rows is not None:
-            q = rows.unpack(q)
-        if source_rows is not None:
-            kv = source_rows.unpack(kv)
+        q = q.float() if rows is None else rows.unpack(q.float())
         if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
             # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
             kv = kv.index_select(0, index)  # (B, S, 2H)
@@ -214,3 +258,4 @@ class Linear(nn.Linear):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return padded_linear(x, self.weight, self.bias)
+

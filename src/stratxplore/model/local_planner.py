@@ -11,7 +11,7 @@ the candidate tokens.
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer, Linear
+from .layers import CrossModalLayer, Instructions, Linear
 
 
 class LocalPlanner(nn.Module):
@@ -26,9 +26,10 @@ class LocalPlanner(nn.Module):
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.local_layers))
 
-    def forward(self, feats, angle, kind, mask, text, text_mask, step=None, text_index=None, queries=None):
+    def forward(self, feats, angle, kind, mask, words: Instructions, step=None, queries=None):
         """feats (B, T, F), angle (B, T, 4 or 8) [cos h, sin h, cos e, sin e] or polar (then, with ``geometry``,
-        a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), step (B,) -> (B, T, H).
+        a candidate's distance, height change, neighbours, flag), kind (B, T), mask (B, T), ``words`` the rows'
+        instructions, step (B,) -> (B, T, H).
         ``queries``: the last layer updates only the stop and candidate tokens, the first Q, -> (B, Q, H) (zeros
         at the context tokens among them)."""
         x = self.feat(feats) + self.angle(angle) + self.kind(kind)
@@ -36,6 +37,5 @@ class LocalPlanner(nn.Module):
             x = x + self.step(step.clamp(max=self.max_steps + 1))[:, None]
         updated = None if queries is None else mask[:, :queries] & (kind[:, :queries] < 2)  # (B, Q)
         for i, layer in enumerate(self.layers):
-            x = layer(x, mask, text, text_mask, text_index=text_index,
-                      queries=updated if i == len(self.layers) - 1 else None)
+            x = layer(x, mask, words, queries=updated if i == len(self.layers) - 1 else None)
         return x

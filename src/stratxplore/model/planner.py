@@ -18,7 +18,7 @@ from torch import nn
 from .config import ModelConfig
 from .global_planner import GlobalPlanner
 from .heads import DynamicFusion, ffn
-from .layers import FastDropout, Linear
+from .layers import FastDropout, Instructions, Linear
 from .local_planner import LocalPlanner
 from .text_encoder import TextEncoder
 
@@ -45,21 +45,19 @@ class StratXplorePlanner(nn.Module):
         self.mrc = ffn(h, config.mrc_classes, config.dropout) if config.mrc_classes else None
         self.og = Linear(config.og_dim, h) if config.og_dim else None
 
-    def forward(self, batch: dict, pretraining: bool = False) -> dict:
+    def forward(self, batch: dict, pretraining: bool = False, words: Instructions | None = None) -> dict:
         """``pretraining``: also what only pre-training reads, the local branch's states at its context tokens
         (MRC) and the deviation logits (DP). The policy's heads read only the stop and candidate tokens (the first
         1 + C), so otherwise the last local layer updates only those: the same outputs, at a fraction of the cost
-        (about 5 tokens instead of 41)."""
-        # Each distinct instruction is encoded and attended to once (the rows of one episode share it).
-        ids, tmask, text_index = distinct_rows(batch["text_ids"], batch["text_mask"])
-        text = self.text(ids, tmask)  # (U, L, H)
+        (about 5 tokens instead of 41). ``words``: the rows' instructions, from ``instructions`` over a batch that
+        this one is a part of (then ``batch``'s own text is not read)."""
+        words = self.instructions(batch) if words is None else words
         node_feats, local_feats = self.environment_dropout(batch["node_feats"], batch["local_feats"])
         g = self.global_planner(node_feats, batch["node_pose"], batch["node_step"], batch["node_kind"],
-                                batch["node_mask"], batch["node_dist"], text, tmask, text_index)  # (B, N, H)
+                                batch["node_mask"], batch["node_dist"], words)  # (B, N, H)
         queries = None if pretraining else 1 + batch["cand_mask"].shape[1]
         loc = self.local_planner(local_feats, batch["local_angle"], batch["local_kind"],
-                                 batch["local_mask"], text, tmask, batch.get("local_step"), text_index,
-                                 queries)  # (B, T or 1 + C, H)
+                                 batch["local_mask"], words, batch.get("local_step"), queries)  # (B, T or 1 + C, H)
         cand = torch.gather(loc, 1, batch["cand_token"].unsqueeze(-1).expand(-1, -1, loc.shape[-1]))  # (B, C, H)
         global_logits = self.global_score(g).squeeze(-1)  # (B, N)
         local_logits = torch.cat([self.local_score(loc[:, :1]), self.local_score(cand)], 1).squeeze(-1)  # (B, 1+C)
@@ -80,6 +78,11 @@ class StratXplorePlanner(nn.Module):
         if pretraining:
             out["deviation"] = self.deviation(g)
         return out
+
+    def instructions(self, batch: dict) -> Instructions:
+        """The batch's instructions, each distinct one encoded once (the rows of one episode share it)."""
+        ids, mask, index = distinct_rows(batch["text_ids"], batch["text_mask"])
+        return Instructions(self.text(ids, mask), mask, index)  # text (U, L, H)
 
     def environment_dropout(self, node_feats: torch.Tensor, local_feats: torch.Tensor):
         """(B, N, F), (B, T, F) with the same channels of a row dropped in both (``feature_dropout``, training

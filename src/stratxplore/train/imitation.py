@@ -236,12 +236,14 @@ def stack(rows: Sequence[tuple[dict, torch.Tensor, torch.Tensor]]) -> tuple[dict
 def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: torch.Tensor, buckets: int,
               variant: str, action: ActionLoss = ActionLoss()) -> Supervision:
     """The planner's losses over the rows of ``batch`` (states of one or more steps), in ``buckets`` forwards
-    over rows of similar graph size."""
-    total = None
+    over rows of similar graph size. The instructions are encoded, and projected by each cross-attention, once for
+    all the groups: each group holds rows of most of the batch's episodes."""
+    total, words = None, policy.model.instructions(batch)
     for group in size_buckets(batch["node_mask"].sum(1).cpu(), buckets):
-        part, t, c = trim(take(batch, group.to(policy.device))), target[group], conf[group]
-        part_sup = Supervision.of(policy.model(part), part, t, c[:, :part["cand_mask"].shape[1]], variant,
-                                  action)
+        on_device = group.to(policy.device)
+        part, t, c = trim(take(batch, on_device)), target[group], conf[group]
+        part_sup = Supervision.of(policy.model(part, words=words.rows(on_device)), part, t,
+                                  c[:, :part["cand_mask"].shape[1]], variant, action)
         total = part_sup if total is None else total + part_sup
     return total
 
