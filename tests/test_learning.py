@@ -400,7 +400,7 @@ def test_a_layer_ignores_masked_tokens_with_and_without_a_bias():
     mask[1, 3:] = False
     other = x.clone()
     other[1, 3:] = torch.randn(3, 32) * 10  # what the masked tokens hold must not reach the real ones
-    words = Instructions.one_per_row(text, text_mask)
+    words = Instructions(text, text_mask, torch.arange(len(text)))
     for b in (None, bias):
         out, out_other = layer(x, mask, words, b), layer(other, mask, words, b)
         assert torch.allclose(out[mask], out_other[mask], atol=1e-6)
@@ -474,7 +474,7 @@ def test_a_local_layer_the_weights_lack_is_grown_near_the_identity_and_the_other
     # Its three branches add nothing: it passes its input through its LayerNorms only.
     x, text = torch.randn(2, 5, TINY.model.hidden), torch.randn(2, 4, TINY.model.hidden)
     mask, text_mask = torch.ones(2, 5, dtype=torch.bool), torch.ones(2, 4, dtype=torch.bool)
-    out = grown(x, mask, Instructions.one_per_row(text, text_mask))
+    out = grown(x, mask, Instructions(text, text_mask, torch.arange(len(text))))
     assert torch.allclose(out, grown.norms[2](grown.norms[1](grown.norms[0](x))), atol=1e-6)
     # Loading a stack whole leaves every layer as saved (the global branch's layers here).
     assert torch.equal(deep.global_planner.layers[0].ffn[3].weight, shallow.global_planner.layers[0].ffn[3].weight)

@@ -5,7 +5,6 @@ View features come from the object annotations (``ObjectObservations.views``: 36
 an HDF5 store in the DUET layout (``--features``: 36 x D, any D, e.g. a user's CLIP or ViT features).
 """
 
-import json
 import os
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -14,7 +13,7 @@ import numpy as np
 import torch
 
 from ..data.errors import DataError
-from ..data.io import beside, write_json_atomic
+from ..data.io import beside, read_beside, write_beside
 from ..data.r2r import Episode
 from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
@@ -237,26 +236,19 @@ def policy_settings_path(checkpoint: str | os.PathLike) -> Path:
 def save_policy_settings(checkpoint: str | os.PathLike, opening_prior: float, **provenance) -> Path:
     """Write the planner's chosen inference options beside ``checkpoint`` (atomically), with how they were chosen."""
     NeuralPolicy.check_opening_prior(opening_prior)
-    return write_json_atomic(policy_settings_path(checkpoint), {"policy": {"opening_prior": opening_prior},
-                                                                **provenance}, indent=2)
+    return write_beside(checkpoint, "policy", {"opening_prior": opening_prior}, **provenance)
 
 
 def load_policy_settings(checkpoint: str | os.PathLike | None) -> dict:
     """The saved inference options of ``checkpoint`` ({} when none were saved), checked as ``NeuralPolicy``
     checks them."""
-    if checkpoint is None or not policy_settings_path(checkpoint).is_file():
-        return {}
-    path = policy_settings_path(checkpoint)
-    try:
-        settings = dict(json.loads(path.read_text())["policy"])
-    except (ValueError, KeyError, TypeError) as err:
-        raise DataError(str(path), "policy", f"not a policy settings file ({type(err).__name__}: {err})") from None
+    settings = read_beside(checkpoint, "policy")
     unknown = set(settings) - set(POLICY_FIELDS)
     if unknown:
-        raise DataError(str(path), "policy", f"unknown inference options {sorted(unknown)} (known: "
-                        f"{', '.join(POLICY_FIELDS)})")
+        raise DataError(str(policy_settings_path(checkpoint)), "policy", f"unknown inference options "
+                        f"{sorted(unknown)} (known: {', '.join(POLICY_FIELDS)})")
     try:
         NeuralPolicy.check_opening_prior(settings.get("opening_prior", 0.0))
     except ValueError as err:
-        raise DataError(str(path), "policy", str(err)) from None
+        raise DataError(str(policy_settings_path(checkpoint)), "policy", str(err)) from None
     return settings

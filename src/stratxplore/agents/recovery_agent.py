@@ -1,14 +1,13 @@
 """Any policy wrapped by the StratXplore recovery module: exploit while some candidate is confident, explore to
 the best frontier when none is."""
 
-import json
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from ..data.errors import DataError
-from ..data.io import beside
+from ..data.io import beside, read_beside, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -98,24 +97,19 @@ def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
 
 def save_recovery_settings(checkpoint: str | os.PathLike, config: RecoveryConfig, **provenance) -> Path:
     """Write ``config``'s switch fields beside ``checkpoint`` (atomically), with how they were chosen."""
-    from ..data.io import write_json_atomic
-
-    settings = {name: getattr(config, name) for name in SWITCH_FIELDS}
-    return write_json_atomic(recovery_settings_path(checkpoint), {"recovery": settings, **provenance}, indent=2)
+    return write_beside(checkpoint, "recovery", {name: getattr(config, name) for name in SWITCH_FIELDS}, **provenance)
 
 
 def load_recovery_settings(checkpoint: str | os.PathLike | None) -> dict:
     """The saved switch settings of ``checkpoint`` as RecoveryConfig fields ({} when none were saved)."""
-    if checkpoint is None or not recovery_settings_path(checkpoint).is_file():
-        return {}
-    path = recovery_settings_path(checkpoint)
+    settings = read_beside(checkpoint, "recovery")
+    unknown = set(settings) - {f.name for f in fields(RecoveryConfig)}
+    if unknown:
+        raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
+                        f"unknown RecoveryConfig fields {sorted(unknown)}")
     try:
-        settings = json.loads(path.read_text())["recovery"]
-        known = {f.name for f in fields(RecoveryConfig)}
-        unknown = set(settings) - known
-        if unknown:
-            raise DataError(str(path), "recovery", f"unknown RecoveryConfig fields {sorted(unknown)}")
         replace(RecoveryConfig(), **settings)  # validated as a config would be
-    except (ValueError, KeyError, TypeError) as err:
-        raise DataError(str(path), "recovery", f"not a recovery settings file ({err})") from None
+    except (ValueError, TypeError) as err:
+        raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
+                        f"not a recovery settings file ({err})") from None
     return settings

@@ -7,6 +7,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
+from .errors import DataError
+
 TEMP_SUFFIX = ".tmp"
 
 
@@ -55,3 +57,23 @@ def beside(checkpoint: str | os.PathLike, kind: str) -> Path:
     checkpoint = Path(checkpoint)
     stem = checkpoint.name.removesuffix(".pt").removesuffix(".weights")
     return checkpoint.with_name(f"{stem}.{kind}.json")
+
+
+def write_beside(checkpoint: str | os.PathLike, kind: str, settings: dict, **provenance) -> Path:
+    """``settings`` of ``kind`` chosen for ``checkpoint``, written beside it (atomically) with how they were chosen."""
+    return write_json_atomic(beside(checkpoint, kind), {kind: settings, **provenance}, indent=2)
+
+
+def read_beside(checkpoint: str | os.PathLike | None, kind: str) -> dict:
+    """The settings of ``kind`` saved beside ``checkpoint`` by ``write_beside`` ({} when there are none). A file
+    that holds no such object is a DataError naming it; what the fields may be is the caller's to check."""
+    path = None if checkpoint is None else beside(checkpoint, kind)
+    if path is None or not path.is_file():
+        return {}
+    try:
+        settings = json.loads(path.read_text())[kind]
+        if not isinstance(settings, dict):
+            raise TypeError(f"{kind!r} holds a {type(settings).__name__}, not an object")
+    except (ValueError, KeyError, TypeError) as err:
+        raise DataError(str(path), kind, f"not a {kind} settings file ({type(err).__name__}: {err})") from None
+    return settings

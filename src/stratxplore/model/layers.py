@@ -40,10 +40,6 @@ class Instructions:
     index: torch.Tensor
     keys_values: dict = field(default_factory=dict)
 
-    @classmethod
-    def one_per_row(cls, text: torch.Tensor, mask: torch.Tensor) -> "Instructions":
-        return cls(text, mask, torch.arange(len(text), device=text.device))
-
     def rows(self, rows: torch.Tensor) -> "Instructions":
         """The instructions of the rows ``rows`` (B',) of the batch, sharing the projections made so far."""
         return replace(self, index=self.index[rows])
@@ -115,8 +111,7 @@ def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, rows=None, 
     hidden, w, bias = attn.embed_dim, attn.in_proj_weight, attn.in_proj_bias
     if x is source:  # one product for all three (autocast casts the whole weight once per forward)
         q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
-        with torch.autocast(q.device.type, enabled=False):
-            kv = kv.float() if source_rows is None else source_rows.unpack(kv.float())
+        kv = padded_float(kv, source_rows)
     else:
         q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
         kv = keys_values(attn, source, source_rows)
@@ -127,9 +122,13 @@ def keys_values(attn: nn.MultiheadAttention, source, source_rows=None) -> torch.
     """``attn``'s keys and values of ``source`` (U, S, H), or with ``source_rows`` its real tokens packed (T, H):
     -> (U, S, 2H) float32, zeros at the padding."""
     hidden = attn.embed_dim
-    kv = padded_linear(source, attn.in_proj_weight[hidden:], attn.in_proj_bias[hidden:])
-    with torch.autocast(kv.device.type, enabled=False):
-        return kv.float() if source_rows is None else source_rows.unpack(kv.float())
+    return padded_float(padded_linear(source, attn.in_proj_weight[hidden:], attn.in_proj_bias[hidden:]), source_rows)
+
+
+def padded_float(x: torch.Tensor, rows=None) -> torch.Tensor:
+    """``x`` in float32 (the attention's type), unpacked by ``rows`` (a ``Tokens``) when it holds packed tokens."""
+    with torch.autocast(x.device.type, enabled=False):
+        return x.float() if rows is None else rows.unpack(x.float())
 
 
 def attention(attn: nn.MultiheadAttention, heads: int, q, kv, mask, rows=None, index=None):
@@ -137,8 +136,8 @@ def attention(attn: nn.MultiheadAttention, heads: int, q, kv, mask, rows=None, i
     (T, H); keys and values kv (U, S, 2H) float32, row i reading ``kv[index[i]]`` (None: U = B, row i its own);
     ``mask`` as in ``attend``. -> (B, Q, H), or (T, H) with ``rows``. Always in float32 (see ``attend``)."""
     hidden = attn.embed_dim
+    q = padded_float(q, rows)
     with torch.autocast(q.device.type, enabled=False):
-        q = q.float() if rows is None else rows.unpack(q.float())
         if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
             # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
             kv = kv.index_select(0, index)  # (B, S, 2H)
