@@ -1,6 +1,8 @@
 """The kidnapping protocol: each scenario's destinations obey its rule, the same seed gives the same kidnaps, and
 a kidnapped episode has exactly one jump, at step k, after which every agent goes on."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -128,6 +130,41 @@ def test_every_agent_goes_on_after_a_kidnap_on_a_disconnected_map(val_seen, grap
         assert any("kidnap" in t for t in trajectories)
         longer = [t for t in trajectories if "kidnap" in t and len(t["trajectory"]) > t["kidnap"]["step"] + 2]
         assert longer, "no agent moved after its kidnap"
+
+
+def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidnap_and_never_otherwise(
+        val_seen, graphs, glove_obs):
+    """With a switch that never fires before a relocation and, after one, always fires and stops, a kidnapped
+    episode ends where it lands; an episode that was not kidnapped runs as with no relocated settings at all (its
+    moves, a planner's jumps to far frontiers included, always end where they aimed)."""
+    import torch
+
+    from conftest import tiny_policy
+    from stratxplore.agents.recovery_agent import RecoveryAgent
+    from stratxplore.recovery import RecoveryConfig
+
+    episodes, policy = val_seen[:12], tiny_policy(glove_obs.views, graphs)
+    never = RecoveryConfig(confidence_threshold=0.0)
+    stops = replace(never, relocated_threshold=1.0, relocated_stop_threshold=0.0)
+    for scenario in ("visited", "3-hop"):
+        torch.manual_seed(0)
+        plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs, scenario, seed=0,
+                              max_steps=8, progress=False)
+        torch.manual_seed(0)
+        moved = run_kidnapped(RecoveryAgent(policy, _NoObjects(), stops), episodes, graphs, scenario, seed=0,
+                              max_steps=8, progress=False)
+        kidnapped = [t for t in moved if "kidnap" in t]
+        assert kidnapped and len(kidnapped) < len(moved)
+        for before, after in zip(plain, moved):
+            if "kidnap" in after:
+                assert after["trajectory"][-1][0] == after["kidnap"]["to"]
+                assert after["trajectory"] == before["trajectory"][:len(after["trajectory"])]
+            else:
+                assert after == before
+        assert any(len(a["trajectory"]) < len(b["trajectory"]) for a, b in zip(moved, plain)), "none went on"
+        assert run_agent(RecoveryAgent(policy, _NoObjects(), stops), episodes, graphs, max_steps=8,
+                         progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs,
+                                                      max_steps=8, progress=False)
 
 
 class _NoObjects:

@@ -70,6 +70,30 @@ def test_a_lost_agent_that_would_rather_stop_stops_instead_of_exploring():
         RecoveryConfig(stop_threshold=1.5)
 
 
+def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_rest_of_the_episode():
+    """``relocated_threshold`` and ``relocated_stop_threshold`` (not the paper's) replace c_thresh and the stop
+    threshold from the first step the agent reports ``relocated`` on; before it, and without them, nothing changes."""
+    def decisions(config, relocated_at, stop_probability=0.2):
+        module = RecoveryModule(np.zeros((0, 2)), 2, config)
+        return [module.step(StepInput(f"a{t}", [f"a{t + 1}", f"s{t}"], [0.6, 0.4], [0.3, 0.3],
+                                      stop_probability=stop_probability, relocated=t == relocated_at))
+                for t in range(6)]
+
+    moved = RecoveryConfig(confidence_threshold=0.2, relocated_threshold=0.5)
+    assert [d.explore for d in decisions(moved, 3)] == [False] * 3 + [True] * 3
+    assert not any(d.explore for d in decisions(moved, None))
+    assert not any(d.explore for d in decisions(RecoveryConfig(confidence_threshold=0.2), 3))
+    stops = replace(moved, relocated_stop_threshold=0.1)
+    assert [(d.explore, d.stop) for d in decisions(stops, 3)][2:4] == [(False, False), (False, True)]
+    assert [d.explore for d in decisions(stops, 3, stop_probability=0.05)][3:] == [True] * 3
+    # The stop threshold before the relocation stays in force where no relocated one is set.
+    before = RecoveryConfig(confidence_threshold=0.4, stop_threshold=0.1, relocated_threshold=0.5)
+    assert all(d.stop for d in decisions(before, 3)[1:])
+    for name in ("relocated_threshold", "relocated_stop_threshold"):
+        with pytest.raises(ValueError, match=name):
+            RecoveryConfig(**{name: 1.5})
+
+
 def test_the_wrapped_agent_stops_where_the_switch_says_stop(val_seen, graphs, source, minilm):
     """A planner unsure of every move and fairly sure it should stop, yet never stopping itself: with
     ``stop_threshold`` each episode ends where it starts, at the switch's first decision; without, it explores."""
@@ -192,6 +216,7 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
 def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     from pathlib import Path
 
+    from stratxplore.agents.recovery_agent import RELOCATED_FIELDS, load_recovery_settings
     from stratxplore.cli.main import main
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
@@ -203,11 +228,27 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert never["confidence_threshold"] == 0 and never["fired_pct"] == 0
     assert always["explorations_per_episode"] <= 1
     assert result["chosen"] in (0, 0.99) and result["switch"]["max_explorations"] == 1
+    # The settings after a relocation are not the calibration's to choose: those saved beside the checkpoint stay.
+    saved = load_recovery_settings(checkpoint)
+    assert all(result["switch"][k] == saved.get(k) for k in RELOCATED_FIELDS)
     assert [r["row"] for r in result["report"]] == ["the planner alone", "chosen"]
     assert result["report"][0]["fired_pct"] == 0 and result["report"][1]["confidence_threshold"] == result["chosen"]
     assert "c_thresh" in out.with_suffix(".md").read_text()
     assert "saved the switch settings" not in capsys.readouterr().out  # a quick look (--episodes) saves nothing
     assert not (tmp_path / "default.recovery.json").exists()
+
+
+def test_the_relocated_switch_flags_take_a_number_or_none():
+    from stratxplore.cli.main import _switch_overrides, build_parser
+
+    def overrides(*flags):
+        return _switch_overrides(build_parser().parse_args(["study", "kidnap", "--checkpoint", "c.pt", *flags]))
+
+    assert overrides() == {}
+    assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
+        "relocated_threshold": None, "relocated_stop_threshold": 0.1}
+    with pytest.raises(ValueError, match="--relocated-threshold must be a number or 'none'"):
+        overrides("--relocated-threshold", "half")
 
 
 def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_not_told_no_save():

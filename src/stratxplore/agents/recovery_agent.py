@@ -35,7 +35,7 @@ class RecoveryAgent:
     """``frontier_oracle`` (for upper bounds in studies): given an episode's first observation, a function that
     names the target among the candidate frontiers, instead of the scores."""
 
-    episode_fields = ("modules", "logs", "free_actions")  # per instr_id (``agents.base.save_episode``)
+    episode_fields = ("modules", "logs", "free_actions", "expected")  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, policy: Policy, observations: ObjectObservations, config: RecoveryConfig = RecoveryConfig(),
                  frontier_oracle: Callable[[Observation], Callable[[list[str]], str]] | None = None):
@@ -46,6 +46,8 @@ class RecoveryAgent:
         self.logs: dict[str, EpisodeLog] = {}
         # Actions not charged to the episode's move budget (``RecoveryConfig.free_routes``); the runner reads it.
         self.free_actions: dict[str, int] = {}
+        # Where each episode's last move should have taken it: standing elsewhere, it was relocated.
+        self.expected: dict[str, str | None] = {}
 
     def reset(self, observations: Sequence[Observation]) -> None:
         self.policy.reset(observations)
@@ -55,6 +57,7 @@ class RecoveryAgent:
             self.modules[o.instr_id] = RecoveryModule(entities, self.obs.dim, self.config, oracle)
             self.logs[o.instr_id] = EpisodeLog()
             self.free_actions[o.instr_id] = 0
+            self.expected[o.instr_id] = None
 
     def act(self, observations: Sequence[Observation]) -> list:
         outputs = self.policy.evaluate(observations)
@@ -70,7 +73,8 @@ class RecoveryAgent:
                 action_scores=out.action_scores, confidences=out.confidences,
                 lengths=[c.rel_distance for c in o.candidates],
                 knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views],
-                frontier_scores=out.node_scores, stop_probability=out.stop_probability))
+                frontier_scores=out.node_scores, stop_probability=out.stop_probability,
+                relocated=self.expected[o.instr_id] not in (None, o.viewpoint)))
             if decision.stop:
                 actions.append(None)
             elif decision.explore:
@@ -82,12 +86,15 @@ class RecoveryAgent:
                 actions.append(decision.route)
             else:
                 actions.append(out.action(o))
+            action = actions[-1]
+            self.expected[o.instr_id] = action if action is None or isinstance(action, str) else action[-1]
         return actions
 
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
+RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold")  # chosen on kidnaps, not by the calibration
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
-                 "frontier_choice", "frontier_weights", "stop_threshold")
+                 "frontier_choice", "frontier_weights", "stop_threshold", *RELOCATED_FIELDS)
 
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:

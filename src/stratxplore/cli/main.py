@@ -373,10 +373,15 @@ def _switch_args(p):
     g.add_argument("--stop-threshold", type=float,
                    help="not the paper's: where the switch fires and the planner's stop probability is at least "
                         "this, stop instead of exploring")
+    g.add_argument("--relocated-threshold", metavar="C|none",
+                   help="not the paper's: c_thresh once the agent finds itself where its last move did not take "
+                        "it (relocated: a kidnapping), for the rest of the episode; none: c_thresh as before")
+    g.add_argument("--relocated-stop-threshold", metavar="P|none",
+                   help="not the paper's: --stop-threshold once the agent was relocated; none: as before")
 
 
 def _switch_overrides(args) -> dict:
-    from ..agents.recovery_agent import SWITCH_FIELDS
+    from ..agents.recovery_agent import RELOCATED_FIELDS, SWITCH_FIELDS
 
     given = {name: getattr(args, name, None) for name in SWITCH_FIELDS}
     given = {k: v for k, v in given.items() if v is not None}
@@ -385,6 +390,13 @@ def _switch_overrides(args) -> dict:
         if value != "none" and not value.isdigit():
             raise ValueError(f"--max-explorations must be a count or 'none', got {value!r}")
         given["max_explorations"] = None if value == "none" else int(value)
+    for name in RELOCATED_FIELDS:
+        if name in given:
+            value = given[name]
+            try:
+                given[name] = None if value == "none" else float(value)
+            except ValueError:
+                raise ValueError(f"--{name.replace('_', '-')} must be a number or 'none', got {value!r}") from None
     return given
 
 
@@ -576,7 +588,7 @@ def _study_recovery(args) -> int:
 
 
 def _calibrate_recovery(args, source, graphs, factory) -> int:
-    from ..agents.recovery_agent import SWITCH_FIELDS, save_recovery_settings
+    from ..agents.recovery_agent import RELOCATED_FIELDS, SWITCH_FIELDS, load_recovery_settings, save_recovery_settings
     from ..data.io import atomic_write, write_json_atomic
     from ..env.tasks import fixed_sample
     from ..experiments.recovery_study import (
@@ -589,7 +601,11 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     if args.checkpoint is None:
         return _calibrate_heuristic_switch(args, source, graphs, factory)
     policy = factory.neural_policy()
-    base = factory.recovery_config(None)  # the paper's switch, with the flags given
+    # The paper's switch with the flags given, and the settings after a relocation saved beside the checkpoint
+    # (chosen on kidnaps by results/kidnap_relocated_sweep.sh; no calibration episode is relocated).
+    saved = load_recovery_settings(args.checkpoint)
+    base = replace(factory.recovery_config(None), **{
+        k: saved[k] for k in RELOCATED_FIELDS if k in saved and k not in factory.options.recovery_overrides})
     seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
     scorer = None
     if base.frontier_choice == "learned" and base.frontier_weights is None:

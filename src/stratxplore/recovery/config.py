@@ -27,6 +27,11 @@ class RecoveryConfig:
     # Not the paper's: when the switch fires where the planner's stop probability is at least this, stop instead
     # of exploring (every move looking wrong can mean the agent stands at the goal); None: always explore.
     stop_threshold: float | None = None
+    # Not the paper's: once the agent finds itself where its last move did not take it (it was relocated: a
+    # kidnapping; ``StepInput.relocated``), the switch reads these instead of ``confidence_threshold`` and
+    # ``stop_threshold`` for the rest of the episode. None: the same as before the relocation.
+    relocated_threshold: float | None = None
+    relocated_stop_threshold: float | None = None
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"
@@ -53,8 +58,10 @@ class RecoveryConfig:
     def __post_init__(self):
         if not 0 <= self.confidence_threshold <= 1:
             raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
-        if self.stop_threshold is not None and not 0 <= self.stop_threshold <= 1:
-            raise ValueError(f"stop_threshold must be in [0, 1] or None, got {self.stop_threshold}")
+        for name in ("stop_threshold", "relocated_threshold", "relocated_stop_threshold"):
+            value = getattr(self, name)
+            if value is not None and not 0 <= value <= 1:
+                raise ValueError(f"{name} must be in [0, 1] or None, got {value}")
         if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0:
             raise ValueError("gamma and novelty_gate must be >= 0 and novelty_cap >= 1")
         if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:
