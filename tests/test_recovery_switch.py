@@ -86,6 +86,13 @@ def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_re
     stops = replace(moved, relocated_stop_threshold=0.1)
     assert [(d.explore, d.stop) for d in decisions(stops, 3)][2:4] == [(False, False), (False, True)]
     assert [d.explore for d in decisions(stops, 3, stop_probability=0.05)][3:] == [True] * 3
+    # relocated_explores=False: where it fires after the relocation and does not stop, the planner acts.
+    stay = replace(stops, relocated_explores=False)
+    assert not any(d.explore for d in decisions(stay, 3, stop_probability=0.05))
+    assert [d.stop for d in decisions(stay, 3)] == [False] * 3 + [True] * 3
+    unmoved = decisions(RecoveryConfig(confidence_threshold=0.5, relocated_explores=False), None)
+    assert [d.explore for d in unmoved] == [d.explore for d in decisions(RecoveryConfig(confidence_threshold=0.5),
+                                                                        None)] and any(d.explore for d in unmoved)
     # The stop threshold before the relocation stays in force where no relocated one is set.
     before = RecoveryConfig(confidence_threshold=0.4, stop_threshold=0.1, relocated_threshold=0.5)
     assert all(d.stop for d in decisions(before, 3)[1:])
@@ -247,6 +254,7 @@ def test_the_relocated_switch_flags_take_a_number_or_none():
     assert overrides() == {}
     assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
         "relocated_threshold": None, "relocated_stop_threshold": 0.1}
+    assert overrides("--no-relocated-explores") == {"relocated_explores": False}
     with pytest.raises(ValueError, match="--relocated-threshold must be a number or 'none'"):
         overrides("--relocated-threshold", "half")
 

@@ -92,7 +92,7 @@ class RecoveryAgent:
 
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
-RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold")  # chosen on kidnaps, not by the calibration
+RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores")  # chosen on kidnaps, not by the calibration
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
                  "frontier_choice", "frontier_weights", "stop_threshold", *RELOCATED_FIELDS)
 

@@ -378,6 +378,9 @@ def _switch_args(p):
                         "it (relocated: a kidnapping), for the rest of the episode; none: c_thresh as before")
     g.add_argument("--relocated-stop-threshold", metavar="P|none",
                    help="not the paper's: --stop-threshold once the agent was relocated; none: as before")
+    g.add_argument("--relocated-explores", action=argparse.BooleanOptionalAction, default=None,
+                   help="not the paper's: once the agent was relocated, where the switch fires and does not stop, "
+                        "it explores (the default), or the planner acts (--no-relocated-explores)")
 
 
 def _switch_overrides(args) -> dict:
@@ -390,7 +393,7 @@ def _switch_overrides(args) -> dict:
         if value != "none" and not value.isdigit():
             raise ValueError(f"--max-explorations must be a count or 'none', got {value!r}")
         given["max_explorations"] = None if value == "none" else int(value)
-    for name in RELOCATED_FIELDS:
+    for name in ("relocated_threshold", "relocated_stop_threshold"):
         if name in given:
             value = given[name]
             try:

@@ -29,9 +29,11 @@ class RecoveryConfig:
     stop_threshold: float | None = None
     # Not the paper's: once the agent finds itself where its last move did not take it (it was relocated: a
     # kidnapping; ``StepInput.relocated``), the switch reads these instead of ``confidence_threshold`` and
-    # ``stop_threshold`` for the rest of the episode. None: the same as before the relocation.
+    # ``stop_threshold`` for the rest of the episode. None: the same as before the relocation. With
+    # ``relocated_explores=False``, where it fires after a relocation and does not stop, the planner acts.
     relocated_threshold: float | None = None
     relocated_stop_threshold: float | None = None
+    relocated_explores: bool = True
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"

@@ -78,7 +78,7 @@ class RecoveryModule:
         fires = self._may_explore() and should_explore(self._tested(inp), self._threshold("confidence_threshold"))
         if fires and self._stops(inp):
             decision = Decision(False, stop=True)
-        elif fires:
+        elif fires and (self.config.relocated_explores or not self.relocated):
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
                                                      inp.node, self.config, inp.frontier_scores), inp)
             # No frontier left: nothing to explore, the planner acts.
