@@ -92,7 +92,8 @@ class RecoveryAgent:
 
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
-RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores")  # chosen on kidnaps, not by the calibration
+# The switch after a relocation: chosen on kidnaps (results/kidnap_relocated_sweep.sh), not by the calibration.
+RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores")
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
                  "frontier_choice", "frontier_weights", "stop_threshold", *RELOCATED_FIELDS)
 
