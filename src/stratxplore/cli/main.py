@@ -384,7 +384,7 @@ def _switch_args(p):
 
 
 def _switch_overrides(args) -> dict:
-    from ..agents.recovery_agent import RELOCATED_FIELDS, SWITCH_FIELDS
+    from ..agents.recovery_agent import SWITCH_FIELDS
 
     given = {name: getattr(args, name, None) for name in SWITCH_FIELDS}
     given = {k: v for k, v in given.items() if v is not None}
