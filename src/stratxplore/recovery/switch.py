@@ -2,8 +2,9 @@
 
 Any policy that, per step, gives action scores over its candidates and a recovery confidence per candidate can use
 it: hand each step to ``RecoveryModule.step``; when it returns ``explore``, walk ``route`` (the known path to the
-chosen frontier, one action); when it returns ``stop`` (only with ``RecoveryConfig.stop_threshold``), stop;
-otherwise act as the policy wanted.
+chosen frontier, one action); when it returns ``stop`` (only with a stop threshold), stop; otherwise act as the
+policy wanted. Set ``StepInput.relocated`` when the agent stands where its last move did not take it (a
+kidnapping): the switch then reads its settings after a relocation, where they are set.
 """
 
 import zlib
