@@ -11,7 +11,7 @@
 # every later run reads (`stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt` then
 # regenerates results/kidnap.md on val_unseen).
 # -> results/kidnap_relocated_sweep.{md,json} (about 1 min per run on 2 AVX2 cores, 2.3 for the two agents of the
-# base; 22 min for the 21 runs)
+# base; 20.2 min of study for the 21 runs, the sum of their wall-time lines)
 set -euo pipefail
 export GRID=${GRID:-"0.3:- 0.3:0.02 0.3:0.05 0.3:0.1 0.5:- 0.5:0.02 0.5:0.05 0.5:0.1 0.7:- 0.7:0.02 0.7:0.05 0.7:0.1"}
 export STAY=${STAY:-"0.3:0.02 0.3:0.05 0.5:0.02 0.5:0.05 0.7:0.02 0.7:0.05 1.0:0.02 1.0:0.05"}
@@ -40,6 +40,7 @@ from pathlib import Path
 from stratxplore.agents.recovery_agent import save_recovery_settings
 from stratxplore.data.io import atomic_write, write_json_atomic
 from stratxplore.experiments.kidnap import close_sweep_table
+from stratxplore.recovery import RecoveryConfig
 
 checkpoint = Path("results/checkpoints/default.weights.pt")
 base = json.loads(Path("runs/relocated_sweep/base/kidnap.json").read_text())
@@ -55,7 +56,7 @@ for t, s, explores in grid:
 table, rows_json = close_sweep_table(rows)
 planner = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"]
 # The smallest loss; ties: the lower threshold, then no stop (the grid's order).
-best = min(range(len(grid)), key=lambda i: -rows[2 + i][1]["scenarios"]["close"]["d_sr"]["mean"])
+best = max(range(len(grid)), key=lambda i: rows[2 + i][1]["scenarios"]["close"]["d_sr"]["mean"])
 t, s, explores = grid[best]
 lines = ["The switch after a relocation (`--relocated-threshold`, `--relocated-stop-threshold`, "
          "`--no-relocated-explores`: else the planner acts; not the paper's) "
@@ -69,7 +70,6 @@ write_json_atomic(Path("results/kidnap_relocated_sweep.json"), {"val_seen": rows
 saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
 settings = {**saved.pop("recovery"), "relocated_threshold": float(t),
             "relocated_stop_threshold": None if s == "-" else float(s), "relocated_explores": explores}
-from stratxplore.recovery import RecoveryConfig  # noqa: E402
 save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_relocated_sweep.sh)"})
 print("\n".join(lines))

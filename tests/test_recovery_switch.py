@@ -80,6 +80,8 @@ def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_re
                 for t in range(6)]
 
     moved = RecoveryConfig(confidence_threshold=0.2, relocated_threshold=0.5)
+    assert replace(moved, stop_threshold=0.3).after_relocation() == replace(moved, confidence_threshold=0.5,
+                                                                            stop_threshold=0.3)
     assert [d.explore for d in decisions(moved, 3)] == [False] * 3 + [True] * 3
     assert not any(d.explore for d in decisions(moved, None))
     assert not any(d.explore for d in decisions(RecoveryConfig(confidence_threshold=0.2), 3))

@@ -257,4 +257,3 @@ class Linear(nn.Linear):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return padded_linear(x, self.weight, self.bias)
-

@@ -1,7 +1,7 @@
 """Settings of the recovery module. The defaults are the paper's definitions; each option names a place where the
 authors' released code differs (docs/recovery.md has the table)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 SCORES = ("action", "recency", "novelty", "alignment")  # S_act, S_recency, S_novel, S_align
@@ -29,8 +29,9 @@ class RecoveryConfig:
     stop_threshold: float | None = None
     # Not the paper's: once the agent finds itself where its last move did not take it (it was relocated: a
     # kidnapping; ``StepInput.relocated``), the switch reads these instead of ``confidence_threshold`` and
-    # ``stop_threshold`` for the rest of the episode. None: the same as before the relocation. With
-    # ``relocated_explores=False``, where it fires after a relocation and does not stop, the planner acts.
+    # ``stop_threshold`` for the rest of the episode (``after_relocation``). None: the same as before the
+    # relocation. With ``relocated_explores=False``, where it fires after a relocation and does not stop, the
+    # planner acts.
     relocated_threshold: float | None = None
     relocated_stop_threshold: float | None = None
     relocated_explores: bool = True
@@ -84,6 +85,13 @@ class RecoveryConfig:
         unknown = set(self.dropped_scores) - set(SCORES)
         if unknown:
             raise ValueError(f"dropped_scores: unknown scores {sorted(unknown)} (known: {', '.join(SCORES)})")
+
+    def after_relocation(self) -> "RecoveryConfig":
+        """The switch once the agent was relocated: ``relocated_threshold`` as c_thresh and
+        ``relocated_stop_threshold`` as the stop threshold, each where set."""
+        threshold, stop = self.relocated_threshold, self.relocated_stop_threshold
+        return replace(self, confidence_threshold=self.confidence_threshold if threshold is None else threshold,
+                       stop_threshold=self.stop_threshold if stop is None else stop)
 
     @classmethod
     def released(cls, **overrides) -> "RecoveryConfig":

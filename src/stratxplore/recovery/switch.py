@@ -65,7 +65,7 @@ class RecoveryModule:
         self.t, self.start = 0, None
         self.explorations = 0
         self.last_exploration: int | None = None  # the step of the latest exploration
-        self.relocated = False  # since a step with ``StepInput.relocated`` (``RecoveryConfig.relocated_threshold``)
+        self.relocated = False  # since a step with ``StepInput.relocated``: ``config`` is then its after_relocation()
 
     def step(self, inp: StepInput) -> Decision:
         if self.start is None:
@@ -74,9 +74,10 @@ class RecoveryModule:
                             inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
-        self.relocated |= inp.relocated
+        if inp.relocated and not self.relocated:
+            self.relocated, self.config = True, self.config.after_relocation()
         decision = Decision(False)
-        fires = self._may_explore() and should_explore(self._tested(inp), self._threshold("confidence_threshold"))
+        fires = self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold)
         if fires and self._stops(inp):
             decision = Decision(False, stop=True)
         elif fires and (self.config.relocated_explores or not self.relocated):
@@ -114,14 +115,8 @@ class RecoveryModule:
             target = nodes[int(np.argmin([f.distance for f in selection.ranked]))]
         return replace(selection, target=target, path=self.memory.path(here, target))
 
-    def _threshold(self, name: str) -> float | None:
-        """The config's ``confidence_threshold`` or ``stop_threshold``, or after a relocation its
-        ``relocated_threshold`` or ``relocated_stop_threshold`` where that is set."""
-        after = getattr(self.config, "relocated_" + name.removeprefix("confidence_"))
-        return after if self.relocated and after is not None else getattr(self.config, name)
-
     def _stops(self, inp: StepInput) -> bool:
-        threshold = self._threshold("stop_threshold")
+        threshold = self.config.stop_threshold
         return threshold is not None and inp.stop_probability is not None and inp.stop_probability >= threshold
 
     def _may_explore(self) -> bool:
