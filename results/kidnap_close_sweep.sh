@@ -10,7 +10,7 @@ close_run() {  # close_run DIR FLAGS...
   [ -f "runs/close_sweep/$1/kidnap.json" ] && return
   stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_seen --seeds 0 1 2 \
     --agents stratxplore --scenarios close --quiet --out "runs/close_sweep/$1" --opening-prior 0 \
-    --relocated-threshold none --relocated-stop-threshold none "${@:2}"
+    --relocated-threshold none --relocated-stop-threshold none --relocated-return-steps 0 "${@:2}"
 }
 # the runs, named once here and read by the table below
 export THRESHOLDS="0.1 0.2 0.3 0.4 0.5 0.6 0.7" FRONTIERS="nearest confidence planner" FRONTIER_THRESHOLDS="0.3 0.5"

@@ -8,8 +8,7 @@
 # they measure the stop without the explorations (c_thresh 1.0 always fires: a stop rule on P(stop) alone).
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, beside the planner alone and the
 # chosen switch; the row with the smallest loss is written into results/checkpoints/default.recovery.json, which
-# every later run reads (`stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt` then
-# regenerates results/kidnap.md on val_unseen).
+# every later run reads; results/kidnap_return_sweep.sh then weighs walking back after a relocation against it.
 # -> results/kidnap_relocated_sweep.{md,json} (about 1 min per run on 2 AVX2 cores, 2.3 for the two agents of the
 # base; 20.2 min of study for the 21 runs, the sum of their wall-time lines)
 set -euo pipefail
@@ -22,15 +21,16 @@ close_run() {  # close_run DIR FLAGS...
 }
 # the planner alone and the switch as saved, with no relocated settings whatever the file holds
 close_run base --agents neural stratxplore --relocated-threshold none --relocated-stop-threshold none \
-  --relocated-explores
+  --relocated-explores --relocated-return-steps 0
 for row in $GRID; do
   t=${row%:*} s=${row#*:}
   close_run "c${t}_stop$s" --agents stratxplore --relocated-threshold "$t" \
-    --relocated-stop-threshold "$([ "$s" = - ] && echo none || echo "$s")" --relocated-explores
+    --relocated-stop-threshold "$([ "$s" = - ] && echo none || echo "$s")" --relocated-explores \
+    --relocated-return-steps 0
 done
 for row in $STAY; do
   close_run "c${row%:*}_stop${row#*:}_stay" --agents stratxplore --relocated-threshold "${row%:*}" \
-    --relocated-stop-threshold "${row#*:}" --no-relocated-explores
+    --relocated-stop-threshold "${row#*:}" --no-relocated-explores --relocated-return-steps 0
 done
 python - <<'PY'
 import json
@@ -69,7 +69,8 @@ write_json_atomic(Path("results/kidnap_relocated_sweep.json"), {"val_seen": rows
                   indent=2)
 saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
 settings = {**saved.pop("recovery"), "relocated_threshold": float(t),
-            "relocated_stop_threshold": None if s == "-" else float(s), "relocated_explores": explores}
+            "relocated_stop_threshold": None if s == "-" else float(s), "relocated_explores": explores,
+            "relocated_return_steps": 0}  # measured without a return: results/kidnap_return_sweep.sh comes next
 save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_relocated_sweep.sh)"})
 print("\n".join(lines))

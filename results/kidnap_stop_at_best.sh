@@ -11,7 +11,7 @@ for split in val_seen val_unseen; do
   out=runs/stop_at_best_$split
   [ -f "$out/kidnap.json" ] || stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt \
     --split "$split" --seeds 0 1 2 --agents neural stratxplore --scenarios close --quiet --out "$out" --stop-at-best \
-    --opening-prior 0 --relocated-threshold none --relocated-stop-threshold none
+    --opening-prior 0 --relocated-threshold none --relocated-stop-threshold none --relocated-return-steps 0
 done
 python - <<'PY'
 import json

@@ -15,7 +15,7 @@ close_run() {  # close_run SPLIT C_THRESH P
   [ -f "$out/kidnap.json" ] || stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt \
     --split "$1" --seeds 0 1 2 --agents stratxplore --scenarios close --quiet --out "$out" \
     --confidence-threshold "$2" --stop-threshold "$3" --opening-prior 0 \
-    --relocated-threshold none --relocated-stop-threshold none
+    --relocated-threshold none --relocated-stop-threshold none --relocated-return-steps 0
 }
 for t in $THRESHOLDS; do for s in $STOPS; do close_run val_seen "$t" "$s"; done; done
 for row in $UNSEEN; do close_run val_unseen "${row%:*}" "${row#*:}"; done

@@ -15,6 +15,7 @@ from stratxplore.experiments.kidnap import (
     SCENARIOS,
     destinations,
     draw,
+    jump_leg,
     kidnap_markdown,
     kidnap_metrics,
     kidnap_outcomes,
@@ -165,6 +166,46 @@ def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidn
         assert run_agent(RecoveryAgent(policy, _NoObjects(), stops), episodes, graphs, max_steps=8,
                          progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs,
                                                       max_steps=8, progress=False)
+
+
+def test_with_return_steps_a_kidnapped_agent_walks_back_to_where_it_was_and_others_run_as_without(
+        val_seen, graphs, glove_obs):
+    """``relocated_return_steps``: after a Visited kidnap (the agent lands on a node it stood on, so its map holds a
+    route back) its next action walks that route to where the kidnap took it from, unless it stops where it
+    lands; an episode that was not kidnapped, and a run without kidnaps, are as without the option."""
+    import torch
+
+    from conftest import tiny_policy
+    from stratxplore.agents.recovery_agent import RecoveryAgent
+    from stratxplore.recovery import RecoveryConfig
+
+    episodes, policy = val_seen[:12], tiny_policy(glove_obs.views, graphs)
+    plain_config = RecoveryConfig(confidence_threshold=0.0)
+    back_config = replace(plain_config, relocated_return_steps=2)
+    torch.manual_seed(0)
+    plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), plain_config), episodes, graphs, "visited", seed=0,
+                          max_steps=8, progress=False)
+    torch.manual_seed(0)
+    back = run_kidnapped(RecoveryAgent(policy, _NoObjects(), back_config), episodes, graphs, "visited", seed=0,
+                         max_steps=8, progress=False)
+    returned = 0
+    for before, after in zip(plain, back):
+        if "kidnap" not in after:
+            assert after == before
+            continue
+        k, walked = after["kidnap"], [v for v, _, _ in after["trajectory"]]
+        graph = graphs[next(e.scan for e in episodes if e.instr_id == after["instr_id"])]
+        leg = jump_leg([graph.node(v) for v in walked], graph, k)
+        rest = walked[leg + 1:]
+        if len(rest) > 1:  # it did not stop where it landed: the known route back, then on from there
+            home = rest.index(k["from"])
+            assert all(graph.node(b) in graph.adjacent[graph.node(a)] for a, b in zip(rest, rest[1:home + 1]))
+            assert set(rest[1:home]) <= set(walked[:leg + 1])  # through nodes it had stood on
+            returned += 1
+    assert returned, "no kidnapped episode walked back"
+    assert run_agent(RecoveryAgent(policy, _NoObjects(), back_config), episodes, graphs, max_steps=8,
+                     progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), plain_config), episodes,
+                                                  graphs, max_steps=8, progress=False)
 
 
 class _NoObjects:

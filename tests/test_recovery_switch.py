@@ -257,6 +257,7 @@ def test_the_relocated_switch_flags_take_a_number_or_none():
     assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
         "relocated_threshold": None, "relocated_stop_threshold": 0.1}
     assert overrides("--no-relocated-explores") == {"relocated_explores": False}
+    assert overrides("--relocated-return-steps", "2") == {"relocated_return_steps": 2}
     with pytest.raises(ValueError, match="--relocated-threshold must be a number or 'none'"):
         overrides("--relocated-threshold", "half")
 

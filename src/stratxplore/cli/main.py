@@ -381,6 +381,10 @@ def _switch_args(p):
     g.add_argument("--relocated-explores", action=argparse.BooleanOptionalAction, default=None,
                    help="not the paper's: once the agent was relocated, where the switch fires and does not stop, "
                         "it explores (the default), or the planner acts (--no-relocated-explores)")
+    g.add_argument("--relocated-return-steps", type=int, metavar="N",
+                   help="not the paper's: once the agent was relocated, walk back to where its last move should "
+                        "have taken it, by its known route, else by at most N moves toward it in a straight line "
+                        "until it knows one, and go on as before the relocation; 0: do not (the default)")
 
 
 def _switch_overrides(args) -> dict:

@@ -35,6 +35,11 @@ class RecoveryConfig:
     relocated_threshold: float | None = None
     relocated_stop_threshold: float | None = None
     relocated_explores: bool = True
+    # Not the paper's: at a relocation, walk back to where the last move should have taken it
+    # (``StepInput.expected``; recovery.relocation): by the known route where there is one, else at most this many
+    # moves toward it in a straight line until there is. Back there, the relocation is forgotten (the settings
+    # above apply only where the agent did not get back). 0: the agent does not try.
+    relocated_return_steps: int = 0
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"
@@ -69,6 +74,8 @@ class RecoveryConfig:
             raise ValueError("gamma and novelty_gate must be >= 0 and novelty_cap >= 1")
         if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:
             raise ValueError("max_explorations and cooldown must be >= 0")
+        if self.relocated_return_steps < 0:
+            raise ValueError(f"relocated_return_steps must be >= 0, got {self.relocated_return_steps}")
         for name, allowed in (("switch_candidates", ("all", "unvisited")), ("alignment_vectors", ("raw", "unit")),
                               ("novelty_reference", ("memory", "current")),
                               ("dtw_denominator", ("product", "product_plus_one", "warping_path")),

@@ -4,7 +4,9 @@ Any policy that, per step, gives action scores over its candidates and a recover
 it: hand each step to ``RecoveryModule.step``; when it returns ``explore``, walk ``route`` (the known path to the
 chosen frontier, one action); when it returns ``stop`` (only with a stop threshold), stop; otherwise act as the
 policy wanted. Set ``StepInput.relocated`` when the agent stands where its last move did not take it (a
-kidnapping): the switch then reads its settings after a relocation, where they are set.
+kidnapping), and ``StepInput.expected`` to where that move should have taken it: the switch then reads its settings
+after a relocation, where they are set, or first returns (``Decision.returns``) the way back there
+(``relocated_return_steps``).
 """
 
 import zlib
@@ -17,6 +19,7 @@ from .action_memory import ActionMemory
 from .config import RecoveryConfig
 from .frontier import FrontierSelection, select_frontier
 from .frontier_scorer import learned_choice
+from .relocation import Point, step_toward
 from .scene_memory import SceneObjectMemory
 
 
@@ -40,6 +43,8 @@ class StepInput:
     # now, far frontiers included (read by ``frontier_choice="planner"`` and ``"learned"``)
     stop_probability: float | None = None  # the planner's probability of stopping here (``stop_threshold``)
     relocated: bool = False  # the agent is not where its last move should have taken it (it was relocated)
+    expected: str | None = None  # where the last move should have taken it (``relocated_return_steps``)
+    candidate_points: Sequence[Point] | None = None  # each candidate's position (``relocated_return_steps``)
 
 
 @dataclass(frozen=True)
@@ -48,6 +53,7 @@ class Decision:
     route: list[str] = field(default_factory=list)  # nodes to walk, the current one excluded; the target last
     selection: FrontierSelection | None = None
     stop: bool = False  # the switch fired and the planner would rather stop here (``stop_threshold``)
+    returns: bool = False  # relocated, it walks ``route`` on its way back (``relocated_return_steps``)
 
 
 class RecoveryModule:
@@ -66,6 +72,9 @@ class RecoveryModule:
         self.explorations = 0
         self.last_exploration: int | None = None  # the step of the latest exploration
         self.relocated = False  # since a step with ``StepInput.relocated``: ``config`` is then its after_relocation()
+        self.points: dict[str, Point] = {}  # every candidate's position seen so far
+        self.home: str | None = None  # on the way back to it after a relocation
+        self.walked_home: list[str] = []  # the nodes stood on since the relocation, on the way back
 
     def step(self, inp: StepInput) -> Decision:
         if self.start is None:
@@ -74,8 +83,17 @@ class RecoveryModule:
                             inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
-        if inp.relocated and not self.relocated:
-            self.relocated, self.config = True, self.config.after_relocation()
+        if inp.candidate_points is not None:
+            self.points.update(zip(inp.candidates, map(tuple, inp.candidate_points)))
+        if inp.relocated and not self.relocated and self.home is None and self.config.relocated_return_steps:
+            self.home, self.walked_home = inp.expected, []
+        if self.home is not None:
+            back = self._way_back(inp)
+            if back:
+                self.t += 1
+                return Decision(False, back, returns=True)
+        if (inp.relocated and not self.relocated) or self.home is not None:  # not back: lost, and it knows
+            self.relocated, self.config, self.home = True, self.config.after_relocation(), None
         decision = Decision(False)
         fires = self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold)
         if fires and self._stops(inp):
@@ -114,6 +132,21 @@ class RecoveryModule:
         else:  # nearest: the fewest metres along the known graph (selection measured them); ties: the scores' order
             target = nodes[int(np.argmin([f.distance for f in selection.ranked]))]
         return replace(selection, target=target, path=self.memory.path(here, target))
+
+    def _way_back(self, inp: StepInput) -> list[str]:
+        """The next leg home (``self.home``): its known route, the current node excluded, and then home is
+        reached; else one move toward it in a straight line, while moves are left; [] where there is none."""
+        self.walked_home.append(inp.node)
+        try:
+            route = self.memory.path(inp.node, self.home)[1:]
+            self.home = None  # back there with the next action
+            return route
+        except ValueError:  # cut off from the part of the map the agent came from
+            pass
+        if len(self.walked_home) > self.config.relocated_return_steps or self.home not in self.points:
+            return []
+        step = step_toward(inp.candidates, self.points, self.points[self.home], avoid=self.walked_home)
+        return [] if step is None else [step]
 
     def _stops(self, inp: StepInput) -> bool:
         threshold = self.config.stop_threshold
