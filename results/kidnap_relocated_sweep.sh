@@ -38,8 +38,7 @@ import os
 from pathlib import Path
 
 from stratxplore.agents.recovery_agent import save_recovery_settings
-from stratxplore.data.io import atomic_write, write_json_atomic
-from stratxplore.experiments.kidnap import close_sweep_table
+from stratxplore.experiments.kidnap import write_close_sweep
 from stratxplore.recovery import RecoveryConfig
 
 checkpoint = Path("results/checkpoints/default.weights.pt")
@@ -53,25 +52,17 @@ for t, s, explores in grid:
     name += "" if explores else ", else the planner acts"
     rows.append((name, json.loads(Path(f"runs/relocated_sweep/c{t}_stop{s}{'' if explores else '_stay'}"
                                        "/kidnap.json").read_text())["results"]["stratxplore"]))
-table, rows_json = close_sweep_table(rows)
-planner = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"]
 # The smallest loss; ties: the lower threshold, then no stop (the grid's order).
 best = max(range(len(grid)), key=lambda i: rows[2 + i][1]["scenarios"]["close"]["d_sr"]["mean"])
 t, s, explores = grid[best]
-lines = ["The switch after a relocation (`--relocated-threshold`, `--relocated-stop-threshold`, "
-         "`--no-relocated-explores`: else the planner acts; not the paper's) "
-         f"against Close kidnaps on val_seen (seeds 0, 1, 2; {base['episodes']:,} episodes). The loss is against "
-         "each agent's own SR without a kidnap; the last column is the SR with the kidnap. The issue's target, a "
-         f"loss at most two thirds of the planner's, is {2 * planner / 3:+.2f} SR here.", "", *table, "",
-         f"Chosen (the smallest loss): {rows[2 + best][0]}, saved beside the checkpoint."]
-atomic_write(Path("results/kidnap_relocated_sweep.md"), lambda f: f.write("\n".join(lines) + "\n"))
-write_json_atomic(Path("results/kidnap_relocated_sweep.json"), {"val_seen": rows_json, "chosen": grid[best]},
-                  indent=2)
+text = write_close_sweep("results/kidnap_relocated_sweep", "The switch after a relocation (`--relocated-threshold`, "
+                         "`--relocated-stop-threshold`, `--no-relocated-explores`: else the planner acts; not the "
+                         "paper's)", rows, 2 + best, grid[best])
 saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
 settings = {**saved.pop("recovery"), "relocated_threshold": float(t),
             "relocated_stop_threshold": None if s == "-" else float(s), "relocated_explores": explores,
             "relocated_return_steps": 0}  # measured without a return: results/kidnap_return_sweep.sh comes next
 save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_relocated_sweep.sh)"})
-print("\n".join(lines))
+print(text, end="")
 PY

@@ -32,8 +32,7 @@ import os
 from pathlib import Path
 
 from stratxplore.agents.recovery_agent import save_recovery_settings
-from stratxplore.data.io import atomic_write, write_json_atomic
-from stratxplore.experiments.kidnap import close_sweep_table
+from stratxplore.experiments.kidnap import write_close_sweep
 from stratxplore.recovery import RecoveryConfig
 
 
@@ -52,24 +51,16 @@ for n, t, s in grid:
     after = "no relocated settings" if t == "none" else f"else c_thresh {t} and stop at {s}"
     rows.append((f"stratxplore, return in at most {n} move{'' if n == '1' else 's'}, {after}",
                  entry(f"runs/return_sweep/ret{n}{'_plain' if t == 'none' else ''}")))
-table, rows_json = close_sweep_table(rows)
-planner = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"]
 # The smallest loss; ties: the grid's order (fewer moves first).
 best = max(range(len(grid)), key=lambda i: rows[3 + i][1]["scenarios"]["close"]["d_sr"]["mean"])
 n, t, s = grid[best]
-lines = ["Walking back after a relocation (`--relocated-return-steps N`; not the paper's) against Close kidnaps on "
-         f"val_seen (seeds 0, 1, 2; {base['episodes']:,} episodes). The loss is against each agent's own SR "
-         "without a kidnap; the last column is the SR with the kidnap. The issue's target, a loss at most two "
-         f"thirds of the planner's, is {2 * planner / 3:+.2f} SR here.", "", *table, "",
-         f"Chosen (the smallest loss): {rows[3 + best][0]}, saved beside the checkpoint."]
-atomic_write(Path("results/kidnap_return_sweep.md"), lambda f: f.write("\n".join(lines) + "\n"))
-write_json_atomic(Path("results/kidnap_return_sweep.json"), {"val_seen": rows_json, "chosen": grid[best]},
-                  indent=2)
+text = write_close_sweep("results/kidnap_return_sweep", "Walking back after a relocation "
+                         "(`--relocated-return-steps N`; not the paper's)", rows, 3 + best, grid[best])
 saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
 settings = {**saved.pop("recovery"), "relocated_return_steps": int(n),
             "relocated_threshold": None if t == "none" else float(t),
             "relocated_stop_threshold": None if s == "none" else float(s), "relocated_explores": True}
 save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_return_sweep.sh)"})
-print("\n".join(lines))
+print(text, end="")
 PY

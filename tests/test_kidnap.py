@@ -1,6 +1,7 @@
 """The kidnapping protocol: each scenario's destinations obey its rule, the same seed gives the same kidnaps, and
 a kidnapped episode has exactly one jump, at step k, after which every agent goes on."""
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -359,3 +360,20 @@ def test_explorations_are_counted_from_the_kidnap_step_with_and_without_the_kidn
     assert kidnap_outcomes([{k: v for k, v in t.items() if k != "recovery"} for t in plain],
                            [{k: v for k, v in t.items() if k != "recovery"} for t in kidnapped],
                            eps, graphs)["explored"] == 0
+
+
+def test_a_close_sweep_writes_its_table_its_target_and_its_choice(tmp_path):
+    from stratxplore.experiments.kidnap import write_close_sweep
+
+    def entry(sr, d):
+        return {"baseline": {"sr": sr, "spl": sr - 5, "episodes": 100},
+                "scenarios": {"close": {"d_sr": {"mean": d, "min": d - 1, "max": d + 1}, "d_spl": {"mean": d}}}}
+
+    rows = [("planner", entry(40.0, -6.0)), ("switch a", entry(41.0, -3.0)), ("switch b", entry(41.0, -5.0))]
+    text = write_close_sweep(tmp_path / "sweep", "A sweep", rows, 1, ["a"])
+    assert text == (tmp_path / "sweep.md").read_text()
+    assert "(seeds 0, 1, 2; 100 episodes)" in text and "is -4.00 SR here" in text  # two thirds of -6
+    assert "| switch a | 41.00 | 36.00 | -3.00 (-4.0..-2.0) | -3.00 | 50% | 38.00 |" in text
+    assert text.rstrip().endswith("Chosen (the smallest loss): switch a, saved beside the checkpoint.")
+    saved = json.loads((tmp_path / "sweep.json").read_text())
+    assert saved["chosen"] == ["a"] and list(saved["val_seen"]) == ["planner", "switch a", "switch b"]

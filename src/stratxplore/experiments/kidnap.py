@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..agents.base import Agent
+from ..data.io import atomic_write, write_json_atomic
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
@@ -349,3 +350,19 @@ def close_sweep_table(rows: Sequence[tuple[str, Mapping]]) -> tuple[list[str], d
                      f"{d['max']:+.1f}) | {close['d_spl']['mean']:+.2f} | {d['mean'] / planner:.0%} "
                      f"| {base['sr'] + d['mean']:.2f} |")
     return lines, {name: {"baseline": r["baseline"], "close": r["scenarios"]["close"]} for name, r in rows}
+
+
+def write_close_sweep(stem, what: str, rows: Sequence[tuple[str, Mapping]], best: int, chosen) -> str:
+    """Write a sweep that chooses a switch against Close kidnaps on val_seen (``results/kidnap_relocated_sweep.sh``,
+    ``kidnap_return_sweep.sh``): ``stem``.md, ``what`` was swept then ``close_sweep_table`` of ``rows`` (the planner
+    alone first) and the chosen row ``rows[best]``; ``stem``.json, the rows and ``chosen``. Returns the markdown."""
+    table, rows_json = close_sweep_table(rows)
+    planner, episodes = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"], rows[0][1]["baseline"]["episodes"]
+    text = "\n".join([
+        f"{what} against Close kidnaps on val_seen (seeds 0, 1, 2; {episodes:,} episodes). The loss is against each "
+        "agent's own SR without a kidnap; the last column is the SR with the kidnap. The issue's target, a loss at "
+        f"most two thirds of the planner's, is {2 * planner / 3:+.2f} SR here.", "", *table, "",
+        f"Chosen (the smallest loss): {rows[best][0]}, saved beside the checkpoint."]) + "\n"
+    atomic_write(f"{stem}.md", lambda f: f.write(text))
+    write_json_atomic(f"{stem}.json", {"val_seen": rows_json, "chosen": chosen}, indent=2)
+    return text
