@@ -6,9 +6,9 @@
 # of results/kidnap_relocated_sweep.sh (c_thresh 0.5, stop at P(stop) >= 0.02), or none ("plain").
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, beside the planner alone and the
 # switch without a return (results/kidnap_relocated_sweep.sh's runs, rerun here if missing); the row with the
-# smallest loss is written into results/checkpoints/default.recovery.json, which every later run reads
-# (`stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt` then regenerates
-# results/kidnap.md on val_unseen).
+# smallest loss is written into results/checkpoints/default.recovery.json; results/kidnap_return_gate.sh then
+# chooses where to walk back (`stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt` then
+# regenerates results/kidnap.md on val_unseen).
 # -> results/kidnap_return_sweep.{md,json} (about 1 min per run on 2 AVX2 cores)
 set -euo pipefail
 export GRID=${GRID:-"1:0.5:0.02 2:0.5:0.02 3:0.5:0.02 1:none:none 2:none:none 3:none:none"}
@@ -24,7 +24,8 @@ close_run runs/relocated_sweep/c0.5_stop0.02 --agents stratxplore --relocated-th
 for row in $GRID; do
   IFS=: read -r n t s <<< "$row"
   close_run "runs/return_sweep/ret${n}$([ "$t" = none ] && echo _plain)" --agents stratxplore \
-    --relocated-threshold "$t" --relocated-stop-threshold "$s" --relocated-explores --relocated-return-steps "$n"
+    --relocated-threshold "$t" --relocated-stop-threshold "$s" --relocated-explores --relocated-return-steps "$n" \
+    --relocated-return-threshold 1.0
 done
 python - <<'PY'
 import json
@@ -59,7 +60,8 @@ text = write_close_sweep("results/kidnap_return_sweep", "Walking back after a re
 saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
 settings = {**saved.pop("recovery"), "relocated_return_steps": int(n),
             "relocated_threshold": None if t == "none" else float(t),
-            "relocated_stop_threshold": None if s == "none" else float(s), "relocated_explores": True}
+            "relocated_stop_threshold": None if s == "none" else float(s), "relocated_explores": True,
+            "relocated_return_threshold": 1.0}  # wherever it can: results/kidnap_return_gate.sh comes next
 save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_return_sweep.sh)"})
 print(text, end="")

@@ -239,7 +239,7 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert result["chosen"] in (0, 0.99) and result["switch"]["max_explorations"] == 1
     # The settings after a relocation are not the calibration's to choose: those saved beside the checkpoint stay.
     saved = load_recovery_settings(checkpoint)
-    assert all(result["switch"][k] == saved.get(k) for k in RELOCATED_FIELDS)
+    assert all(result["switch"][k] == saved.get(k, getattr(RecoveryConfig(), k)) for k in RELOCATED_FIELDS)
     assert [r["row"] for r in result["report"]] == ["the planner alone", "chosen"]
     assert result["report"][0]["fired_pct"] == 0 and result["report"][1]["confidence_threshold"] == result["chosen"]
     assert "c_thresh" in out.with_suffix(".md").read_text()
@@ -257,7 +257,8 @@ def test_the_relocated_switch_flags_take_a_number_or_none():
     assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
         "relocated_threshold": None, "relocated_stop_threshold": 0.1}
     assert overrides("--no-relocated-explores") == {"relocated_explores": False}
-    assert overrides("--relocated-return-steps", "2") == {"relocated_return_steps": 2}
+    assert overrides("--relocated-return-steps", "2", "--relocated-return-threshold", "0.7") == {
+        "relocated_return_steps": 2, "relocated_return_threshold": 0.7}
     with pytest.raises(ValueError, match="--relocated-threshold must be a number or 'none'"):
         overrides("--relocated-threshold", "half")
 

@@ -76,3 +76,14 @@ def test_without_return_steps_a_relocation_is_handled_as_before():
     assert not decision.returns and module.relocated
     with pytest.raises(ValueError, match="relocated_return_steps"):
         RecoveryConfig(relocated_return_steps=-1)
+
+
+def test_with_a_return_threshold_it_keeps_a_landing_it_is_sure_of():
+    config = RecoveryConfig(confidence_threshold=0.0, relocated_return_steps=1, relocated_return_threshold=0.5)
+    sure = walked_to_a2(config)
+    decision = step(sure, "s0", ["a0"], confidence=0.9, relocated=True, expected="a2")
+    assert not decision.returns and sure.relocated and sure.home is None
+    unsure = walked_to_a2(config)
+    assert step(unsure, "s0", ["a0"], confidence=0.3, relocated=True, expected="a2").route == ["a0", "a1", "a2"]
+    with pytest.raises(ValueError, match="relocated_return_threshold"):
+        RecoveryConfig(relocated_return_threshold=1.5)

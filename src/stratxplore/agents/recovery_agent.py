@@ -98,7 +98,7 @@ class RecoveryAgent:
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
 # The switch after a relocation: chosen on kidnaps (results/kidnap_relocated_sweep.sh), not by the calibration.
 RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores",
-                    "relocated_return_steps")
+                    "relocated_return_steps", "relocated_return_threshold")
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
                  "frontier_choice", "frontier_weights", "stop_threshold", *RELOCATED_FIELDS)
 

@@ -385,6 +385,9 @@ def _switch_args(p):
                    help="not the paper's: once the agent was relocated, walk back to where its last move should "
                         "have taken it, by its known route, else by at most N moves toward it in a straight line "
                         "until it knows one, and go on as before the relocation; 0: do not (the default)")
+    g.add_argument("--relocated-return-threshold", type=float, metavar="C",
+                   help="not the paper's: walk back only where every candidate's S_conf at the landing is below C "
+                        "(the default 1.0: wherever one is below 1)")
 
 
 def _switch_overrides(args) -> dict:

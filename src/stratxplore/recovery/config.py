@@ -40,6 +40,9 @@ class RecoveryConfig:
     # moves toward it in a straight line until there is. Back there, the relocation is forgotten (the settings
     # above apply only where the agent did not get back). 0: the agent does not try.
     relocated_return_steps: int = 0
+    # ... and only where every candidate's S_conf at the landing (those the switch reads) is below this: a landing
+    # the planner is sure of (ahead on the path) is kept. 1.0: wherever the landing leaves a candidate below 1.
+    relocated_return_threshold: float = 1.0
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"
@@ -66,6 +69,8 @@ class RecoveryConfig:
     def __post_init__(self):
         if not 0 <= self.confidence_threshold <= 1:
             raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
+        if not 0 <= self.relocated_return_threshold <= 1:
+            raise ValueError(f"relocated_return_threshold must be in [0, 1], got {self.relocated_return_threshold}")
         for name in ("stop_threshold", "relocated_threshold", "relocated_stop_threshold"):
             value = getattr(self, name)
             if value is not None and not 0 <= value <= 1:

@@ -85,7 +85,8 @@ class RecoveryModule:
             self.scene.update(inp.knowledge)
         if inp.candidate_points is not None:
             self.points.update(zip(inp.candidates, map(tuple, inp.candidate_points)))
-        if inp.relocated and not self.relocated and self.home is None and self.config.relocated_return_steps:
+        if (inp.relocated and not self.relocated and self.home is None and self.config.relocated_return_steps
+                and should_explore(self._tested(inp), self.config.relocated_return_threshold)):
             self.home, self.walked_home = inp.expected, []
         if self.home is not None:
             back = self._way_back(inp)
