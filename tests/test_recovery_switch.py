@@ -76,7 +76,8 @@ def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_re
     def decisions(config, relocated_at, stop_probability=0.2):
         module = RecoveryModule(np.zeros((0, 2)), 2, config)
         return [module.step(StepInput(f"a{t}", [f"a{t + 1}", f"s{t}"], [0.6, 0.4], [0.3, 0.3],
-                                      stop_probability=stop_probability, relocated=t == relocated_at))
+                                      stop_probability=stop_probability,
+                                      expected="elsewhere" if t == relocated_at else None))
                 for t in range(6)]
 
     moved = RecoveryConfig(confidence_threshold=0.2, relocated_threshold=0.5)

@@ -48,7 +48,7 @@ def test_relocated_where_the_map_holds_a_route_back_it_walks_that_route_and_forg
     config = RecoveryConfig(confidence_threshold=0.2, relocated_threshold=1.0, relocated_return_steps=1)
     module = walked_to_a2(config)
     step(module, "a2", ["a1", "s2"], confidence=0.9)  # at a2, where the next move should have taken it
-    decision = step(module, "s0", ["a0"], relocated=True, expected="a2")  # landed on a known frontier
+    decision = step(module, "s0", ["a0"], expected="a2")  # landed on a known frontier
     assert decision.returns and decision.route == ["a0", "a1", "a2"] and not decision.explore
     # Back at a2 the relocation is forgotten: c_thresh is still 0.2, not the relocated 1.0.
     assert not step(module, "a2", ["a1", "s9"], confidence=0.3).explore and not module.relocated
@@ -56,7 +56,7 @@ def test_relocated_where_the_map_holds_a_route_back_it_walks_that_route_and_forg
 
 def test_cut_off_it_moves_toward_home_until_it_knows_a_route_then_walks_it():
     module = walked_to_a2(RecoveryConfig(confidence_threshold=0.0, relocated_return_steps=2))
-    first = step(module, "x", ["z", "y"], relocated=True, expected="a2")  # nothing known around x
+    first = step(module, "x", ["z", "y"], expected="a2")  # nothing known around x
     assert first.returns and first.route == ["y"]  # y is nearer to a2 than z
     second = step(module, "y", ["x", "a2"])  # from y, a2 is a candidate: the known route
     assert second.returns and second.route == ["a2"] and module.home is None and not module.relocated
@@ -65,14 +65,14 @@ def test_cut_off_it_moves_toward_home_until_it_knows_a_route_then_walks_it():
 def test_out_of_moves_it_gives_up_and_reads_its_settings_after_a_relocation():
     config = RecoveryConfig(confidence_threshold=0.0, relocated_threshold=1.0, relocated_return_steps=1)
     module = walked_to_a2(config)
-    assert step(module, "x", ["z", "y"], relocated=True, expected="a2").route == ["y"]
+    assert step(module, "x", ["z", "y"], expected="a2").route == ["y"]
     lost = step(module, "y", ["x", "w"])  # one move spent, still cut off: lost, and it knows
     assert not lost.returns and lost.explore and module.relocated and module.config.confidence_threshold == 1.0
 
 
 def test_without_return_steps_a_relocation_is_handled_as_before():
     module = walked_to_a2(RecoveryConfig(confidence_threshold=0.0, relocated_threshold=1.0))
-    decision = step(module, "s0", ["a0"], relocated=True, expected="a2")
+    decision = step(module, "s0", ["a0"], expected="a2")
     assert not decision.returns and module.relocated
     with pytest.raises(ValueError, match="relocated_return_steps"):
         RecoveryConfig(relocated_return_steps=-1)
@@ -81,9 +81,15 @@ def test_without_return_steps_a_relocation_is_handled_as_before():
 def test_with_a_return_threshold_it_keeps_a_landing_it_is_sure_of():
     config = RecoveryConfig(confidence_threshold=0.0, relocated_return_steps=1, relocated_return_threshold=0.5)
     sure = walked_to_a2(config)
-    decision = step(sure, "s0", ["a0"], confidence=0.9, relocated=True, expected="a2")
+    decision = step(sure, "s0", ["a0"], confidence=0.9, expected="a2")
     assert not decision.returns and sure.relocated and sure.home is None
     unsure = walked_to_a2(config)
-    assert step(unsure, "s0", ["a0"], confidence=0.3, relocated=True, expected="a2").route == ["a0", "a1", "a2"]
+    assert step(unsure, "s0", ["a0"], confidence=0.3, expected="a2").route == ["a0", "a1", "a2"]
     with pytest.raises(ValueError, match="relocated_return_threshold"):
         RecoveryConfig(relocated_return_threshold=1.5)
+
+
+def test_a_step_is_relocated_when_it_stands_elsewhere_than_its_last_move_aimed():
+    assert StepInput("x", [], [], [], expected="a2").relocated
+    assert not StepInput("a2", [], [], [], expected="a2").relocated
+    assert not StepInput("x", [], [], []).relocated  # nothing expected yet: the first step

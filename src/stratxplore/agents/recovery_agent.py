@@ -68,15 +68,13 @@ class RecoveryAgent:
                 continue
             knowledge = self.obs.knowledge(o.scan, o.viewpoint)
             views = [c.view_index for c in o.candidates]
-            expected = self.expected[o.instr_id]
             decision = self.modules[o.instr_id].step(StepInput(
                 node=o.viewpoint, candidates=[c.viewpoint_id for c in o.candidates],
                 action_scores=out.action_scores, confidences=out.confidences,
                 lengths=[c.rel_distance for c in o.candidates],
                 knowledge=visited_knowledge(knowledge, views), candidate_knowledge=knowledge[views],
                 frontier_scores=out.node_scores, stop_probability=out.stop_probability,
-                relocated=expected not in (None, o.viewpoint), expected=expected,
-                candidate_points=[c.point for c in o.candidates]))
+                expected=self.expected[o.instr_id], candidate_points=[c.point for c in o.candidates]))
             if decision.stop:
                 actions.append(None)
             elif decision.returns:  # on its way back after a relocation
@@ -96,7 +94,8 @@ class RecoveryAgent:
 
 
 # The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
-# The switch after a relocation: chosen on kidnaps (results/kidnap_relocated_sweep.sh), not by the calibration.
+# The switch after a relocation: chosen on kidnaps (results/kidnap_relocated_sweep.sh, kidnap_return_sweep.sh,
+# kidnap_return_gate.sh), not by the calibration.
 RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores",
                     "relocated_return_steps", "relocated_return_threshold")
 SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",

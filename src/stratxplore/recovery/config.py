@@ -28,10 +28,10 @@ class RecoveryConfig:
     # of exploring (every move looking wrong can mean the agent stands at the goal); None: always explore.
     stop_threshold: float | None = None
     # Not the paper's: once the agent finds itself where its last move did not take it (it was relocated: a
-    # kidnapping; ``StepInput.relocated``), the switch reads these instead of ``confidence_threshold`` and
-    # ``stop_threshold`` for the rest of the episode (``after_relocation``). None: the same as before the
-    # relocation. With ``relocated_explores=False``, where it fires after a relocation and does not stop, the
-    # planner acts.
+    # kidnapping; ``StepInput.relocated``, read from ``StepInput.expected``), the switch reads these instead of
+    # ``confidence_threshold`` and ``stop_threshold`` for the rest of the episode (``after_relocation``). None:
+    # the same as before the relocation. With ``relocated_explores=False``, where it fires after a relocation and
+    # does not stop, the planner acts.
     relocated_threshold: float | None = None
     relocated_stop_threshold: float | None = None
     relocated_explores: bool = True

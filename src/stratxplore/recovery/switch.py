@@ -3,10 +3,9 @@
 Any policy that, per step, gives action scores over its candidates and a recovery confidence per candidate can use
 it: hand each step to ``RecoveryModule.step``; when it returns ``explore``, walk ``route`` (the known path to the
 chosen frontier, one action); when it returns ``stop`` (only with a stop threshold), stop; otherwise act as the
-policy wanted. Set ``StepInput.relocated`` when the agent stands where its last move did not take it (a
-kidnapping), and ``StepInput.expected`` to where that move should have taken it: the switch then reads its settings
-after a relocation, where they are set, or first returns (``Decision.returns``) the way back there
-(``relocated_return_steps``).
+policy wanted. Set ``StepInput.expected`` to where the agent's last move should have taken it: standing elsewhere,
+it was relocated (a kidnapping), and the switch then reads its settings after a relocation, where they are set, or
+first returns (``Decision.returns``) the way back there (``relocated_return_steps``).
 """
 
 import zlib
@@ -42,9 +41,13 @@ class StepInput:
     frontier_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its score of each node
     # now, far frontiers included (read by ``frontier_choice="planner"`` and ``"learned"``)
     stop_probability: float | None = None  # the planner's probability of stopping here (``stop_threshold``)
-    relocated: bool = False  # the agent is not where its last move should have taken it (it was relocated)
-    expected: str | None = None  # where the last move should have taken it (``relocated_return_steps``)
+    expected: str | None = None  # where the last move should have taken it (None: unknown, as at the start)
     candidate_points: Sequence[Point] | None = None  # each candidate's position (``relocated_return_steps``)
+
+    @property
+    def relocated(self) -> bool:
+        """The agent is not where its last move should have taken it: it was relocated."""
+        return self.expected is not None and self.expected != self.node
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ class RecoveryModule:
                             inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
-        if inp.candidate_points is not None:
+        if inp.candidate_points is not None and self.config.relocated_return_steps:
             self.points.update(zip(inp.candidates, map(tuple, inp.candidate_points)))
         if (inp.relocated and not self.relocated and self.home is None and self.config.relocated_return_steps
                 and should_explore(self._tested(inp), self.config.relocated_return_threshold)):
