@@ -12,6 +12,11 @@ three instructions are already cached, so it runs between the two figures.
 ``--rounds R`` alternates the two R times (a fresh baseline process, then one more cached pass of the config) and
 reports the median of the R ratios of second passes: the machine's speed drifts by more than 15% within minutes,
 and a ratio of neighbours in time is steadier than a ratio of two figures taken minutes apart.
+
+Last, how far the config is from this machine's arithmetic: the products of one more cached pass (matrix products
+and attention, counted by ``FlopCounterMode``) per episode, and the share of the measured pass they would take at
+the float32 rate of a large product of the FFN's shape timed in the same run. The rest of the pass is what the
+products do not count: the attention kernels' own overhead, copies, index and elementwise work.
 """
 
 import argparse
@@ -19,7 +24,9 @@ import resource
 import statistics
 import time
 
+import torch
 from _common import ImitationBench, Worktree
+from torch.utils.flop_counter import FlopCounterMode
 
 from stratxplore.train.config import load_config
 from stratxplore.train.trainer import available_cores
@@ -75,6 +82,26 @@ def timed_pass(bench: ImitationBench, shards) -> float:
     return len(shards) * bench.config.batch_size / (time.perf_counter() - start)
 
 
+def product_share(bench: ImitationBench, shards, episodes_per_s: float) -> str:
+    """The products of one cached pass per episode, and the share of a pass at ``episodes_per_s`` they would take
+    at the rate of a 4096 x 256 x 1024 product (the FFN's inner sizes) timed now, in the type the config trains in."""
+    counter = FlopCounterMode(display=False)
+    with counter:
+        bench.train(shards)
+    per_episode = counter.get_total_flops() / (len(shards) * bench.config.batch_size)
+    a, b = torch.randn(4096, 256), torch.randn(256, 1024)
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bench.bf16):
+        a @ b
+        start = time.perf_counter()
+        for _ in range(20):
+            a @ b
+        rate = 20 * 2 * 4096 * 256 * 1024 / (time.perf_counter() - start)
+    share = per_episode / rate * episodes_per_s
+    return (f"products: {per_episode / 1e9:.2f} GFLOP an episode; at the {rate / 1e9:.0f} GFLOP/s of a 4096 x 256 x "
+            f"1024 {'bfloat16' if bench.bf16 else 'float32'} product timed now they take {share:.0%} of the config's "
+            f"pass (the products alone would allow {rate / per_episode:.0f} episodes/s)")
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--config", default="configs/default.yaml")
@@ -106,6 +133,7 @@ def main():
             f"{theirs['episodes_per_s']:.1f} -> {ours:.1f}" for theirs, ours in rounds)
               + f" episodes/s; ratio median {statistics.median(ratios):.2f}x (min {min(ratios):.2f}x, "
               f"max {max(ratios):.2f}x)")
+    print(product_share(bench, shards, statistics.median(ours for _, ours in rounds)))
 
 
 if __name__ == "__main__":
