@@ -15,8 +15,9 @@ and a ratio of neighbours in time is steadier than a ratio of two figures taken 
 
 Last, how far the config is from this machine's arithmetic: the products of one more cached pass (matrix products
 and attention, counted by ``FlopCounterMode``) per episode, and the share of the measured pass they would take at
-the float32 rate of a large product of the FFN's shape timed in the same run. The rest of the pass is what the
-products do not count: the attention kernels' own overhead, copies, index and elementwise work.
+the rate of a large product of the FFN's shape timed in the same run, in the type the config trains in (float32,
+or bfloat16 where the trainer uses it). The rest of the pass is what the products do not count: the attention
+kernels' own overhead, copies, index and elementwise work.
 """
 
 import argparse
