@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import TINY, make_graph, tiny_policy
 from stratxplore.agents.compass import opening_bias
@@ -18,6 +20,7 @@ from stratxplore.agents.neural import NeuralPolicy
 from stratxplore.data.r2r import Episode
 from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
+from stratxplore.model import layers
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
 from stratxplore.model.layers import (
@@ -28,7 +31,9 @@ from stratxplore.model.layers import (
     TextLayer,
     Tokens,
     attend,
+    distinct,
     grid_rows,
+    map_distinct,
     on_grid_rows,
 )
 from stratxplore.recovery.targets import (
@@ -425,6 +430,83 @@ def test_packed_tokens_are_the_real_ones_in_order_and_unpack_with_zeros_at_the_p
     assert torch.equal(unpacked[mask], x[mask]) and not unpacked[~mask].any()
     shifted = tokens.map(lambda rows: rows + 1, x)
     assert torch.equal(shifted[mask], x[mask] + 1) and not shifted[~mask].any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.integers(0, 5), min_size=1, max_size=40), st.integers(1, 9))
+def test_distinct_rows_are_found_exactly(picks, width):
+    pool = torch.randn(6, width, generator=torch.Generator().manual_seed(width))
+    pool[0] = 0.0  # an objectless view
+    rows = pool[picks]
+    first, inverse = distinct(rows)
+    assert torch.equal(rows[first][inverse], rows)
+    assert sorted(first.tolist()) == sorted({picks.index(p) for p in picks})  # the first occurrence of each
+    assert len(first) == len(torch.unique(rows, dim=0))
+
+
+def test_rows_that_share_a_key_and_differ_are_still_told_apart(monkeypatch):
+    monkeypatch.setattr(layers, "_key_weights", lambda width: torch.zeros(width, dtype=torch.float64))  # one key
+    rows = torch.tensor([[1.0, 2.0], [0.0, 0.0], [1.0, 2.0], [3.0, 0.0]])
+    first, inverse = distinct(rows)
+    assert torch.equal(rows[first][inverse], rows) and sorted(first.tolist()) == [0, 1, 3]
+
+
+def test_a_map_of_distinct_rows_gives_the_values_and_gradients_of_the_map_of_every_row():
+    torch.manual_seed(0)
+    fn = torch.nn.Sequential(Linear(7, 16), torch.nn.LayerNorm(16))
+    x = torch.randn(4, 7)[torch.tensor([[0, 1, 0, 2, 3], [3, 3, 1, 0, 2]])]  # (2, 5, 7), rows repeated
+    x[0, 4] = 0.0
+    weights = torch.randn(2, 5, 16)
+    out, plain = map_distinct(fn, x), fn(x)
+    assert torch.allclose(out, plain, atol=1e-6)
+    grads = torch.autograd.grad((out * weights).sum(), list(fn.parameters()))
+    expected = torch.autograd.grad((plain * weights).sum(), list(fn.parameters()))
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, expected))
+    x.requires_grad_(True)  # not data: through the map whole, so that each row gets its own gradient
+    grad, = torch.autograd.grad((map_distinct(fn, x) * weights).sum(), x)
+    assert torch.allclose(grad, torch.autograd.grad((fn(x) * weights).sum(), x)[0], atol=1e-5)
+
+
+def test_alike_tokens_pack_once_and_unpack_at_each_of_them():
+    x = torch.arange(2 * 4 * 3, dtype=torch.float32).reshape(2, 4, 3)
+    mask = torch.tensor([[True, True, True, False], [True, False, True, True]])
+    alike = torch.tensor([[5, 7, 5, 7], [7, 9, 9, 5]])  # the padding's id is never read
+    tokens = Tokens(mask, alike)
+    assert torch.equal(tokens.pack(x), x.reshape(-1, 3)[[0, 1, 6]])  # the first real token of each id
+    unpacked = tokens.unpack(tokens.pack(x))
+    assert torch.equal(unpacked[mask], x.reshape(-1, 3)[[0, 1, 0, 1, 6, 0]]) and not unpacked[~mask].any()
+
+
+def test_the_local_branch_projects_alike_context_tokens_once_with_the_same_outputs_and_gradients(
+        glove_obs, graphs, val_seen):
+    """Against its one layer run on every token's own keys and values, a few steps into real rollouts (where
+    objectless views at one heading repeat)."""
+    policy = tiny_policy(glove_obs.views, graphs)
+    model, local = policy.model, policy.model.local_planner
+    env = BatchEnv(graphs)
+    obs = env.reset(val_seen[:6])
+    policy.reset(obs)
+    obs = env.step([o.candidates[0].viewpoint_id for o in obs])
+    batch = policy.inputs(obs)
+    words, width = model.instructions(batch), 1 + batch["cand_mask"].shape[1]
+    args = batch["local_feats"], batch["local_angle"], batch["local_kind"], batch["local_mask"]
+    seen = {}
+    layer_forward = local.layers[0].forward
+    local.layers[0].forward = lambda *a, **k: seen.setdefault("alike", k["alike"]) is not None and layer_forward(
+        *a, **k)
+    out = local(*args, words, batch["local_step"], width)
+    del local.layers[0].forward
+    mask = batch["local_mask"]
+    assert len(Tokens(mask, seen["alike"]).index) < 0.9 * int(mask.sum())  # some tokens were alike
+    feats, angle, kind, _ = args
+    x = local.feat(feats) + local.angle(angle) + local.kind(kind) + local.step(batch["local_step"])[:, None]
+    updated = mask[:, :width] & (kind[:, :width] < 2)
+    expected = local.layers[0](x, mask, words, queries=updated)
+    assert torch.allclose(out, expected, atol=1e-5)
+    weights, params = torch.randn(out.shape), [p for p in local.parameters() if p.requires_grad]
+    grads = torch.autograd.grad((out * weights).sum(), params, retain_graph=True)
+    expected_grads = torch.autograd.grad((expected * weights).sum(), params)
+    assert all(torch.allclose(a, b, atol=1e-5) for a, b in zip(grads, expected_grads))
 
 
 def test_a_layer_on_packed_tokens_has_the_outputs_and_gradients_of_one_on_padded_tokens():

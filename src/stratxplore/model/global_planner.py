@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer, Instructions, Linear
+from .layers import CrossModalLayer, Instructions, Linear, map_distinct
 
 
 class GlobalPlanner(nn.Module):
@@ -30,7 +30,8 @@ class GlobalPlanner(nn.Module):
     def forward(self, feats, pose, step, kind, mask, dist, words: Instructions):
         """feats (B, N, F), pose (B, N, 5 or 8), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
         ``words`` the rows' instructions -> G (B, N, H)."""
-        x = self.feat(feats) + self.pose(pose) + self.step(step.clamp(max=self.max_steps + 1)) + self.kind(kind)
+        visited_at = self.step(step.clamp(max=self.max_steps + 1))
+        x = map_distinct(self.feat, feats) + self.pose(pose) + visited_at + self.kind(kind)
         bias = self.graph_bias(dist)  # (B, heads, N, N)
         for layer in self.layers:
             x = layer(x, mask, words, bias)

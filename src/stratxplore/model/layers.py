@@ -21,6 +21,7 @@ instruction to its longest: with the local branch's views among its first tokens
 training batch's products (``benchmarks/bench_packing.py``). A layer's output is zero at the padding.
 """
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import torch
@@ -63,12 +64,16 @@ class CrossModalLayer(nn.Module):
         self.norms = nn.ModuleList(nn.LayerNorm(hidden) for _ in range(3))
         self.drop = FastDropout(dropout)
 
-    def forward(self, x, mask, words: Instructions, bias=None, queries=None):
+    def forward(self, x, mask, words: Instructions, bias=None, queries=None, alike=None):
         """x (B, N, H), mask (B, N) True = real token, ``words`` the instructions of the B rows, bias (B, heads,
         N, N). ``queries`` (B, Q) True = a real token to update among the first Q (keys and values still from all
-        N), -> (B, Q, H): the same outputs there as without, and zeros at the other tokens, as at the padding."""
+        N), -> (B, Q, H): the same outputs there as without, and zeros at the other tokens, as at the padding.
+        ``alike`` (B, N), with ``queries``: ids of the tokens whose x is the same (``Tokens``), whose keys and
+        values are then projected once."""
+        if alike is not None and queries is None:
+            raise ValueError("alike tokens share keys and values only where the layer updates queries alone")
         q = x.shape[1] if queries is None else queries.shape[1]
-        keys = Tokens(mask)
+        keys = Tokens(mask, alike)
         rows = keys if queries is None else Tokens(queries)
         blocked = (~mask)[:, None, None, :]  # (B, 1, 1, N)
         if bias is None:  # one row of the mask per batch row, broadcast over heads and queries by the kernel
@@ -156,22 +161,85 @@ def attention(attn: nn.MultiheadAttention, heads: int, q, kv, mask, rows=None, i
 
 class Tokens:
     """The real tokens of a padded batch, from its (B, N) mask: ``pack`` keeps them, (B, N, D) -> (T, D), and
-    ``unpack`` puts T rows back, with zeros at the padding."""
+    ``unpack`` puts T rows back, with zeros at the padding. With ``alike`` (B, N) ids, tokens of equal id count
+    once: ``pack`` keeps the first of each, and ``unpack`` puts its row back at every token of its id (so that a
+    row-wise map of tokens alike in all their inputs runs once for them)."""
 
-    def __init__(self, mask: torch.Tensor):
+    def __init__(self, mask: torch.Tensor, alike: torch.Tensor | None = None):
         self.shape = mask.shape
         self.index = mask.reshape(-1).nonzero().squeeze(1)  # (T,) into the B * N flattened tokens
+        self.inverse = None
+        if alike is not None:
+            _, inverse = torch.unique(alike.reshape(-1)[self.index], return_inverse=True)
+            first = _first_of(inverse, len(self.index))
+            # (B * N,) the packed row of each token; the padding reads a row of zeros after the last
+            self.inverse = torch.full((mask.numel(),), len(first), dtype=torch.long, device=mask.device)
+            self.inverse.index_copy_(0, self.index, inverse)
+            self.index = self.index[first]
 
     def pack(self, x: torch.Tensor) -> torch.Tensor:
         return x.reshape(-1, x.shape[-1]).index_select(0, self.index)
 
     def unpack(self, rows: torch.Tensor) -> torch.Tensor:
         b, n = self.shape
+        if self.inverse is not None:
+            return torch.cat([rows, rows.new_zeros(1, rows.shape[-1])]).index_select(0, self.inverse).view(b, n, -1)
         return rows.new_zeros(b * n, rows.shape[-1]).index_copy(0, self.index, rows).view(b, n, -1)
 
     def map(self, fn, x: torch.Tensor) -> torch.Tensor:
         """``fn`` (a row-wise map) of the real tokens of x (B, N, D), zeros at the padding."""
         return self.unpack(fn(self.pack(x)))
+
+
+def distinct(rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The distinct rows of ``rows`` (M, F): (D,) the index of each one's first occurrence, (M,) the one each row
+    equals, so that ``rows[first][inverse]`` is ``rows``. Each row's key is a fixed random integer combination of
+    its float32 bit patterns, and the keys are sorted (``torch.unique(dim=0)`` sorts M rows of F: on a training
+    batch it takes longer than the projections it would save). Bits, not values: rows that differ only in an
+    element far smaller than the others (cos 90 degrees, 6e-17 or 3e-16 as it was computed) would share a
+    combination of their values. Integers small enough that the float64 product's every partial sum is exact, so
+    that a row's key does not depend on where in the matrix it stands. Checked exactly after: rows that share a
+    key and differ are told apart by ``torch.unique(dim=0)``."""
+    with torch.autocast(rows.device.type, enabled=False):
+        flat = rows.detach().float().contiguous()
+        bits = flat.view(torch.int32).double()  # (M, F) integers below 2^31
+        keys = (bits @ _key_weights(flat.shape[1]).to(flat.device)).long()  # (M,) exact
+        _, inverse = torch.unique(keys, return_inverse=True)
+        first = _first_of(inverse, len(keys))
+        if not torch.equal(flat.index_select(0, first).index_select(0, inverse), flat):
+            _, inverse = torch.unique(flat, dim=0, return_inverse=True)
+            first = _first_of(inverse, len(keys))
+    return first, inverse
+
+
+def _first_of(inverse: torch.Tensor, m: int) -> torch.Tensor:
+    """(D,) the first of the M rows that ``inverse`` maps to each of its D values."""
+    first = torch.full((int(inverse.max()) + 1 if m else 0,), m, dtype=torch.long, device=inverse.device)
+    return first.scatter_reduce_(0, inverse, torch.arange(m, device=inverse.device), "amin")
+
+
+@functools.cache
+def _key_weights(width: int) -> torch.Tensor:
+    """(width,) float64 integers from 1 to 2^52 / (2^31 width), so that width products of them and 32-bit integers
+    sum below 2^53; the same in every process (their own generator: the global one is left alone). Rows whose bits
+    differ in one element get different keys."""
+    top = max(2, 2 ** 52 // (2 ** 31 * width))
+    return torch.randint(1, top, (width,), generator=torch.Generator().manual_seed(width)).double()
+
+
+def map_distinct(fn, x: torch.Tensor, rows: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+    """``fn`` (a row-wise map) of x (..., F), run once per distinct row (``rows``: ``distinct`` of x's rows, when
+    the caller has it): the planner's per-view and per-node features are data, and a batch of rollouts repeats
+    them (a view at every step it is seen from, a node at every step it is known, and the views with no object,
+    two thirds of them, all alike), so the feature projections see about a sixth of their rows. The same values
+    (each row through the same map), and the same gradients of ``fn``'s parameters (the rows that are alike have
+    the same inputs). ``x`` is data: with a gradient of its own it goes through ``fn`` whole."""
+    if x.requires_grad:
+        return fn(x)
+    flat = x.reshape(-1, x.shape[-1])
+    first, inverse = distinct(flat) if rows is None else rows
+    out = fn(flat.index_select(0, first)).index_select(0, inverse)
+    return out.view(*x.shape[:-1], out.shape[-1])
 
 
 class TextLayer(nn.Module):
