@@ -184,7 +184,7 @@ class Tokens:
         b, n = self.shape
         if self.inverse is not None:
             return torch.cat([rows, rows.new_zeros(1, rows.shape[-1])]).index_select(0, self.inverse).view(b, n, -1)
-        return rows.new_zeros(b * n, rows.shape[-1]).index_copy(0, self.index, rows).view(b, n, -1)
+        return rows.new_zeros(b * n, rows.shape[-1]).index_copy_(0, self.index, rows).view(b, n, -1)
 
     def map(self, fn, x: torch.Tensor) -> torch.Tensor:
         """``fn`` (a row-wise map) of the real tokens of x (B, N, D), zeros at the padding."""
