@@ -45,8 +45,8 @@ class Instructions:
         """The instructions of the rows ``rows`` (B',) of the batch, sharing the projections made so far."""
         return replace(self, index=self.index[rows])
 
-    def projected(self, attn: nn.MultiheadAttention) -> torch.Tensor:
-        """``attn``'s keys and values of the instructions, (U, L, 2H) float32, zeros at the padding."""
+    def projected(self, attn: nn.MultiheadAttention) -> tuple[torch.Tensor, torch.Tensor]:
+        """``attn``'s keys and values of the instructions, each (U, L, H) float32, zeros at the padding."""
         if attn not in self.keys_values:
             words = Tokens(self.mask)
             self.keys_values[attn] = keys_values(attn, words.pack(self.text), words)
@@ -115,19 +115,21 @@ def attend(attn: nn.MultiheadAttention, heads: int, x, source, mask, rows=None, 
     CPU's fused kernel is several times faster in its backward than in bfloat16."""
     hidden, w, bias = attn.embed_dim, attn.in_proj_weight, attn.in_proj_bias
     if x is source:  # one product for all three (autocast casts the whole weight once per forward)
-        q, kv = padded_linear(x, w, bias).split([hidden, 2 * hidden], -1)  # (B, N, H), (B, N, 2H)
-        kv = padded_float(kv, source_rows)
+        q, k, v = padded_linear(x, w, bias).chunk(3, -1)  # (B, N, H) each
+        kv = padded_float(k, source_rows), padded_float(v, source_rows)
     else:
         q = padded_linear(x, w[:hidden], bias[:hidden])  # (B, Q, H)
         kv = keys_values(attn, source, source_rows)
     return attention(attn, heads, q, kv, mask, rows)
 
 
-def keys_values(attn: nn.MultiheadAttention, source, source_rows=None) -> torch.Tensor:
+def keys_values(attn: nn.MultiheadAttention, source, source_rows=None) -> tuple[torch.Tensor, torch.Tensor]:
     """``attn``'s keys and values of ``source`` (U, S, H), or with ``source_rows`` its real tokens packed (T, H):
-    -> (U, S, 2H) float32, zeros at the padding."""
+    -> (U, S, H) each, float32, zeros at the padding. Kept apart from here on: the attention reads them apart, and
+    a (U, S, 2H) tensor of both would be cut in two at every use, and its gradient put back together."""
     hidden = attn.embed_dim
-    return padded_float(padded_linear(source, attn.in_proj_weight[hidden:], attn.in_proj_bias[hidden:]), source_rows)
+    k, v = padded_linear(source, attn.in_proj_weight[hidden:], attn.in_proj_bias[hidden:]).chunk(2, -1)
+    return padded_float(k, source_rows), padded_float(v, source_rows)
 
 
 def padded_float(x: torch.Tensor, rows=None) -> torch.Tensor:
@@ -138,15 +140,15 @@ def padded_float(x: torch.Tensor, rows=None) -> torch.Tensor:
 
 def attention(attn: nn.MultiheadAttention, heads: int, q, kv, mask, rows=None, index=None):
     """The attention and ``attn``'s output map: queries q (B, Q, H), or with ``rows`` the real tokens packed
-    (T, H); keys and values kv (U, S, 2H) float32, row i reading ``kv[index[i]]`` (None: U = B, row i its own);
-    ``mask`` as in ``attend``. -> (B, Q, H), or (T, H) with ``rows``. Always in float32 (see ``attend``)."""
+    (T, H); keys and values kv, (U, S, H) each, float32, row i reading ``kv[index[i]]`` (None: U = B, row i its
+    own); ``mask`` as in ``attend``. -> (B, Q, H), or (T, H) with ``rows``. Always in float32 (see ``attend``)."""
     hidden = attn.embed_dim
     q = padded_float(q, rows)
+    k, v = kv
     with torch.autocast(q.device.type, enabled=False):
-        if index is not None:  # index_select, not kv[index]: its backward (index_add) sums on a CPU in a
+        if index is not None:  # index_select, not k[index]: its backward (index_add) sums on a CPU in a
             # fixed order, where advanced indexing's (index_put) accumulates in parallel, in any order
-            kv = kv.index_select(0, index)  # (B, S, 2H)
-        k, v = kv.chunk(2, -1)
+            k, v = k.index_select(0, index), v.index_select(0, index)  # (B, S, H)
         b, nq = q.shape[:2]
 
         def split(t):  # (B, T, H) -> (B, heads, T, H / heads)
