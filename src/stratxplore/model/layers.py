@@ -19,6 +19,10 @@ The row-wise work (projections, FFN, LayerNorm, dropout) runs on the real tokens
 the attention sees the padding, through its mask. A batch of rollouts pads every graph to its largest and every
 instruction to its longest: with the local branch's views among its first tokens, that was almost a third of a
 training batch's products (``benchmarks/bench_packing.py``). A layer's output is zero at the padding.
+
+The features the planner reads are data, and a batch of rollouts repeats them: the maps of a view's or a node's
+feature run once per distinct row (``map_distinct``, ``distinct``), and so do the keys and values of local tokens
+alike in all their inputs (``Tokens`` with ``alike``).
 """
 
 import functools
