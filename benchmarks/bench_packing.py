@@ -10,7 +10,8 @@ Both sides run the same script in a fresh process (the baseline from a git workt
 own ``ImitationBench``), which times a second pass over the episodes (text encodings and teacher-forced rows
 cached, as from a run's second epoch), then counts the products of the first 8 batches (``FlopCounterMode``).
 ``--rounds R`` alternates the two R times and reports the median ratio. ``--baseline-rev 98d4dd4`` measures a later
-change to the same path: the batch's instructions encoded and projected once for all the groups of rows.
+change to the same path: the batch's instructions encoded and projected once for all the groups of rows;
+``--baseline-rev 3683f29`` the feature maps run once per distinct row and the keys and values kept apart.
 """
 
 import argparse

@@ -451,6 +451,12 @@ def test_rows_that_share_a_key_and_differ_are_still_told_apart(monkeypatch):
     assert torch.equal(rows[first][inverse], rows) and sorted(first.tolist()) == [0, 1, 3]
 
 
+def test_rows_of_another_type_than_float32_are_told_apart_in_their_own():
+    rows = torch.tensor([[1.0, 0.0], [1.0 + 1e-12, 0.0], [1.0, 0.0]], dtype=torch.float64)  # alike in float32
+    first, inverse = distinct(rows)
+    assert torch.equal(rows[first][inverse], rows) and sorted(first.tolist()) == [0, 1]
+
+
 def test_a_map_of_distinct_rows_gives_the_values_and_gradients_of_the_map_of_every_row():
     torch.manual_seed(0)
     fn = torch.nn.Sequential(Linear(7, 16), torch.nn.LayerNorm(16))

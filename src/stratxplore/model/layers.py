@@ -205,17 +205,18 @@ def distinct(rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     element far smaller than the others (cos 90 degrees, 6e-17 or 3e-16 as it was computed) would share a
     combination of their values. Integers small enough that the float64 product's every partial sum is exact, so
     that a row's key does not depend on where in the matrix it stands. Checked exactly after: rows that share a
-    key and differ are told apart by ``torch.unique(dim=0)``."""
-    with torch.autocast(rows.device.type, enabled=False):
-        flat = rows.detach().float().contiguous()
+    key and differ, and rows of another type, are told apart by ``torch.unique(dim=0)``."""
+    flat = rows.detach().contiguous()
+    if flat.dtype == torch.float32:
         bits = flat.view(torch.int32).double()  # (M, F) integers below 2^31
-        keys = (bits @ _key_weights(flat.shape[1]).to(flat.device)).long()  # (M,) exact
+        with torch.autocast(flat.device.type, enabled=False):
+            keys = (bits @ _key_weights(flat.shape[1]).to(flat.device)).long()  # (M,) exact
         _, inverse = torch.unique(keys, return_inverse=True)
         first = _first_of(inverse, len(keys))
-        if not torch.equal(flat.index_select(0, first).index_select(0, inverse), flat):
-            _, inverse = torch.unique(flat, dim=0, return_inverse=True)
-            first = _first_of(inverse, len(keys))
-    return first, inverse
+        if torch.equal(flat.index_select(0, first).index_select(0, inverse), flat):
+            return first, inverse
+    _, inverse = torch.unique(flat, dim=0, return_inverse=True)
+    return _first_of(inverse, len(flat)), inverse
 
 
 def _first_of(inverse: torch.Tensor, m: int) -> torch.Tensor:
