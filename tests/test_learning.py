@@ -484,7 +484,7 @@ def test_alike_tokens_pack_once_and_unpack_at_each_of_them():
 
 
 def test_the_local_branch_projects_alike_context_tokens_once_with_the_same_outputs_and_gradients(
-        glove_obs, graphs, val_seen):
+        monkeypatch, glove_obs, graphs, val_seen):
     """Against its one layer run on every token's own keys and values, a few steps into real rollouts (where
     objectless views at one heading repeat)."""
     policy = tiny_policy(glove_obs.views, graphs)
@@ -496,12 +496,15 @@ def test_the_local_branch_projects_alike_context_tokens_once_with_the_same_outpu
     batch = policy.inputs(obs)
     words, width = model.instructions(batch), 1 + batch["cand_mask"].shape[1]
     args = batch["local_feats"], batch["local_angle"], batch["local_kind"], batch["local_mask"]
-    seen = {}
-    layer_forward = local.layers[0].forward
-    local.layers[0].forward = lambda *a, **k: seen.setdefault("alike", k["alike"]) is not None and layer_forward(
-        *a, **k)
+    seen, layer_forward = {}, local.layers[0].forward
+
+    def spy(*a, **k):  # the ids the layer is given
+        seen["alike"] = k["alike"]
+        return layer_forward(*a, **k)
+
+    monkeypatch.setattr(local.layers[0], "forward", spy)
     out = local(*args, words, batch["local_step"], width)
-    del local.layers[0].forward
+    monkeypatch.undo()
     mask = batch["local_mask"]
     assert len(Tokens(mask, seen["alike"]).index) < 0.9 * int(mask.sum())  # some tokens were alike
     feats, angle, kind, _ = args
