@@ -176,8 +176,8 @@ class Tokens:
         self.index = mask.reshape(-1).nonzero().squeeze(1)  # (T,) into the B * N flattened tokens
         self.inverse = None
         if alike is not None:
-            _, inverse = torch.unique(alike.reshape(-1)[self.index], return_inverse=True)
-            first = _first_of(inverse, len(self.index))
+            ids, inverse = torch.unique(alike.reshape(-1)[self.index], return_inverse=True)
+            first = _first_of(inverse, len(ids))
             # (B * N,) the packed row of each token; the padding reads a row of zeros after the last
             self.inverse = torch.full((mask.numel(),), len(first), dtype=torch.long, device=mask.device)
             self.inverse.index_copy_(0, self.index, inverse)
@@ -211,17 +211,18 @@ def distinct(rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         bits = flat.view(torch.int32).double()  # (M, F) integers below 2^31
         with torch.autocast(flat.device.type, enabled=False):
             keys = (bits @ _key_weights(flat.shape[1]).to(flat.device)).long()  # (M,) exact
-        _, inverse = torch.unique(keys, return_inverse=True)
-        first = _first_of(inverse, len(keys))
+        unique, inverse = torch.unique(keys, return_inverse=True)
+        first = _first_of(inverse, len(unique))
         if torch.equal(flat.index_select(0, first).index_select(0, inverse), flat):
             return first, inverse
-    _, inverse = torch.unique(flat, dim=0, return_inverse=True)
-    return _first_of(inverse, len(flat)), inverse
+    unique, inverse = torch.unique(flat, dim=0, return_inverse=True)
+    return _first_of(inverse, len(unique)), inverse
 
 
-def _first_of(inverse: torch.Tensor, m: int) -> torch.Tensor:
-    """(D,) the first of the M rows that ``inverse`` maps to each of its D values."""
-    first = torch.full((int(inverse.max()) + 1 if m else 0,), m, dtype=torch.long, device=inverse.device)
+def _first_of(inverse: torch.Tensor, d: int) -> torch.Tensor:
+    """(D,) the first of the M rows that ``inverse`` (M,) maps to each of its ``d`` values."""
+    m = len(inverse)
+    first = torch.full((d,), m, dtype=torch.long, device=inverse.device)
     return first.scatter_reduce_(0, inverse, torch.arange(m, device=inverse.device), "amin")
 
 

@@ -35,16 +35,18 @@ class LocalPlanner(nn.Module):
         feat_rows = distinct(feats.reshape(-1, feats.shape[-1]))
         angle_rows = distinct(angle.reshape(-1, angle.shape[-1]))
         x = map_distinct(self.feat, feats, feat_rows) + map_distinct(self.angle, angle, angle_rows) + self.kind(kind)
-        ids = (feat_rows[1] * len(angle_rows[0]) + angle_rows[1]).view(kind.shape) * 3 + kind  # (B, T)
-        if self.step is not None:
-            steps = step.clamp(max=self.max_steps + 1)
+        steps = None if self.step is None else step.clamp(max=self.max_steps + 1)
+        if steps is not None:
             x = x + self.step(steps)[:, None]
-            ids = ids * (self.max_steps + 2) + steps[:, None]
         updated = None if queries is None else mask[:, :queries] & (kind[:, :queries] < 2)  # (B, Q)
         # With one layer that updates the queries alone, the context tokens give it only their keys and values, a
         # row-wise map of their inputs: tokens alike in all of them (a view with no object, at one heading, at one
         # step: about half of a training batch's) have theirs projected once.
-        alike = ids if updated is not None and len(self.layers) == 1 and not feats.requires_grad else None
+        alike = None
+        if updated is not None and len(self.layers) == 1 and not feats.requires_grad:
+            alike = (feat_rows[1] * len(angle_rows[0]) + angle_rows[1]).view(kind.shape) * 3 + kind  # (B, T)
+            if steps is not None:
+                alike = alike * (self.max_steps + 2) + steps[:, None]
         for i, layer in enumerate(self.layers):
             last = i == len(self.layers) - 1
             x = layer(x, mask, words, queries=updated if last else None, alike=alike)

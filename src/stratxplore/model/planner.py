@@ -18,7 +18,7 @@ from torch import nn
 from .config import ModelConfig
 from .global_planner import GlobalPlanner
 from .heads import DynamicFusion, ffn
-from .layers import FastDropout, Instructions, Linear
+from .layers import FastDropout, Instructions, Linear, distinct
 from .local_planner import LocalPlanner
 from .text_encoder import TextEncoder
 
@@ -109,6 +109,5 @@ class StratXplorePlanner(nn.Module):
 
 def distinct_rows(ids: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The distinct instructions of a batch: (U, L) ids and mask, and (B,) the index of each row's."""
-    width = ids.shape[1]
-    unique, index = torch.unique(torch.cat([ids, mask.long()], 1), dim=0, return_inverse=True)
-    return unique[:, :width], unique[:, width:].bool(), index
+    first, index = distinct(torch.cat([ids, mask.long()], 1))
+    return ids[first], mask[first], index
