@@ -213,11 +213,11 @@ def test_unknown_set_keys_and_embeddings_name_what_is_valid(tmp_path, capsys):
         with_overrides(TINY, ["nope.x=1"])
     with pytest.raises(DataError, match="unknown config field 'model.nope'; the fields of 'model' are: .*hidden"):
         with_overrides(TINY, ["model.nope=1"])
-    with pytest.raises(DataError, match="unknown embedding 'foo' \\(known: minilm, glove\\)"):
+    with pytest.raises(DataError, match="embedding must be one of 'minilm', 'glove', got 'foo'"):
         with_overrides(TINY, ["embedding=foo"])
     assert with_overrides(TINY, ["model.hidden=48"]).model.hidden == 48
     tiny = str(ROOT / "configs" / "tiny.yaml")
-    for item, message in (("nope.x=1", "unknown config field 'nope.x'"), ("embedding=foo", "unknown embedding")):
+    for item, message in (("nope.x=1", "unknown config field 'nope.x'"), ("embedding=foo", "embedding must be one of")):
         assert main(["train", "--config", tiny, "--out", str(tmp_path / "r"), "--set", item, "--quiet"]) == 1
         err = capsys.readouterr().err
         assert message in err and "KeyError" not in err and "error: 'nope'" not in err

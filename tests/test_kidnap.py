@@ -52,6 +52,13 @@ def test_each_scenario_on_a_hand_made_graph(ladder):
         destinations("teleport", ladder, walked, reference)
 
 
+def test_no_scenario_sends_the_agent_to_the_node_it_stands_on(ladder):
+    # Standing on v4, the one Close node of the reference v0-v1-v2: a kidnap there would move nobody.
+    assert destinations("close", ladder, [0, 1, 2, 3, 4], [0, 1, 2]) == []
+    for scenario in SCENARIOS:
+        assert 4 not in destinations(scenario, ladder, [0, 1, 2, 3, 4], [0, 1, 2])
+
+
 def test_each_scenario_on_real_episodes(val_seen, graphs):
     for ep in val_seen[:40]:
         graph = graphs[ep.scan]
@@ -70,6 +77,21 @@ def test_each_scenario_on_real_episodes(val_seen, graphs):
                     assert n not in walked and n not in reference and 1 <= _hops(graph, walked, n) <= 3
                 else:
                     assert to_ref[n] <= 3.0 and n not in reference and n not in beside
+
+
+def test_no_destination_is_the_current_node_on_real_episodes(val_seen, graphs):
+    """Walks that end on a node each scenario could otherwise draw (a Close node, a reference node): the agent is
+    always moved somewhere else."""
+    standing = 0
+    for ep in val_seen[:60]:
+        graph = graphs[ep.scan]
+        reference = [graph.node(v) for v in ep.path]
+        for n in destinations("close", graph, reference[:1], reference)[:3] + reference[1:3]:
+            walked = [reference[0], n]
+            for scenario in SCENARIOS:
+                assert n not in destinations(scenario, graph, walked, reference), (ep.instr_id, scenario)
+            standing += 1
+    assert standing > 100
 
 
 def _hops(graph, sources, target):

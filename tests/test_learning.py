@@ -1013,8 +1013,8 @@ def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_u
     assert load_policy_settings(checkpoint) == {"opening_prior": 1.5}
     assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs).opening_prior == 1.5
     assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs, opening_prior=0.0).opening_prior == 0.0
-    for text, problem in (('{"policy": {"opening_prior": -1}}', "finite number >= 0"),
-                          ('{"policy": {"opening_prior": "1.5"}}', "finite number >= 0"),
+    for text, problem in (('{"policy": {"opening_prior": -1}}', "must be a number >= 0"),
+                          ('{"policy": {"opening_prior": "1.5"}}', "must be a number >= 0"),
                           ('{"policy": {"beta": 1.5}}', "unknown inference options"),
                           ('{"opening_prior": 1.5}', "not a policy settings file"), ("{", "not a policy settings")):
         saved.write_text(text)

@@ -374,3 +374,22 @@ def test_nothing_is_installed_under_the_name_mattersim():
 
     spec = importlib.util.find_spec("MatterSim")
     assert spec is None or "stratxplore" not in (spec.origin or ""), "stratxplore must never shadow a real build"
+
+
+def test_states_are_copies_and_bad_angles_and_sizes_are_named():
+    sim = make_sim(restricted=False)  # every neighbour navigable, whatever the heading
+    sim.newEpisode([SCAN], [START], [0.0], [0.0])
+    state = sim.getState()[0]
+    before = [loc.viewpointId for loc in state.navigableLocations]
+    state.navigableLocations.reverse()  # the caller's copy only, as the C++ binding's
+    assert [loc.viewpointId for loc in sim.getState()[0].navigableLocations] == before
+    sim.makeAction([1], [0.0], [0.0])
+    assert sim.getState()[0].location.viewpointId == before[1]
+    with pytest.raises(ValueError, match=r"headings\[0\] must be a finite number"):
+        sim.newEpisode([SCAN], [START], [math.nan], [0.0])
+    with pytest.raises(ValueError, match=r"elevation\[0\] must be a finite number"):
+        sim.makeAction([0], [0.0], [math.inf])
+    with pytest.raises(ValueError, match="setCameraResolution needs a positive width and height"):
+        sim.setCameraResolution(0, 0)
+    with pytest.raises(ValueError, match="setCameraVFOV"):
+        sim.setCameraVFOV(math.nan)

@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,6 +11,8 @@ from hypothesis import strategies as st
 
 from stratxplore.eval.runner import run_agent
 from stratxplore.recovery import RecoveryConfig, RecoveryModule, StepInput
+
+CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
 
 
 def walk(config: RecoveryConfig, confidences: list[float]) -> list[bool]:
@@ -248,11 +251,12 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert not (tmp_path / "default.recovery.json").exists()
 
 
-def test_the_relocated_switch_flags_take_a_number_or_none():
+def test_the_relocated_switch_flags_take_a_number_or_none(capsys):
     from stratxplore.cli.main import _switch_overrides, build_parser
 
     def overrides(*flags):
-        return _switch_overrides(build_parser().parse_args(["study", "kidnap", "--checkpoint", "c.pt", *flags]))
+        return _switch_overrides(build_parser().parse_args(["study", "kidnap", "--checkpoint", str(CHECKPOINT),
+                                                            *flags]))
 
     assert overrides() == {}
     assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
@@ -260,15 +264,16 @@ def test_the_relocated_switch_flags_take_a_number_or_none():
     assert overrides("--no-relocated-explores") == {"relocated_explores": False}
     assert overrides("--relocated-return-steps", "2", "--relocated-return-threshold", "0.7") == {
         "relocated_return_steps": 2, "relocated_return_threshold": 0.7}
-    with pytest.raises(ValueError, match="--relocated-threshold must be a number or 'none'"):
+    with pytest.raises(SystemExit):
         overrides("--relocated-threshold", "half")
+    assert "argument --relocated-threshold: must be a number, got 'half'" in capsys.readouterr().err
 
 
 def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_not_told_no_save():
     from stratxplore.cli.main import build_parser, saves_switch
 
     parse = build_parser().parse_args
-    study = ["study", "recovery", "--calibrate", "--checkpoint", "c.weights.pt"]
+    study = ["study", "recovery", "--calibrate", "--checkpoint", str(CHECKPOINT)]
     assert saves_switch(parse(study))
     assert not saves_switch(parse(study + ["--no-save"]))
     assert not saves_switch(parse(study + ["--episodes", "6"]))

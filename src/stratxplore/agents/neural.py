@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from ..data.errors import DataError
+from ..data.fields import finite32
 from ..data.io import beside, read_beside, write_beside
 from ..data.r2r import Episode
 from ..data.source import DataSource
@@ -127,8 +128,9 @@ class NeuralPolicy:
 
     @staticmethod
     def check_opening_prior(beta) -> None:
-        if isinstance(beta, bool) or not isinstance(beta, int | float) or not 0.0 <= beta < float("inf"):
-            raise ValueError(f"opening_prior (beta) must be a finite number >= 0, got {beta!r}")
+        # Finite as float32, the type the logits it is added to are in (1e39 would make them infinite).
+        if isinstance(beta, bool) or not isinstance(beta, int | float) or not (beta >= 0 and finite32(beta)):
+            raise ValueError(f"opening_prior (beta) must be a number >= 0, finite as float32, got {beta!r}")
 
     @property
     def device(self) -> torch.device:

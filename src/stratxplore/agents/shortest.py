@@ -13,7 +13,10 @@ class ShortestPathAgent:
         self.graphs = graphs
 
     def reset(self, observations: Sequence[Observation]) -> None:
-        pass
+        hidden = next((o.episode.instr_id for o in observations if o.episode.distance is None), None)
+        if hidden is not None:
+            raise ValueError(f"the shortest-path oracle needs each episode's goal, and {hidden} has none (the test "
+                             "split hides its goals)")
 
     def act(self, observations: Sequence[Observation]) -> list[str | None]:
         actions = []

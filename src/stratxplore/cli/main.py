@@ -6,6 +6,7 @@ import os
 import signal
 import sys
 import threading
+from contextlib import ExitStack
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +14,7 @@ from ..agents.factory import AGENTS as COMPARED
 from ..agents.factory import NEEDS_CHECKPOINT, AgentFactory, AgentOptions
 from ..data.check import check_data
 from ..data.errors import DataError
+from ..data.io import exclusive
 from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
@@ -20,6 +22,25 @@ from ..env.tasks import DATASETS, load_task
 from ..eval.metrics import SPL_REFERENCES
 from ..features.embeddings import EMBEDDINGS
 from ..recovery.config import FRONTIER_CHOICES
+from .options import (
+    Distinct,
+    Parser,
+    count,
+    count_or_none,
+    device,
+    existing_folder,
+    finite_float,
+    non_negative,
+    non_negative_or_none,
+    output_file,
+    output_folder,
+    output_stem,
+    positive_int,
+    probability,
+    probability_or_none,
+    readable_file,
+    seed,
+)
 
 AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
 
@@ -33,9 +54,16 @@ def main(argv: list[str] | None = None) -> int:
     previous = sys.unraisablehook
     sys.unraisablehook = lambda unraisable: _interrupt_again(unraisable, previous)
     try:
-        return args.func(args) or 0
+        with ExitStack() as held:
+            for path in _outputs(args):
+                held.enter_context(exclusive(path))
+            return args.func(args) or 0
     except (DataError, ValueError) as err:
         print(f"stratxplore: error: {err}", file=sys.stderr)
+        return 1
+    except OSError as err:  # a file the command reads or writes: one line naming it, not a traceback
+        where = f"{err.filename}: " if err.filename else ""
+        print(f"stratxplore: error: {where}{err.strerror or err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("stratxplore: interrupted; what was finished is kept, and the same command resumes resumable work "
@@ -43,6 +71,14 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         sys.unraisablehook = previous
+
+
+def _outputs(args) -> list[Path]:
+    """The outputs this command writes, each held by one writer at a time (``data.io.exclusive``); in a
+    distributed run, by rank 0, which writes them."""
+    if os.environ.get("RANK", "0") != "0":
+        return []
+    return [getattr(args, name) for name in getattr(args, "outputs", ()) if getattr(args, name, None) is not None]
 
 
 def _interrupt_again(unraisable, previous) -> None:
@@ -56,13 +92,13 @@ def _interrupt_again(unraisable, previous) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="stratxplore", description="StratXplore: error-recovering VLN on R2R/R4R.")
+    parser = Parser(prog="stratxplore", description="StratXplore: error-recovering VLN on R2R/R4R.")
     parser.add_argument("--version", action="version", version=_version())
-    common = argparse.ArgumentParser(add_help=False)
+    common = Parser(add_help=False)
     common.add_argument("--data-root", help=f"folder with the layout of the reference data (default: ${DATA_ROOT_ENV}, "
                                             "else the copy bundled in the package)")
     common.add_argument("--quiet", action="store_true", help="no progress bars")
-    sub = parser.add_subparsers(metavar="COMMAND")
+    sub = parser.add_subparsers(metavar="COMMAND", parser_class=Parser)
 
     data = sub.add_parser("data", help="check the data, generate R4R")
     data_sub = data.add_subparsers(metavar="ACTION")
@@ -70,21 +106,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_data_check)
     p = data_sub.add_parser("r4r", parents=[common], help="generate R4R from an R2R split")
     p.add_argument("--split", required=True, choices=[s for s in R2R_SPLITS if s != "test"])
-    p.add_argument("--out", type=Path, help="write the R4R records (JSON) here")
+    p.add_argument("--out", type=output_file, help="write the R4R records (JSON) here")
     p.add_argument("--stats", action="store_true", help='print one JSON line {"paths": N, "instructions": M, ...}')
-    p.set_defaults(func=_data_r4r)
+    p.set_defaults(func=_data_r4r, outputs=("out",))
     p = data_sub.add_parser("encode", parents=[common], help="WordPiece-encode a split (DUET's R2R_<split>_enc.json)")
     p.add_argument("--split", required=True, choices=R2R_SPLITS)
-    p.add_argument("--out", type=Path, help="default: R2R_<split>_enc.json in the current folder")
-    p.add_argument("--max-length", type=int, help="truncate encodings to this many ids (ending in [SEP])")
-    p.set_defaults(func=_data_encode)
+    p.add_argument("--out", type=output_file, help="default: R2R_<split>_enc.json in the current folder")
+    p.add_argument("--max-length", type=positive_int, help="truncate encodings to this many ids (ending in [SEP])")
+    p.set_defaults(func=_data_encode, outputs=("out",))
     data.set_defaults(func=lambda a: data.print_help() or 2)
 
     features = sub.add_parser("features", help="observations built from the object annotations")
     feat_sub = features.add_subparsers(metavar="ACTION")
     p = feat_sub.add_parser("build", parents=[common], help="view features of every viewpoint into an HDF5 store")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
-    p.add_argument("--out", type=Path, help="default: $STRATXPLORE_CACHE/features/views_<embedding>.h5")
+    p.add_argument("--out", type=output_file, help="default: $STRATXPLORE_CACHE/features/views_<embedding>.h5")
     p.set_defaults(func=_features_build)
     p = feat_sub.add_parser("objects", parents=[common], help="place objects in 3-D; report residuals as JSON")
     p.add_argument("--scans", nargs="*", help="default: all")
@@ -92,52 +128,52 @@ def build_parser() -> argparse.ArgumentParser:
     p = feat_sub.add_parser("bev", parents=[common], help="draw the ego-centric map input at a pose (PNG)")
     p.add_argument("--scan", required=True)
     p.add_argument("--viewpoint", required=True)
-    p.add_argument("--heading", type=float, default=0.0, help="radians, clockwise from +y")
+    p.add_argument("--heading", type=finite_float, default=0.0, help="radians, clockwise from +y")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
-    p.add_argument("--png", type=Path, required=True)
-    p.set_defaults(func=_features_bev)
+    p.add_argument("--png", type=output_file, required=True)
+    p.set_defaults(func=_features_bev, outputs=("png",))
     features.set_defaults(func=lambda a: features.print_help() or 2)
 
     p = sub.add_parser("run", parents=[common], help="run an agent on a split and write leaderboard trajectories")
     p.add_argument("--agent", required=True, choices=AGENTS)
     _task_args(p)
-    p.add_argument("--out", type=Path, required=True, help="predictions file (leaderboard JSON)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and of calibration sampling")
-    p.add_argument("--max-steps", type=int, default=30, help="actions before an episode is stopped")
-    p.add_argument("--episodes", type=int, help="only the split's first N episodes (a quick look)")
+    p.add_argument("--out", type=output_file, required=True, help="predictions file (leaderboard JSON)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the random agent and of calibration sampling")
+    p.add_argument("--max-steps", type=positive_int, default=30, help="actions before an episode is stopped")
+    p.add_argument("--episodes", type=positive_int, help="only the split's first N episodes (a quick look)")
     p.add_argument("--recovery", action="store_true", help="wrap the agent's policy with the recovery module")
     p.add_argument("--released-variant", action="store_true",
                    help="recovery with every difference of the authors' released code (docs/recovery.md)")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="object/landmark embedding")
     _planner_args(p)
     _switch_args(p)
-    p.set_defaults(func=_run)
+    p.set_defaults(func=_run, outputs=("out",))
 
     for name, helptext in (("train", "imitation learning on R2R train (resumable, TensorBoard logs in OUT/tb)"),
                            ("pretrain", "pre-training on expert paths: MLM, SAP, MRC, DP (resumable)")):
         p = sub.add_parser(name, parents=[common], help=helptext)
-        p.add_argument("--config", type=Path, default=Path("configs/default.yaml"), help="a preset from configs/")
-        p.add_argument("--out", type=Path, required=True, help="run folder: checkpoints, config.yaml, tb/")
+        p.add_argument("--config", type=readable_file, default="configs/default.yaml", help="a preset from configs/")
+        p.add_argument("--out", type=output_folder, required=True, help="run folder: checkpoints, config.yaml, tb/")
         p.add_argument("--resume", action="store_true", help="continue the run in OUT from OUT/last.pt exactly")
         p.add_argument("--force", action="store_true", help="start over in a folder that already holds a run "
                                                             "(its checkpoints are removed)")
         p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                        help="override config fields, e.g. epochs=2 model.hidden=128")
-        p.add_argument("--init", type=Path, help="start from this checkpoint's weights (e.g. pre-training's)")
+        p.add_argument("--init", type=readable_file, help="start from this checkpoint's weights (e.g. pre-training's)")
         p.add_argument("--released-variant", action="store_true",
                        help="the authors' released code's training targets: the softmax confidence target and the "
                             "swapped deviation labels (docs/recovery.md)")
-        p.set_defaults(func=_train if name == "train" else _pretrain)
+        p.set_defaults(func=_train if name == "train" else _pretrain, outputs=("out",))
 
     p = sub.add_parser("average", parents=[common], help="the mean of several weights files of one planner (weight "
                                                          "averaging over a run's epochs, or a soup of fine-tunes)")
-    p.add_argument("weights", type=Path, nargs="+", help="weights or checkpoint files with one configuration")
-    p.add_argument("--out", type=Path, required=True, help="the averaged weights file")
-    p.set_defaults(func=_average)
+    p.add_argument("weights", type=readable_file, nargs="+", help="weights or checkpoint files with one configuration")
+    p.add_argument("--out", type=output_file, required=True, help="the averaged weights file")
+    p.set_defaults(func=_average, outputs=("out",))
 
     p = sub.add_parser("evaluate", parents=[common], help="score leaderboard trajectories")
     _task_args(p)
-    p.add_argument("predictions", type=Path, help="leaderboard JSON: [{instr_id, trajectory}, ...]")
+    p.add_argument("predictions", type=readable_file, help="leaderboard JSON: [{instr_id, trajectory}, ...]")
     p.add_argument("--json", action="store_true", help="print one JSON line instead of a table")
     p.add_argument("--require-all", action="store_true", help="fail if an episode of the split has no prediction")
     p.add_argument("--allow-jumps", action="store_true", help="accept moves between non-adjacent viewpoints")
@@ -154,97 +190,100 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
     p.add_argument("--released-variant", action="store_true")
-    p.add_argument("--max-steps", type=int, default=15)
-    p.add_argument("--seed", type=int, default=0, help="seed of the calibration sample")
-    p.add_argument("--out", type=Path, help="writes OUT.md and OUT.json (default: results/recovery_study, or "
+    p.add_argument("--max-steps", type=positive_int, default=15)
+    p.add_argument("--seed", type=seed, default=0, help="seed of the calibration sample")
+    p.add_argument("--out", type=output_stem, help="writes OUT.md and OUT.json (default: results/recovery_study, or "
                                             "results/recovery_calibration with --calibrate)")
     p.add_argument("--calibrate", action="store_true",
                    help="the planner of --checkpoint wrapped by recovery: pick c_thresh on val_seen (a grid; by SR, "
                         "then SPL), report val_unseen at it, and save it beside the checkpoint for `run`; without "
                         "--checkpoint, the heuristic's switch (candidates, frontier choice, free routes, c_thresh), "
                         "checked against HEURISTIC_SWITCH")
-    p.add_argument("--thresholds", type=float, nargs="+", help="the calibration grid (default: 0, 0.1, ..., 0.9)")
-    p.add_argument("--spl-tolerance", default="2", metavar="X|none",
+    p.add_argument("--thresholds", type=probability, nargs="+", help="the calibration grid (default: 0, 0.1, ..., 0.9)")
+    p.add_argument("--spl-tolerance", type=non_negative_or_none, default="2", metavar="X|none",
                    help="choose only among thresholds whose val_seen SPL is at most X below the planner alone's "
                         "(default 2; none: by SR alone)")
-    p.add_argument("--episodes", type=int, help="calibrate on the first N val_seen episodes only (a quick look; "
-                                                "nothing is saved)")
+    p.add_argument("--episodes", type=positive_int,
+                   help="calibrate on the first N val_seen episodes only (a quick look; "
+                        "nothing is saved)")
     p.add_argument("--no-save", dest="save", action="store_false",
                    help="with --calibrate on the whole of val_seen: write the report only, and leave the switch "
                         "saved beside the checkpoint as it is (a look at another frontier choice)")
-    p.add_argument("--unseen-episodes", type=int, help="report val_unseen on a fixed random sample of N episodes "
-                                                       "(default: all of it; R4R val_unseen has 45,234)")
-    p.add_argument("--frontier-train-episodes", type=int, default=3000, metavar="N",
+    p.add_argument("--unseen-episodes", type=positive_int,
+                   help="report val_unseen on a fixed random sample of N episodes "
+                        "(default: all of it; R4R val_unseen has 45,234)")
+    p.add_argument("--frontier-train-episodes", type=positive_int, default=3000, metavar="N",
                    help="with --frontier-choice learned: fit the frontier scorer on the explorations of a fixed "
                         "sample of N train instructions (checked on 300 val_seen ones), then calibrate with it")
     p.add_argument("--dataset", choices=DATASETS, default="r2r")
     _planner_args(p)
     _switch_args(p)
-    p.set_defaults(func=_study_recovery)
+    p.set_defaults(func=_study_recovery, outputs=("out",))
     p = study_sub.add_parser("kidnap", parents=[common],
                              help="relocate each agent once mid-episode (Visited, Guiding, 3-hop, Close; Table III)")
     p.add_argument("--split", default="val_unseen", choices=["val_seen", "val_unseen"])
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--seeds", type=seed, nargs="+", default=[0, 1, 2], action=Distinct)
     p.add_argument("--scenarios", nargs="+", default=None, metavar="SCENARIO",
                    help="visited, guiding, 3-hop, close (default: all four)")
     p.add_argument("--agents", nargs="+", default=["heuristic", "heuristic+recovery", "neural", "stratxplore"],
                    choices=["heuristic", "heuristic+recovery", "neural", "stratxplore"])
-    p.add_argument("--episodes", type=int, help="a fixed random sample of the split (default: all of it)")
-    p.add_argument("--radius", type=float, default=3.0, help="Close: metres from the reference path")
+    p.add_argument("--episodes", type=positive_int, help="a fixed random sample of the split (default: all of it)")
+    p.add_argument("--radius", type=non_negative, default=3.0, help="Close: metres from the reference path")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
-    p.add_argument("--max-steps", type=int, default=15)
-    p.add_argument("--seed", type=int, default=0, help="seed of the heuristic's calibration sample")
-    p.add_argument("--out", type=Path, default=Path("results"),
+    p.add_argument("--max-steps", type=positive_int, default=15)
+    p.add_argument("--seed", type=seed, default=0, help="seed of the heuristic's calibration sample")
+    p.add_argument("--out", type=output_folder, default="results",
                    help="writes OUT/kidnap.md, OUT/kidnap.json and OUT/kidnap/<agent>_<scenario>_seed<N>.json")
     _planner_args(p)
     _switch_args(p)
-    p.set_defaults(func=_study_kidnap)
+    p.set_defaults(func=_study_kidnap, outputs=("out",))
     for dataset, table in (("r2r", "I"), ("r4r", "II")):
         p = study_sub.add_parser(dataset, parents=[common], help=f"every agent on both val splits of "
                                  f"{dataset.upper()}, beside the paper's Table {table} (results/{dataset}.md)")
         p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
         p.add_argument("--agents", nargs="+", choices=COMPARED, help="default: all of them")
-        p.add_argument("--episodes", type=int, default=None if dataset == "r2r" else 1000,
+        p.add_argument("--episodes", type=positive_int, default=None if dataset == "r2r" else 1000,
                        help="a fixed random sample of each split" + (" (default: all of it)" if dataset == "r2r" else
-                                                                    " (default: 1000; R4R val_unseen has 45,234)"))
-        p.add_argument("--max-steps", type=int, default=15 if dataset == "r2r" else 30,
+                            " (default: 1000; R4R val_unseen has 45,234)"))
+        p.add_argument("--max-steps", type=positive_int, default=15 if dataset == "r2r" else 30,
                        help="actions before an episode is stopped")
-        p.add_argument("--seed", type=int, default=0, help="seed of the heuristic's calibration sample")
+        p.add_argument("--seed", type=seed, default=0, help="seed of the heuristic's calibration sample")
         p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
-        p.add_argument("--out", type=Path, default=Path(f"results/{dataset}"), help="writes OUT.md and OUT.json")
+        p.add_argument("--out", type=output_stem, default=f"results/{dataset}", help="writes OUT.md and OUT.json")
         _planner_args(p)
         _switch_args(p)
-        p.set_defaults(func=_study_task, dataset=dataset)
+        p.set_defaults(func=_study_task, dataset=dataset, outputs=("out",))
     p = study_sub.add_parser("ablations", parents=[common],
                              help="upper bounds and ablations of recovery around the planner and the heuristic")
     p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
     p.add_argument("--agents", nargs="+", default=["neural", "heuristic"], choices=["neural", "heuristic"],
                    help="the policies recovery wraps (neural needs --checkpoint)")
-    p.add_argument("--episodes", type=int, help="a fixed random sample of each split (default: all of it)")
+    p.add_argument("--episodes", type=positive_int, help="a fixed random sample of each split (default: all of it)")
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
-    p.add_argument("--max-steps", type=int, default=15)
-    p.add_argument("--seed", type=int, default=0, help="seed of the heuristic's calibration sample")
-    p.add_argument("--out", type=Path, default=Path("results/ablations"), help="writes OUT.md and OUT.json")
+    p.add_argument("--max-steps", type=positive_int, default=15)
+    p.add_argument("--seed", type=seed, default=0, help="seed of the heuristic's calibration sample")
+    p.add_argument("--out", type=output_stem, default="results/ablations", help="writes OUT.md and OUT.json")
     _planner_args(p)
     _switch_args(p)
-    p.set_defaults(func=_study_ablations)
+    p.set_defaults(func=_study_ablations, outputs=("out",))
     for name, helptext in (("planner", "teacher-forced accuracy by step and direction, the left/right swap test, "
                                        "when the planner stops"),
                            ("confidence", "the recovery confidence as a detector of being on course: ROC AUC, "
                                           "reliability, shares below thresholds, the F1-best threshold")):
         p = study_sub.add_parser(name, parents=[common], help=helptext)
-        p.add_argument("--checkpoint", type=Path, required=True)
+        p.add_argument("--checkpoint", type=readable_file, required=True)
         p.add_argument("--split", required=True, choices=[s for s in R2R_SPLITS if s != "test"])
-        p.add_argument("--episodes", type=int, help="a fixed random sample of the split (default: all of it)")
-        p.add_argument("--max-steps", type=int, default=15)
-        p.add_argument("--json", type=Path, help="also write the figures as JSON here")
-        p.add_argument("--device", default="cpu")
+        p.add_argument("--episodes", type=positive_int, help="a fixed random sample of the split (default: all of it)")
+        p.add_argument("--max-steps", type=positive_int, default=15)
+        p.add_argument("--json", type=output_file, help="also write the figures as JSON here")
+        p.add_argument("--device", type=device, default="cpu")
         _inference_args(p)
         if name == "planner":
-            p.add_argument("--train-episodes", type=int, default=200, help="the train sample's size")
+            p.add_argument("--train-episodes", type=positive_int, default=200, help="the train sample's size")
         else:
-            p.add_argument("--png", type=Path, help="draw the reliability curve here")
-        p.set_defaults(func=_study_planner if name == "planner" else _study_confidence)
+            p.add_argument("--png", type=output_file, help="draw the reliability curve here")
+        p.set_defaults(func=_study_planner if name == "planner" else _study_confidence,
+                       outputs=("json", "png"))
     study.set_defaults(func=lambda a: study.print_help() or 2)
 
     p = sub.add_parser("compare", parents=[common], help="run the baseline agents on a split and print a metrics table")
@@ -252,34 +291,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agents", nargs="+", choices=COMPARED,
                    help="default: all of them (neural and stratxplore when --checkpoint is given)")
     _planner_args(p)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
-    p.add_argument("--max-steps", type=int, default=15, help="actions before an episode is stopped")
-    p.add_argument("--episodes", type=int, help="a fixed random sample of the split (default: all of it)")
-    p.add_argument("--json", type=Path, help="also write the table as JSON here")
+    p.add_argument("--max-steps", type=positive_int, default=15, help="actions before an episode is stopped")
+    p.add_argument("--episodes", type=positive_int, help="a fixed random sample of the split (default: all of it)")
+    p.add_argument("--json", type=output_file, help="also write the table as JSON here")
     _switch_args(p)
-    p.set_defaults(func=_compare)
+    p.set_defaults(func=_compare, outputs=("json",))
 
     p = sub.add_parser("show", parents=[common], help="draw one episode of a predictions file on the scan's "
                                                       "top-down graph (PNG)")
     _task_args(p)
     p.add_argument("--instr-id", required=True)
-    p.add_argument("--pred", type=Path, required=True, help="leaderboard JSON (with recovery/kidnap fields if any)")
-    p.add_argument("--png", type=Path, help="default: <instr-id>.png")
-    p.set_defaults(func=_show)
+    p.add_argument("--pred", type=readable_file, required=True,
+                   help="leaderboard JSON (with recovery/kidnap fields if any)")
+    p.add_argument("--png", type=output_file, help="default: <instr-id>.png")
+    p.set_defaults(func=_show, outputs=("png",))
 
     p = sub.add_parser("report", parents=[common], help="a static HTML page of the result tables and pictures of "
                                                         "sample episodes per category")
     p.add_argument("--split", default="val_unseen", choices=["val_seen", "val_unseen"])
-    p.add_argument("--results", type=Path, default=Path("results"), help="where the tables (*.md) and runs are")
-    p.add_argument("--neural", type=Path, help="the planner's predictions (default: RESULTS/default/neural_SPLIT.json)")
-    p.add_argument("--stratxplore", type=Path,
+    p.add_argument("--results", type=existing_folder, default="results", help="where the tables (*.md) and runs are")
+    p.add_argument("--neural", type=readable_file,
+                   help="the planner's predictions (default: RESULTS/default/neural_SPLIT.json)")
+    p.add_argument("--stratxplore", type=readable_file,
                    help="the wrapped planner's (default: RESULTS/default/stratxplore_SPLIT.json)")
-    p.add_argument("--kidnap", type=Path, help="kidnapped trajectories (default: RESULTS/kidnap/stratxplore_close_"
-                                               "seed0.json, when it exists)")
-    p.add_argument("--per-category", type=int, default=3)
-    p.add_argument("--out", type=Path, default=Path("results/report"))
-    p.set_defaults(func=_report)
+    p.add_argument("--kidnap", type=readable_file,
+                   help="kidnapped trajectories (default: RESULTS/kidnap/stratxplore_close_"
+                        "seed0.json, when it exists)")
+    p.add_argument("--per-category", type=count, default=3)
+    p.add_argument("--out", type=output_folder, default="results/report")
+    p.set_defaults(func=_report, outputs=("out",))
 
     p = sub.add_parser("mattersim-path", help="print the folder of a drop-in MatterSim module, for PYTHONPATH "
                                               "(code written for the Matterport3D simulator runs unchanged)")
@@ -300,22 +342,22 @@ def _show(args) -> int:
     if record is None:
         raise DataError(str(args.pred), args.instr_id, "no trajectory for this instr_id")
     out = args.png or Path(f"{args.instr_id}.png")
-    metrics = draw_episode(episodes[args.instr_id], record, graphs, out)
+    metrics = draw_episode(episodes[args.instr_id], record, graphs, out, where=str(args.pred))
     print(f"wrote {out}: SR {metrics['sr']:.0f}, SPL {metrics['spl']:.2f}, NE {metrics['ne']:.2f} m")
     return 0
 
 
 def _report(args) -> int:
-    from ..eval.evaluate import load_predictions
-    from ..experiments.report import categorise, write_report
+    from ..experiments.report import categorise, load_checked, write_report
 
     source, graphs = _context(args)
     episodes = load_task("r2r", args.split, source, graphs)
     neural = args.neural or args.results / "default" / f"neural_{args.split}.json"
     wrapped = args.stratxplore or args.results / "default" / f"stratxplore_{args.split}.json"
     kidnap = args.kidnap or args.results / "kidnap" / "stratxplore_close_seed0.json"
-    kidnapped = load_predictions(kidnap) if args.kidnap or kidnap.is_file() else []
-    categories = categorise(episodes, graphs, load_predictions(neural), load_predictions(wrapped), kidnapped)
+    kidnapped = load_checked(kidnap, episodes, graphs) if args.kidnap or kidnap.is_file() else []
+    categories = categorise(episodes, graphs, load_checked(neural, episodes, graphs),
+                            load_checked(wrapped, episodes, graphs), kidnapped)
     names = sorted(args.results.glob("*.md"), key=lambda p: (p.name != "README.md", p.name))
     tables = {p.name: p.read_text() for p in names}
     page = write_report(args.out, tables, episodes, graphs, categories, args.per_category)
@@ -331,10 +373,11 @@ def _mattersim_path(args) -> int:
 
 
 def _planner_args(p):
-    p.add_argument("--checkpoint", type=Path, help="trained planner for the neural and stratxplore agents")
-    p.add_argument("--features", type=Path, help="HDF5 view features in the DUET layout (keys {scan}_{viewpoint}, "
-                                                 "(36, D)) for the planner, instead of the object features")
-    p.add_argument("--device", default="cpu", help="cpu, or cuda / cuda:N")
+    p.add_argument("--checkpoint", type=readable_file, help="trained planner for the neural and stratxplore agents")
+    p.add_argument("--features", type=readable_file,
+                   help="HDF5 view features in the DUET layout (keys {scan}_{viewpoint}, "
+                        "(36, D)) for the planner, instead of the object features")
+    p.add_argument("--device", type=device, default="cpu", help="cpu, or cuda / cuda:N")
     p.add_argument("--stop-at-best", action="store_true",
                    help="DUET's end: an episode that reaches --max-steps ends at the visited node where the planner's "
                         "stop probability was highest")
@@ -345,7 +388,7 @@ def _inference_args(p):
     p.add_argument("--mirror-ensemble", action="store_true",
                    help="score each step as it is and reflected left to right (left/right swapped in the "
                         "instruction), averaged: a second pass per step")
-    p.add_argument("--opening-prior", type=float, default=None, metavar="BETA",
+    p.add_argument("--opening-prior", type=non_negative, default=None, metavar="BETA",
                    help="at the first step, multiply the planner's probability of each candidate by "
                         "exp(BETA cos(its heading - the heading the instruction's opening names)), where the "
                         "opening names one (\"turn left\", \"turn around\", \"walk straight\"...); 0: none; "
@@ -359,10 +402,11 @@ def _switch_args(p):
                                                 "heuristic+recovery: HEURISTIC_SWITCH); these flags override it")
     g.add_argument("--paper-switch", action="store_true",
                    help="start from the paper's switch (c_thresh 0.5 over every candidate, the best S) instead")
-    g.add_argument("--confidence-threshold", type=float, help="c_thresh: explore when every S_conf is below it")
+    g.add_argument("--confidence-threshold", type=probability, help="c_thresh: explore when every S_conf is below it")
     g.add_argument("--switch-candidates", choices=("all", "unvisited"), help="whose S_conf the test reads")
-    g.add_argument("--max-explorations", metavar="N|none", help="explorations per episode")
-    g.add_argument("--cooldown", type=int, help="steps after an exploration in which the switch does not fire")
+    g.add_argument("--max-explorations", type=count_or_none, default=argparse.SUPPRESS, metavar="N|none",
+                   help="explorations per episode")
+    g.add_argument("--cooldown", type=count, help="steps after an exploration in which the switch does not fire")
     g.add_argument("--free-routes", action=argparse.BooleanOptionalAction, default=None,
                    help="routes to frontiers are not charged to the policy's move budget")
     g.add_argument("--frontier-choice", choices=FRONTIER_CHOICES,
@@ -370,44 +414,36 @@ def _switch_args(p):
                         "when it was last a candidate (confidence), the one the planner scores highest over its "
                         "whole map when the switch fires (planner), or a learned score (learned: `study recovery "
                         "--calibrate` fits it); random and nearest are ablations")
-    g.add_argument("--stop-threshold", type=float,
+    g.add_argument("--stop-threshold", type=probability,
                    help="not the paper's: where the switch fires and the planner's stop probability is at least "
                         "this, stop instead of exploring")
-    g.add_argument("--relocated-threshold", metavar="C|none",
+    g.add_argument("--relocated-threshold", type=probability_or_none, default=argparse.SUPPRESS, metavar="C|none",
                    help="not the paper's: c_thresh once the agent finds itself where its last move did not take "
                         "it (relocated: a kidnapping), for the rest of the episode; none: c_thresh as before")
-    g.add_argument("--relocated-stop-threshold", metavar="P|none",
+    g.add_argument("--relocated-stop-threshold", type=probability_or_none, default=argparse.SUPPRESS,
+                   metavar="P|none",
                    help="not the paper's: --stop-threshold once the agent was relocated; none: as before")
     g.add_argument("--relocated-explores", action=argparse.BooleanOptionalAction, default=None,
                    help="not the paper's: once the agent was relocated, where the switch fires and does not stop, "
                         "it explores (the default), or the planner acts (--no-relocated-explores)")
-    g.add_argument("--relocated-return-steps", type=int, metavar="N",
+    g.add_argument("--relocated-return-steps", type=count, metavar="N",
                    help="not the paper's: once the agent was relocated, walk back to where its last move should "
                         "have taken it, by its known route, else by at most N moves toward it in a straight line "
                         "until it knows one, and go on as before the relocation; 0: do not (the default)")
-    g.add_argument("--relocated-return-threshold", type=float, metavar="C",
+    g.add_argument("--relocated-return-threshold", type=probability, metavar="C",
                    help="not the paper's: walk back only where every candidate's S_conf at the landing is below C "
                         "(the default 1.0: wherever one is below 1)")
+
+
+# Switch options whose "none" means None (no cap, as before the relocation): absent from ``args`` when not given.
+NULLABLE = ("max_explorations", "relocated_threshold", "relocated_stop_threshold")
 
 
 def _switch_overrides(args) -> dict:
     from ..agents.recovery_agent import SWITCH_FIELDS
 
-    given = {name: getattr(args, name, None) for name in SWITCH_FIELDS}
-    given = {k: v for k, v in given.items() if v is not None}
-    if "max_explorations" in given:
-        value = given["max_explorations"]
-        if value != "none" and not value.isdigit():
-            raise ValueError(f"--max-explorations must be a count or 'none', got {value!r}")
-        given["max_explorations"] = None if value == "none" else int(value)
-    for name in ("relocated_threshold", "relocated_stop_threshold"):
-        if name in given:
-            value = given[name]
-            try:
-                given[name] = None if value == "none" else float(value)
-            except ValueError:
-                raise ValueError(f"--{name.replace('_', '-')} must be a number or 'none', got {value!r}") from None
-    return given
+    return {name: getattr(args, name) for name in SWITCH_FIELDS
+            if (hasattr(args, name) if name in NULLABLE else getattr(args, name, None) is not None)}
 
 
 def _task_args(p, default_split=None):
@@ -464,7 +500,8 @@ def _features_build(args) -> int:
 
     source = DataSource.resolve(args.data_root)
     out = args.out or default_store_path(args.embedding)
-    stats = build_view_features(source, make_embedder(args.embedding), out, progress=not args.quiet)
+    with exclusive(out):  # before the embeddings load: a second build stops at once
+        stats = build_view_features(source, make_embedder(args.embedding), out, progress=not args.quiet)
     print(json.dumps(stats))
     return 0
 
@@ -545,10 +582,18 @@ def _pretrain(args) -> int:
     return 0
 
 
+def _needs_goals(args, agents) -> None:
+    """The test split hides its goals: nothing that reads them (the oracle, a score) can run on it."""
+    if args.split == "test" and "shortest" in agents:
+        raise ValueError("--split test: the shortest-path agent needs each episode's goal, which the test split "
+                         "hides")
+
+
 def _run(args) -> int:
     from ..data.io import write_json_atomic
     from ..eval.runner import run_agent
 
+    _needs_goals(args, [args.agent])
     source, graphs = _context(args)
     episodes = load_task(args.dataset, args.split, source, graphs)[:args.episodes]
     agent = _factory(args, source, graphs).make(args.agent)
@@ -631,7 +676,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
               f"{held['planner']['picks_closest']:.1%})")
     result = calibrate_threshold(policy, policy.observations, base, seen, graphs, args.thresholds or CALIBRATION_GRID,
                                  args.max_steps, progress=not args.quiet,
-                                 spl_tolerance=None if args.spl_tolerance == "none" else float(args.spl_tolerance))
+                                 spl_tolerance=args.spl_tolerance)
     chosen = replace(base, confidence_threshold=result["chosen"])
     if result["off"]:
         chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
@@ -675,7 +720,7 @@ def _calibrate_heuristic_switch(args, source, graphs, factory) -> int:
     result = calibrate_heuristic_switch(
         factory.make("heuristic").policy, factory.observations(), factory.recovery_config(None), seen, unseen, graphs,
         args.thresholds or CALIBRATION_GRID, args.max_steps, progress=not args.quiet,
-        spl_tolerance=None if args.spl_tolerance == "none" else float(args.spl_tolerance))
+        spl_tolerance=args.spl_tolerance)
     result.update(dataset=args.dataset, episodes=args.episodes, max_steps=args.max_steps)
     table = switch_calibration_markdown(result)
     print(table)
@@ -840,9 +885,10 @@ def _compare(args) -> int:
     from ..env.tasks import fixed_sample
     from ..experiments.tables import compare_agents, markdown_table
 
+    names = _compared_agents(args)
+    _needs_goals(args, names)
     source, graphs = _context(args)
     episodes = fixed_sample(load_task(args.dataset, args.split, source, graphs), args.episodes)
-    names = _compared_agents(args)
     factory = _factory(args, source, graphs)
     agents = [factory.make(name) for name in names]
     rows = compare_agents(agents, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)

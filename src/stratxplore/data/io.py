@@ -1,9 +1,15 @@
-"""Atomic writes: a temp file in the target's folder, then a rename, so a crash never leaves half a file."""
+"""Atomic writes: a temp file in the target's folder, then a rename, so a crash never leaves half a file; and one
+writer per output: a lock beside it, so a second writer stops at once with the first one named."""
 
+import errno
+import fcntl
 import json
+import math
 import os
+import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import IO
 
@@ -22,8 +28,11 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], binary: b
     """Write ``path`` through ``write(file)`` into a temp file beside it, then rename: readers see the old file or
     the new one, never a part. The file gets the permissions of an ordinary new file (the user's umask)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
+    except OSError as err:
+        raise write_error(path, err) from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it private (0600)
         with os.fdopen(fd, "wb" if binary else "w") as f:
@@ -31,16 +40,115 @@ def atomic_write(path: str | os.PathLike, write: Callable[[IO], None], binary: b
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         Path(tmp).unlink(missing_ok=True)
+        cause = os_error(err)
+        if cause is not None:
+            raise write_error(path, cause) from None
         raise
     return path
 
 
+def os_error(err: BaseException) -> OSError | None:
+    """The operating system's error behind ``err``: itself, or the one a library wrapped (``torch.save`` turns a
+    full disk into a RuntimeError whose context is the OSError)."""
+    while err is not None:
+        if isinstance(err, OSError) and err.errno is not None:
+            return err
+        err = err.__cause__ or err.__context__
+    return None
+
+
+def write_error(path: Path, err: OSError) -> DataError:
+    """A failed write as one line naming the file; the file as it was is kept (the write went to a temp file)."""
+    hint = {errno.ENOSPC: "; free some space or write elsewhere", errno.EDQUOT: "; free some space or write "
+            "elsewhere", errno.EROFS: "; write elsewhere", errno.EACCES: "; write elsewhere"}.get(err.errno, "")
+    return DataError(str(path), None, f"cannot be written ({os.strerror(err.errno)}); it is left as it was{hint}")
+
+
 def write_json_atomic(path: str | os.PathLike, payload, indent: int | None = None) -> Path:
-    """Strict JSON (NaN and infinities are an error, not the non-standard ``NaN``), written atomically."""
+    """Strict JSON (NaN and infinities are an error naming the field, not the non-standard ``NaN``), written
+    atomically."""
+    bad = non_finite(payload)
+    if bad is not None:
+        raise DataError(str(path), bad[0], f"holds {bad[1]}, which JSON cannot hold; nothing was written there")
     text = json.dumps(payload, indent=indent, allow_nan=False)
     return atomic_write(path, lambda f: f.write(text))
+
+
+def non_finite(payload, at: str = "") -> tuple[str, float] | None:
+    """(the first field of ``payload`` that holds a NaN or an infinity, e.g. ``results.val_seen[2].spl``, the
+    value), or None."""
+    if isinstance(payload, float):
+        return None if math.isfinite(payload) else (at or "the value", payload)
+    if isinstance(payload, dict):
+        items = ((f"{at}.{k}" if at else str(k), v) for k, v in payload.items())
+    elif isinstance(payload, (list, tuple)):
+        items = ((f"{at}[{i}]", v) for i, v in enumerate(payload))
+    else:
+        return None
+    for where, value in items:
+        found = non_finite(value, where)
+        if found is not None:
+            return found
+    return None
+
+
+_HELD: set[str] = set()  # the locks this process holds
+
+
+def lock_path(path: str | os.PathLike) -> Path:
+    """Where the lock of an output (a file or a run folder) is: ``F.lock`` beside it."""
+    path = Path(path)
+    return path.with_name(path.name + ".lock")
+
+
+@contextmanager
+def exclusive(path: str | os.PathLike, wait: bool = False) -> Iterator[Path]:
+    """Hold the lock of the output ``path`` while it is written: a second writer of the same output (another
+    process) gets a DataError naming the one that holds it, before it has touched anything (``wait``: it waits
+    for the lock instead, for short writes such as a cache's). The lock is an ``flock`` on ``F.lock``, so a writer
+    that dies (a kill, a crash) releases it; the file goes when released."""
+    lock = lock_path(path)
+    key = os.path.abspath(lock)
+    if key in _HELD:  # this process holds it already (a command's lock, then its library's): one writer still
+        yield lock
+        return
+    try:
+        lock.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise write_error(Path(path), err) from None
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~_umask())
+        except OSError as err:
+            raise write_error(Path(path), err) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
+        except BlockingIOError:
+            holder = os.pread(fd, 1024, 0).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise DataError(str(path), None, f"is being written by {holder} (lock {lock}); wait for it to end, "
+                            "or write elsewhere") from None
+        try:  # the lock's file may have been released and removed between our open and our flock: take it again
+            if os.fstat(fd).st_ino == os.stat(lock).st_ino:
+                break
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+    _HELD.add(key)
+    try:
+        command = " ".join([Path(sys.argv[0]).name, *sys.argv[1:]])[:300]
+        try:  # who holds it, for the message of a second writer; a full disk may not take even this
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"pid {os.getpid()} ({command})".encode(), 0)
+        except OSError:
+            pass
+        yield lock
+    finally:
+        _HELD.discard(key)
+        lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
 def remove_stale_temp_files(folder: str | os.PathLike) -> list[Path]:

@@ -43,7 +43,7 @@ def kidnap_step(episode: Episode) -> int:
 def destinations(scenario: str, graph: NavGraph, walked: Sequence[int], reference: Sequence[int],
                  radius: float = 3.0) -> list[int]:
     """Every node the scenario allows, in node order; ``walked`` is the trajectory so far (its last node is where
-    the agent stands)."""
+    the agent stands, which is never a destination: a kidnap there would move nobody)."""
     current, on_walk, on_ref = walked[-1], set(walked), set(reference)
     if scenario == "visited":
         return sorted(on_walk - {current})
@@ -59,7 +59,8 @@ def destinations(scenario: str, graph: NavGraph, walked: Sequence[int], referenc
     if scenario == "close":
         to_ref = graph.distances[:, list(reference)].min(axis=1)
         beside = {int(j) for n in reference for j in graph.neighbours[n]}
-        return [n for n in range(len(graph)) if to_ref[n] <= radius and n not in on_ref and n not in beside]
+        return [n for n in range(len(graph))
+                if to_ref[n] <= radius and n != current and n not in on_ref and n not in beside]
     raise ValueError(f"unknown kidnapping scenario {scenario!r} (known: {', '.join(SCENARIOS)})")
 
 
@@ -265,6 +266,10 @@ def kidnap_study(agents: Mapping[str, Callable[[], Agent]], episodes: Sequence[E
     """Per agent: the baseline and each scenario's change in SR and SPL, mean and spread over the seeds, and the
     wall time of the agent's whole study (baseline and every run, ``kidnap_runs``) in ``seconds``.
     ``save(agent, scenario, seed, trajectories)`` receives each run's trajectories."""
+    if not (math.isfinite(radius) and radius >= 0):  # NaN would make every Close kidnap draw from nothing
+        raise ValueError(f"radius must be a finite number of metres >= 0, got {radius!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds must differ (a seed given twice is counted twice): {list(seeds)}")
     out = {}
     for name, make in agents.items():
         started = time.perf_counter()

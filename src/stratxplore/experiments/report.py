@@ -12,8 +12,8 @@ import numpy as np
 from ..data.io import atomic_write
 from ..data.r2r import Episode
 from ..env.graph import NavGraph
-from ..eval.evaluate import evaluate
-from .show import draw_episode
+from ..eval.evaluate import evaluate, load_predictions
+from .show import check_annotations, draw_episode
 
 CATEGORIES = ("success", "failure", "recovery helped", "recovery hurt", "kidnapped")
 
@@ -79,6 +79,17 @@ def markdown_to_html(text: str) -> str:
         block.append(stripped[2:] if new_kind == "list" else stripped)
     flush()
     return "\n".join(out)
+
+
+def load_checked(path: str | os.PathLike, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph]) -> list[dict]:
+    """A predictions file's records, every trajectory and its ``recovery`` and ``kidnap`` fields checked before
+    any picture is drawn (a DataError naming the file, the record and the field)."""
+    records = load_predictions(path)
+    evaluate(records, episodes, graphs, where=str(path), allow_jumps=True)
+    scans = {ep.instr_id: ep.scan for ep in episodes}
+    for record in records:
+        check_annotations(record, graphs[scans[record["instr_id"]]], str(path))
+    return records
 
 
 def categorise(episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], planner: list[dict],

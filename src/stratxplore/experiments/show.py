@@ -2,12 +2,14 @@
 agent's path in order, the switch's explorations and the frontiers it weighed, a kidnap jump, start and goal, and
 the instruction and metrics as the caption."""
 
+import math
 import os
 import textwrap
 from collections.abc import Mapping
 
 import numpy as np
 
+from ..data.errors import DataError
 from ..data.r2r import Episode
 from ..env.graph import NavGraph
 from ..eval.evaluate import evaluate
@@ -33,9 +35,50 @@ def floors(graph: NavGraph, gap: float = 1.0) -> np.ndarray:
     return out
 
 
-def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGraph], out: str | os.PathLike) -> dict:
-    """Write the picture of ``record`` (a leaderboard record, with ``recovery`` and ``kidnap`` when present) to
-    ``out``; returns the episode's metrics."""
+def check_annotations(record: Mapping, graph: NavGraph, where: str) -> None:
+    """The ``recovery`` and ``kidnap`` fields of a record (as ``run`` and ``study kidnap`` write them), checked
+    before anything is drawn: a DataError naming the file, the record and the field."""
+    at = f"instr_id {record.get('instr_id')}"
+
+    def fail(field, problem):
+        raise DataError(where, at, f"{field}: {problem}")
+
+    def viewpoint(field, value):
+        if not isinstance(value, str) or value not in graph:
+            fail(field, f"{value!r} is not a viewpoint of scan {graph.scan}")
+
+    explorations = record.get("recovery", [])
+    if not isinstance(explorations, list):
+        fail("recovery", "must be a list of explorations")
+    for i, e in enumerate(explorations):
+        if not isinstance(e, Mapping) or not isinstance(e.get("frontiers"), list):
+            fail(f"recovery[{i}]", "must be an object with 'target' and a list of 'frontiers'")
+        viewpoint(f"recovery[{i}].target", e.get("target"))
+        for j, f in enumerate(e["frontiers"]):
+            name = f"recovery[{i}].frontiers[{j}]"
+            if not isinstance(f, Mapping):
+                fail(name, "must be an object with 'node' and 'score'")
+            viewpoint(f"{name}.node", f.get("node"))
+            score = f.get("score")
+            if isinstance(score, bool) or not isinstance(score, int | float) or not math.isfinite(score):
+                fail(f"{name}.score", f"must be a finite number, got {score!r}")
+    kidnap = record.get("kidnap")
+    if kidnap is not None:
+        if not isinstance(kidnap, Mapping):
+            fail("kidnap", "must be an object with 'from', 'to', 'step' and 'scenario'")
+        viewpoint("kidnap.from", kidnap.get("from"))
+        viewpoint("kidnap.to", kidnap.get("to"))
+        step = kidnap.get("step")
+        if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+            fail("kidnap.step", f"must be a whole number >= 0, got {step!r}")
+        if not isinstance(kidnap.get("scenario"), str):
+            fail("kidnap.scenario", f"must be a scenario's name, got {kidnap.get('scenario')!r}")
+
+
+def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGraph], out: str | os.PathLike,
+                 where: str = "predictions") -> dict:
+    """Write the picture of ``record`` (a leaderboard record, with ``recovery`` and ``kidnap`` when present, from
+    the file ``where``) to ``out``; returns the episode's metrics."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,7 +87,8 @@ def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGrap
     from ..data.io import atomic_write
 
     graph = graphs[episode.scan]
-    metrics = evaluate([dict(record)], [episode], graphs, allow_jumps=True).per_episode[episode.instr_id]
+    metrics = evaluate([dict(record)], [episode], graphs, where=where, allow_jumps=True).per_episode[episode.instr_id]
+    check_annotations(record, graph, where)
     walked = [graph.node(v) for v, *_ in record["trajectory"]]
     reference = [graph.node(v) for v in episode.path]
     level = floors(graph)

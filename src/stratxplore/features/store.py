@@ -17,7 +17,8 @@ import numpy as np
 from tqdm import tqdm
 
 from ..data.errors import DataError, NotFound
-from ..data.io import write_json_atomic
+from ..data.fields import FLOAT32_MAX
+from ..data.io import exclusive, write_json_atomic
 
 
 def _open(path: Path):
@@ -76,6 +77,9 @@ class FeatureStore:
         if key not in self._checked:
             if not np.isfinite(arr).all():
                 raise DataError(str(self.path), f"key {key}", "non-finite values (NaN or infinity)")
+            if arr.dtype.itemsize > 4 and np.abs(arr).max(initial=0.0) > FLOAT32_MAX:  # the planner reads float32
+                raise DataError(str(self.path), f"key {key}", "values beyond float32's range, which the planner "
+                                "reads them in (they would be infinite)")
             self._checked.add(key)
         return arr
 
@@ -155,21 +159,22 @@ def write_view_features(path: str | os.PathLike, keys: Sequence[str], compute: C
     continues it (``resume``) and ends with the same store as one uninterrupted build: a key counts as done only
     once its data has been flushed to the file and listed in ``path + '.partial.done'``; any other dataset found in
     the partial file is removed and written again, and a partial file that cannot be read is started anew. The
-    partial file's ``attrs`` must match. Returns how many keys were computed and written."""
+    partial file's ``attrs`` must match. One build writes a store at a time (``exclusive``: a second one stops at
+    once, naming the first), and one that would not fit on its disk stops before it writes, naming the file: HDF5
+    cannot be trusted past a failed write (a full disk ends in a crash and an unreadable file). Returns how many
+    keys were computed and written."""
+    path = Path(path)
+    with exclusive(path):
+        return _write_view_features(path, keys, compute, attrs or {}, resume, flush_every, progress)
+
+
+def _write_view_features(path: Path, keys, compute, attrs: dict, resume: bool, flush_every: int,
+                         progress: bool) -> int:
     import h5py
 
-    path, partial, done_file = Path(path), partial_path(path), done_path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    done = completed_keys(path) if resume else set()
-    f = None
-    if done and partial.is_file():
-        try:
-            f = h5py.File(partial, "a")
-        except OSError:
-            f = None  # a partial file killed mid-write can be unreadable: start it again
-    if f is None:
-        done = set()
-        f = h5py.File(partial, "w")
+    partial, done_file = partial_path(path), done_path(path)
+    done = _readable_done(partial, completed_keys(path) if resume else set())
+    f = h5py.File(partial, "a" if done else "w")
     written, pending = 0, []
 
     def commit():
@@ -179,7 +184,7 @@ def write_view_features(path: str | os.PathLike, keys: Sequence[str], compute: C
         write_json_atomic(done_file, sorted(done))
 
     with f:
-        for k, v in (attrs or {}).items():
+        for k, v in attrs.items():
             if k in f.attrs and f.attrs[k] != v:
                 raise DataError(str(partial), None, f"resuming a build with {k}={f.attrs[k]!r}, asked for {v!r}; "
                                 "remove the partial file or pass the same settings")
@@ -190,8 +195,12 @@ def write_view_features(path: str | os.PathLike, keys: Sequence[str], compute: C
                 done.discard(key)
         done &= set(f.keys())
         todo = [k for k in keys if k not in done]
-        for key in tqdm(todo, desc="view features", unit="vp", disable=not progress):
-            f.create_dataset(key, data=compute(key))
+        for i, key in enumerate(tqdm(todo, desc="view features", unit="vp", disable=not progress)):
+            value = compute(key)
+            if i % flush_every == 0:  # room for the rest of the build, then for each batch before it starts
+                _check_space(path, partial, value.nbytes, len(todo) - i if i == 0 else min(flush_every,
+                                                                                           len(todo) - i))
+            f.create_dataset(key, data=value)
             pending.append(key)
             written += 1
             if len(pending) >= flush_every:
@@ -200,6 +209,38 @@ def write_view_features(path: str | os.PathLike, keys: Sequence[str], compute: C
     os.replace(partial, path)
     done_file.unlink(missing_ok=True)
     return written
+
+
+def _readable_done(partial: Path, done: set[str]) -> set[str]:
+    """``done`` where the partial file opens and lists its datasets, else nothing: a partial file killed
+    mid-write, or left by a full disk, can be unreadable, and is started anew. Read-only, so that a damaged file
+    is never written to."""
+    import h5py
+
+    if not done or not partial.is_file():
+        return set()
+    try:
+        with h5py.File(partial, "r") as f:
+            list(f.keys())
+            return done
+    except Exception:  # h5py raises OSError, RuntimeError or KeyError for a damaged file
+        return set()
+
+
+# An HDF5 dataset's own header and its entry in the root group, over its data: generous, measured at about 1 KiB.
+DATASET_OVERHEAD = 4096
+SPACE_MARGIN = 1 << 20
+
+
+def _check_space(path: Path, partial: Path, nbytes: int, count: int) -> None:
+    import shutil
+
+    need = count * (nbytes + DATASET_OVERHEAD) + SPACE_MARGIN
+    free = shutil.disk_usage(partial.parent).free
+    if free < need:
+        raise DataError(str(path), None, f"no room on its disk: {count} more viewpoints need about "
+                        f"{need / 2**20:.1f} MiB, {free / 2**20:.1f} MiB are free; what was written is kept in "
+                        f"{partial.name}, and the same command continues it once there is room")
 
 
 def _complete(ds) -> bool:

@@ -228,10 +228,16 @@ class Simulator:
                 setattr(self, "_" + name, value)
 
     def setCameraResolution(self, width: int, height: int) -> None:
-        self._width, self._height = operator.index(width), operator.index(height)
+        width, height = operator.index(width), operator.index(height)
+        if width <= 0 or height <= 0:
+            raise ValueError(f"MatterSim: setCameraResolution needs a positive width and height, got {width} x "
+                             f"{height}")
+        self._width, self._height = width, height
 
     def setCameraVFOV(self, vfov: float) -> None:
-        self._vfov = float(vfov)
+        self._vfov = _finite(vfov, "setCameraVFOV vfov")
+        if not 0 < self._vfov < math.pi:
+            raise ValueError(f"MatterSim: setCameraVFOV needs 0 < vfov < pi radians, got {vfov!r}")
 
     def setElevationLimits(self, min: float, max: float) -> bool:
         """Accepted (and True returned) only for ``-pi/2 < min < 0 < max < pi/2``, as in the simulator."""
@@ -264,7 +270,8 @@ class Simulator:
         for i in range(self._batch_size):
             scan = self._graphs.scan(_at(scanIds, i, "scanIds"))
             places.append((scan, scan.index(_at(viewpointIds, i, "viewpointIds"))))
-        poses = [self._pose(float(_at(headings, i, "headings")), float(_at(elevations, i, "elevations")))
+        poses = [self._pose(_finite(_at(headings, i, "headings"), f"headings[{i}]"),
+                            _finite(_at(elevations, i, "elevations"), f"elevations[{i}]"))
                  for i in range(self._batch_size)]
         self._states = [self._state(scan, ix, 0, *pose, i) for i, ((scan, ix), pose) in enumerate(zip(places, poses))]
 
@@ -288,8 +295,10 @@ class Simulator:
 
     def getState(self) -> list[SimState]:
         """The batch's states: an empty list before ``initialize()``, blank states (``location`` None) until the
-        first ``newEpisode``, as in the simulator."""
-        return list(self._states)
+        first ``newEpisode``, as in the simulator. Copies, as the simulator's binding hands out: changing one
+        (reversing its ``navigableLocations``, say) changes nothing in the simulator."""
+        return [SimState(s.scanId, s.step, s.rgb, s.depth, s.location, s.heading, s.elevation, s.viewIndex,
+                         list(s.navigableLocations)) for s in self._states]
 
     def makeAction(self, index, heading, elevation) -> None:
         """Per agent: move to ``navigableLocations[index]`` (0 stays), then turn by ``heading`` and ``elevation``
@@ -304,8 +313,10 @@ class Simulator:
                 raise ValueError(f"MatterSim: Invalid action index: {k} in environment {i} of {self._batch_size}"
                                  + ("" if state.location else " (call newEpisode first)"))
             moves.append((state, state.navigableLocations[k].ix,
-                          _turn(float(_at(heading, i, "heading")), HEADING_INCREMENT, self._discretized),
-                          _turn(float(_at(elevation, i, "elevation")), ELEVATION_INCREMENT, self._discretized)))
+                          _turn(_finite(_at(heading, i, "heading"), f"heading[{i}]"), HEADING_INCREMENT,
+                                self._discretized),
+                          _turn(_finite(_at(elevation, i, "elevation"), f"elevation[{i}]"), ELEVATION_INCREMENT,
+                                self._discretized)))
         states = []
         for i, (state, ix, dh, de) in enumerate(moves):
             heading, elevation, view = self._pose(state.heading + dh, state.elevation + de)
@@ -354,6 +365,14 @@ def _at(values, i: int, name: str):
     except IndexError:
         # The simulator reads each list with std::vector::at, which pybind11 raises as IndexError.
         raise IndexError(f"MatterSim: {name} has {len(values)} entries, the batch size needs entry {i}") from None
+
+
+def _finite(value, what: str) -> float:
+    """An angle as a float; NaN or an infinity would put the agent nowhere (every later heading NaN)."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"MatterSim: {what} must be a finite number of radians, got {value!r}")
+    return value
 
 
 def _unsigned(value, what: str) -> int:

@@ -1,6 +1,8 @@
 from dataclasses import dataclass
 from typing import Literal
 
+from ..data.fields import check_fields, check_ranges
+
 # Fields added after the first released checkpoints, with the values that reproduce them: a saved configuration
 # without one of these fields was trained without it.
 LEGACY = {"geometry": False, "confidence_input": "local", "revisit": False}
@@ -39,6 +41,15 @@ class ModelConfig:
     confidence_input: Literal["local", "local+global"] = "local+global"
     # Visited nodes (not the current one) are actions too, so a passed goal can be walked back to.
     revisit: bool = True
+
+    def __post_init__(self):
+        check_fields(self, "model.")
+        check_ranges(self, "model.", at_least_1=("hidden", "heads", "feature_dim", "bev_cells", "max_steps",
+                                                 "text_dim", "text_layers", "vocab_size"),
+                     at_least_0=("global_layers", "local_layers", "text_adapter_layers", "mrc_classes", "og_dim"),
+                     fractions=("dropout", "feature_dropout"))
+        if self.hidden % self.heads:
+            raise ValueError(f"model.hidden ({self.hidden}) must be a multiple of model.heads ({self.heads})")
 
     @classmethod
     def saved(cls, fields: dict) -> "ModelConfig":

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..data.io import atomic_write
+from ..data.io import atomic_write, exclusive
 from .config import ModelConfig
 from .layers import Linear, TextLayer, Tokens
 
@@ -130,9 +130,11 @@ class TextEncoder(nn.Module):
         """Add the encodings saved at ``path`` (if it exists and is readable); returns how many."""
         try:
             with np.load(path, allow_pickle=False) as z:
-                loaded = {k: torch.from_numpy(z[k]) for k in z.files}
-        except (OSError, ValueError, KeyError):
+                arrays = {k: z[k] for k in z.files}
+        except (OSError, ValueError, KeyError, EOFError):
             return 0  # no cache yet, or a damaged one: encodings are computed again
+        # A damaged entry is computed again too (the cache is a copy of what the encoder gives).
+        loaded = {k: torch.from_numpy(a) for k, a in arrays.items() if a.dtype.kind == "f" and np.isfinite(a).all()}
         self._cache.update(loaded)
         self._saved = len(self._cache)
         return len(loaded)
@@ -141,6 +143,8 @@ class TextEncoder(nn.Module):
         """Write the encodings computed so far to ``path`` (atomically), when there are new ones."""
         if len(self._cache) == self._saved:
             return
-        arrays = {k: v.numpy() for k, v in self._cache.items()}
-        atomic_write(path, lambda f: np.savez(f, **arrays), binary=True)
+        with exclusive(path, wait=True):  # another run's saves meanwhile are kept, not overwritten
+            self.load_cache(path)
+            arrays = {k: v.numpy() for k, v in self._cache.items()}
+            atomic_write(path, lambda f: np.savez(f, **arrays), binary=True)
         self._saved = len(self._cache)

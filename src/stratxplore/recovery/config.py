@@ -4,6 +4,8 @@ authors' released code differs (docs/recovery.md has the table)."""
 from dataclasses import dataclass, replace
 from typing import Literal
 
+from ..data.fields import check_fields
+
 SCORES = ("action", "recency", "novelty", "alignment")  # S_act, S_recency, S_novel, S_align
 FRONTIER_CHOICES = ("score", "random", "nearest", "confidence", "planner", "learned")
 # What frontier_choice="learned" weighs, per frontier (recovery.frontier_scorer.frontier_features).
@@ -67,6 +69,11 @@ class RecoveryConfig:
     seed: int = 0  # of frontier_choice="random", mixed with the episode's start
 
     def __post_init__(self):
+        if self.frontier_weights is not None and isinstance(self.frontier_weights, list):  # a JSON list: hashable
+            object.__setattr__(self, "frontier_weights", tuple(self.frontier_weights))
+        if isinstance(self.dropped_scores, list):
+            object.__setattr__(self, "dropped_scores", tuple(self.dropped_scores))
+        check_fields(self)  # types, finite floats, the allowed values of every Literal
         if not 0 <= self.confidence_threshold <= 1:
             raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
         if not 0 <= self.relocated_return_threshold <= 1:
@@ -75,21 +82,13 @@ class RecoveryConfig:
             value = getattr(self, name)
             if value is not None and not 0 <= value <= 1:
                 raise ValueError(f"{name} must be in [0, 1] or None, got {value}")
-        if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0:
-            raise ValueError("gamma and novelty_gate must be >= 0 and novelty_cap >= 1")
+        if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0 or self.decayed_action_min < 0:
+            raise ValueError("gamma, novelty_gate and decayed_action_min must be >= 0 and novelty_cap >= 1")
         if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:
             raise ValueError("max_explorations and cooldown must be >= 0")
         if self.relocated_return_steps < 0:
             raise ValueError(f"relocated_return_steps must be >= 0, got {self.relocated_return_steps}")
-        for name, allowed in (("switch_candidates", ("all", "unvisited")), ("alignment_vectors", ("raw", "unit")),
-                              ("novelty_reference", ("memory", "current")),
-                              ("dtw_denominator", ("product", "product_plus_one", "warping_path")),
-                              ("novelty_measure", ("inverse_cosine", "l2")),
-                              ("alignment_gate", ("action", "decayed_action")),
-                              ("frontier_choice", FRONTIER_CHOICES)):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if self.frontier_weights is not None:  # a JSON list becomes a tuple, so that the config stays hashable
+        if self.frontier_weights is not None:
             object.__setattr__(self, "frontier_weights", tuple(float(w) for w in self.frontier_weights))
             if len(self.frontier_weights) != len(LEARNED_FEATURES):
                 raise ValueError(f"frontier_weights: {len(self.frontier_weights)} weights, one per feature expected "

@@ -122,14 +122,24 @@ def load_checkpoint(path: str | Path, config: TrainConfig | None = None) -> dict
     return state
 
 
-def load_matching_weights(model, state: dict) -> list[str]:
-    """Start from another run's weights where names and shapes agree (pre-training heads may differ); returns
-    the names loaded. A transformer layer the weights lack, in a stack where they hold other layers (a deeper
-    branch grown from a shallower one), starts near the identity (``CrossModalLayer.start_near_identity``), not
-    at random: the grown model starts close to the trained one."""
+def load_matching_weights(model, state: dict, where: str = "--init") -> list[str]:
+    """Start from another run's weights where names agree (pre-training heads may differ, a deeper branch has
+    layers the weights lack); returns the names loaded. A weight of the same name and another shape means another
+    architecture (another hidden size, say), and is an error naming it, as are weights of which none fit. A
+    transformer layer the weights lack, in a stack where they hold other layers (a deeper branch grown from a
+    shallower one), starts near the identity (``CrossModalLayer.start_near_identity``), not at random: the grown
+    model starts close to the trained one."""
     model = getattr(model, "module", model)
     own = model.state_dict()
-    taken = {k: v for k, v in state["model"].items() if k in own and own[k].shape == v.shape}
+    other = [k for k, v in state["model"].items() if k in own and own[k].shape != v.shape]
+    if other:
+        k = other[0]
+        raise DataError(where, None, f"another architecture: {len(other)} weights have other shapes than this "
+                        f"model's (e.g. {k}: {tuple(state['model'][k].shape)} against {tuple(own[k].shape)}); "
+                        "start from a checkpoint of the same model settings")
+    taken = {k: v for k, v in state["model"].items() if k in own}
+    if not taken:
+        raise DataError(where, None, "none of its weights has a name of this model's: not a planner checkpoint")
     model.load_state_dict(taken, strict=False)
     for stack_name, stack in model.named_modules():
         if not isinstance(stack, torch.nn.ModuleList):

@@ -1,6 +1,7 @@
 """Typed training configuration, saved as YAML beside every checkpoint."""
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -8,7 +9,10 @@ from typing import Literal
 import yaml
 
 from ..data.errors import DataError
+from ..data.fields import check_fields, check_ranges
 from ..model.config import ModelConfig
+
+DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the devices a run may name (torch.device's spelling)
 
 EMBEDDING_DIMS = {"minilm": 385, "glove": 51}  # view-feature size: object embedding + coverage
 
@@ -79,15 +83,18 @@ class TrainConfig:
     pretrain_steps: int = 1000
 
     def __post_init__(self):
-        for name, allowed in (("dataset", ("r2r", "r4r")), ("recipe", ("duet", "teacher_forced", "on_policy")),
-                              ("deviation_labels", ("paper", "swapped")), ("trainable", ("all", "confidence")),
-                              ("confidence_target", ("progress", "remaining", "paper", "softmax")),
-                              ("view_objects", ("annotated", "sighted"))):
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        for name in ("mirror_prob", "first_view_dropout"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        check_fields(self)
+        check_ranges(self, at_least_1=("batch_size", "epochs", "max_steps", "forward_buckets", "threads",
+                                       "train_episodes", "val_episodes", "checkpoint_every", "log_every",
+                                       "pretrain_steps"),
+                     at_least_0=("weight_decay", "warmup_steps", "sample_weight", "first_step_weight",
+                                 "branch_weight", "teacher_cache_mb"),
+                     fractions=("lr_min", "loss_lambda", "mirror_prob", "first_view_dropout"),
+                     positive=("lr", "d_max"))
+        if not DEVICE.fullmatch(self.device):
+            raise ValueError(f"device must be cpu, cuda or cuda:N, got {self.device!r}")
+        if any(w < 0 for w in self.pretrain_tasks.values()) or not any(self.pretrain_tasks.values()):
+            raise ValueError(f"pretrain_tasks must be weights >= 0, not all 0, got {self.pretrain_tasks!r}")
         if self.first_view_dropout and not self.batched_forward:
             raise ValueError("first_view_dropout hides views in the batched teacher-forced rows only")
         if self.mirror_prob and (self.model.local_branch != "panorama" or not self.batched_forward):

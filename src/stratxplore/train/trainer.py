@@ -200,7 +200,7 @@ class Trainer:
             self._resume(self.out / "last.pt")
         else:
             if init is not None:
-                load_matching_weights(self.model, load_checkpoint(init))
+                load_matching_weights(self.model, load_checkpoint(init), str(init))
             if self.rank == 0:
                 atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(config)))
         self._writer = None

@@ -1,0 +1,175 @@
+"""The CLI's option types: every value is checked when the command line is parsed, before any work starts, and a
+bad one is one line naming the option (argparse adds the name to the ``ArgumentTypeError``'s sentence)."""
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+from ..data.fields import finite32
+from ..train.config import DEVICE
+
+
+class Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line: the command, the option and what is wrong, then where to
+    read more (argparse's own prints the usage first, which pushes the error off a small terminal)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def positive_int(text: str) -> int:
+    value = _int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+    return value
+
+
+def count(text: str) -> int:
+    """A non-negative whole number."""
+    value = _int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
+    return value
+
+
+def seed(text: str) -> int:
+    return _int(text)
+
+
+def finite_float(text: str) -> float:
+    value = _float(text)
+    if not finite32(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    value = finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def probability(text: str) -> float:
+    value = _float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text!r}")
+    return value
+
+
+def probability_or_none(text: str) -> float | None:
+    return None if text == "none" else probability(text)
+
+
+def count_or_none(text: str) -> int | None:
+    return None if text == "none" else count(text)
+
+
+def non_negative_or_none(text: str) -> float | None:
+    return None if text == "none" else non_negative(text)
+
+
+def readable_file(text: str) -> Path:
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder, not a file")
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"{text}: no such file")
+    if not os.access(path, os.R_OK):
+        raise argparse.ArgumentTypeError(f"{text}: not readable (permission denied)")
+    return path
+
+
+def existing_folder(text: str) -> Path:
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: no such folder")
+    return path
+
+
+def output_file(text: str) -> Path:
+    """A file the command may write: not a folder, in a folder that exists or can be made, and writable."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a folder; name a file")
+    _writable_parent(path, text)
+    if path.exists() and not os.access(path, os.W_OK):
+        raise argparse.ArgumentTypeError(f"{text}: not writable (permission denied)")
+    return path
+
+
+def output_folder(text: str) -> Path:
+    """A folder the command may write into: an existing writable folder, or one that can be made."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a file, not a folder")
+    if path.is_dir():
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise argparse.ArgumentTypeError(f"{text}: not writable (permission denied)")
+        return path
+    _writable_parent(path, text)
+    return path
+
+
+def output_stem(text: str) -> Path:
+    """``OUT`` of a study that writes ``OUT.md`` and ``OUT.json``."""
+    path = Path(text)
+    for suffix in (".md", ".json"):
+        output_file(str(path.with_suffix(suffix)))
+    return path
+
+
+def device(text: str) -> str:
+    """cpu, cuda or cuda:N, and CUDA only where this torch build has a GPU to run on."""
+    if not DEVICE.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"must be cpu, cuda or cuda:N, got {text!r}")
+    if text != "cpu":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise argparse.ArgumentTypeError(f"{text!r}: CUDA is not available on this machine (this torch "
+                                             f"{torch.__version__} sees no GPU); use --device cpu")
+        index = int(text.partition(":")[2] or 0)
+        if index >= torch.cuda.device_count():
+            raise argparse.ArgumentTypeError(f"{text!r}: this machine has {torch.cuda.device_count()} GPU(s)")
+    return text
+
+
+class Distinct(argparse.Action):
+    """A list option whose values must differ (``--seeds 1 1`` would count a seed twice)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        repeated = sorted({v for v in values if values.count(v) > 1}, key=str)
+        if repeated:
+            parser.error(f"argument {option_string}: {', '.join(map(str, repeated))} given more than once")
+        setattr(namespace, self.dest, values)
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
+def _float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if math.isnan(value):
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}")
+    return value
+
+
+def _writable_parent(path: Path, text: str) -> None:
+    """The nearest existing folder above ``path`` must be a folder we may write in (the rest is made)."""
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text}: cannot write in {parent} (permission denied)")
+

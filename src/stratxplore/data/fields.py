@@ -1,0 +1,86 @@
+"""Values checked against their dataclass field's type: a settings file, a YAML config or a ``--set`` gives any
+JSON value, and a config must not take ``true`` for a threshold, ``7`` for a flag, a string for a count or a NaN for
+a weight. Numbers are checked in the type they are used in: a float must be finite as float32 (1e39 is finite as a
+Python float, infinite in the model)."""
+
+import dataclasses
+import math
+import types
+import typing
+from typing import Literal, Union
+
+import numpy as np
+
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+_NOTHING = object()  # fits no type: what _mismatch says of it describes the type
+
+
+def check_fields(instance, where: str = "") -> None:
+    """Raise ValueError naming the first field of the dataclass ``instance`` whose value is not of its annotated
+    type (bool, int, float, str, Literal, Optional, tuple, dict, a nested dataclass: checked in its own
+    ``__post_init__``). A list given for a tuple field is accepted here; the caller makes it a tuple."""
+    hints = typing.get_type_hints(type(instance))
+    for field in dataclasses.fields(instance):
+        value = getattr(instance, field.name)
+        problem = _mismatch(value, hints[field.name])
+        if problem is not None:
+            raise ValueError(f"{where}{field.name} must be {problem}, got {value!r}")
+
+
+def check_ranges(instance, where: str = "", at_least_1=(), at_least_0=(), fractions=(), positive=()) -> None:
+    """Raise ValueError naming the first of the named fields out of its range (None passes: "not set")."""
+    for names, ok, what in ((at_least_1, lambda v: v >= 1, ">= 1"), (at_least_0, lambda v: v >= 0, ">= 0"),
+                            (fractions, lambda v: 0 <= v <= 1, "in [0, 1]"), (positive, lambda v: v > 0, "> 0")):
+        for name in names:
+            value = getattr(instance, name)
+            if value is not None and not ok(value):
+                raise ValueError(f"{where}{name} must be {what}, got {value!r}")
+
+
+def finite32(value: float) -> bool:
+    """Finite, and still finite once it is a float32."""
+    return math.isfinite(value) and abs(value) <= FLOAT32_MAX
+
+
+def _mismatch(value, hint) -> str | None:
+    """None where ``value`` fits ``hint``, else what it must be (for the message)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        rest = [a for a in args if a is not type(None)]
+        problems = [_mismatch(value, a) for a in rest]
+        if any(p is None for p in problems):
+            return None
+        return " or ".join(problems) + (" or null" if type(None) in args else "")
+    if origin is Literal:
+        return None if value in args and type(value) is type(args[0]) else f"one of {', '.join(map(repr, args))}"
+    if origin in (tuple, list):
+        if not isinstance(value, (tuple, list)):
+            return "a list"
+        item = args[0] if args else typing.Any
+        for v in value:
+            if _mismatch(v, item) is not None:
+                return f"a list, each {_mismatch(v, item)}"
+        return None
+    if origin is dict:
+        if not isinstance(value, dict):
+            return "a mapping"
+        key, item = args
+        for k, v in value.items():
+            if _mismatch(k, key) is not None or _mismatch(v, item) is not None:
+                return f"a mapping of {_mismatch(_NOTHING, key)} to {_mismatch(_NOTHING, item)}"
+        return None
+    if hint is bool:
+        return None if isinstance(value, bool) else "true or false"
+    if hint is int:
+        return None if isinstance(value, (int, np.integer)) and not isinstance(value, bool) else "a whole number"
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            return "a number"
+        return None if finite32(float(value)) else "a finite number (as float32)"
+    if hint is str:
+        return None if isinstance(value, str) else "a string"
+    if dataclasses.is_dataclass(hint):
+        return None if isinstance(value, hint) else f"a {hint.__name__}"
+    return None
