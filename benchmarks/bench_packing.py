@@ -1,5 +1,5 @@
 """The layers on packed tokens, paired: imitation-learning episodes per second of a config with the current code
-(row-wise maps, projections and FFNs, on the real tokens only; ``layers.Tokens``) against the code of an earlier
+(row-wise maps, projections and FFNs, on the real tokens only; ``packing.Tokens``) against the code of an earlier
 commit (by default the last one before it: every padded token of the graph, the panorama and the instruction
 went through them) on the same config, episodes and machine.
 

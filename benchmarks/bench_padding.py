@@ -1,4 +1,4 @@
-"""The padding of rows under bfloat16 autocast, paired: ``layers.on_grid_rows`` (cast before padding, one pad and
+"""The padding of rows under bfloat16 autocast, paired: ``packing.on_grid_rows`` (cast before padding, one pad and
 one cut per chain of products) against the padding it replaced (float32 rows padded with ``F.pad`` at every
 product), in interleaved rounds of training batches of the default config in one process, so that the machine's
 drift reaches both alike.
@@ -17,9 +17,10 @@ import torch.nn.functional as F
 from _common import ImitationBench
 
 import stratxplore.model.layers as layers
+import stratxplore.model.packing as packing
 from stratxplore.train.config import load_config
 
-CURRENT = layers.on_grid_rows, layers.padded_linear
+CURRENT = packing.on_grid_rows, packing.padded_linear
 
 
 def previous_linear(x, weight, bias=None):
@@ -28,16 +29,15 @@ def previous_linear(x, weight, bias=None):
         return F.linear(x, weight, bias)
     flat = x.reshape(-1, x.shape[-1])
     m = flat.shape[0]
-    pad = layers.grid_rows(m) - m
+    pad = packing.grid_rows(m) - m
     out = F.linear(F.pad(flat, (0, 0, 0, pad)) if pad else flat, weight, bias)[:m]
     return out.reshape(*x.shape[:-1], weight.shape[0])
 
 
 def use(padding: str):
-    if padding == "previous":
-        layers.on_grid_rows, layers.padded_linear = (lambda fn, x: fn(x)), previous_linear
-    else:
-        layers.on_grid_rows, layers.padded_linear = CURRENT
+    chosen = ((lambda fn, x: fn(x)), previous_linear) if padding == "previous" else CURRENT
+    for module in (layers, packing):  # the layers call them, and so does packing's Linear
+        module.on_grid_rows, module.padded_linear = chosen
 
 
 def main():

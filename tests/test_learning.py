@@ -20,15 +20,14 @@ from stratxplore.agents.neural import NeuralPolicy
 from stratxplore.data.r2r import Episode
 from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.runner import run_agent
-from stratxplore.model import layers
+from stratxplore.model import packing
 from stratxplore.model.config import ModelConfig
 from stratxplore.model.global_planner import GlobalPlanner
-from stratxplore.model.layers import (
-    CrossModalLayer,
+from stratxplore.model.layers import CrossModalLayer, TextLayer
+from stratxplore.model.packing import (
     FastDropout,
     Instructions,
     Linear,
-    TextLayer,
     Tokens,
     attend,
     distinct,
@@ -43,10 +42,11 @@ from stratxplore.recovery.targets import (
     remaining_reference,
     remaining_targets,
 )
-from stratxplore.train import imitation
+from stratxplore.train import imitation, teacher
 from stratxplore.train.first_view_dropout import blind_starts, hide_first_views
-from stratxplore.train.imitation import confidence_labels, imitation_loss, sampled, teacher_targets
+from stratxplore.train.imitation import imitation_loss, sampled
 from stratxplore.train.mirror import mirrored
+from stratxplore.train.teacher import confidence_labels, teacher_targets
 from stratxplore.train.trainer import lr_factor
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +82,7 @@ def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, grap
 def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(glove_obs, graphs, val_seen,
                                                                              monkeypatch):
     labels, moves = [], []
-    real_targets, real_step = imitation.teacher_targets, BatchEnv.step
+    real_targets, real_step = teacher.teacher_targets, BatchEnv.step
 
     def spy_targets(policy, observations, batch, graphs_):
         targets = real_targets(policy, observations, batch, graphs_)
@@ -94,7 +94,7 @@ def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(gl
         moves.extend((o, a) for o, a in zip(before, actions) if not o.done)
         return real_step(env, actions)
 
-    monkeypatch.setattr(imitation, "teacher_targets", spy_targets)
+    monkeypatch.setattr(teacher, "teacher_targets", spy_targets)
     monkeypatch.setattr(BatchEnv, "step", spy_step)
     # Starts one step from the goal, so that samples of an untrained planner reach it in some episodes.
     short = [replace(e, path=e.path[-2:]) for e in val_seen[:24]]
@@ -135,11 +135,9 @@ def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_ob
 
 def test_the_groups_of_a_batch_project_each_instruction_once_per_cross_attention(monkeypatch, glove_obs, graphs,
                                                                                  val_seen):
-    from stratxplore.model import layers
-
     policy = tiny_policy(glove_obs.views, graphs)
-    projected, real = [], layers.keys_values
-    monkeypatch.setattr(layers, "keys_values", lambda attn, *args: projected.append(attn) or real(attn, *args))
+    projected, real = [], packing.keys_values
+    monkeypatch.setattr(packing, "keys_values", lambda attn, *args: projected.append(attn) or real(attn, *args))
     config = replace(TINY, recipe="teacher_forced", forward_buckets=3)
     imitation_loss(policy, val_seen[:6], graphs, config, seed=0)
     cross = [m.cross_attn for m in policy.model.modules() if isinstance(m, CrossModalLayer)]
@@ -445,7 +443,7 @@ def test_distinct_rows_are_found_exactly(picks, width):
 
 
 def test_rows_that_share_a_key_and_differ_are_still_told_apart(monkeypatch):
-    monkeypatch.setattr(layers, "_key_weights", lambda width: torch.zeros(width, dtype=torch.float64))  # one key
+    monkeypatch.setattr(packing, "_key_weights", lambda width: torch.zeros(width, dtype=torch.float64))  # one key
     rows = torch.tensor([[1.0, 2.0], [0.0, 0.0], [1.0, 2.0], [3.0, 0.0]])
     first, inverse = distinct(rows)
     assert torch.equal(rows[first][inverse], rows) and sorted(first.tolist()) == [0, 1, 3]
@@ -996,6 +994,7 @@ def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_i
         run_agent(_agent(fresh), [second], graphs, max_steps=4, progress=False)
 
 
+@pytest.mark.slow
 def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_unless_told_otherwise(
         tmp_path, source, graphs):
     """A checkpoint with no ``.policy.json`` runs without the prior; one saved beside it is read by

@@ -17,7 +17,8 @@ from stratxplore.eval.evaluate import evaluate
 from stratxplore.eval.runner import run_agent
 from stratxplore.train.checkpoint import load_checkpoint
 from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
-from stratxplore.train.imitation import imitation_loss, sampled, teacher_targets
+from stratxplore.train.imitation import imitation_loss, sampled
+from stratxplore.train.teacher import teacher_targets
 from stratxplore.train.trainer import Trainer, make_optimizer
 
 
@@ -87,6 +88,7 @@ def test_teacher_reaches_the_goal_from_any_node(glove_obs, graphs, val_seen):
         assert len(walked) - 1 <= 3 * len(g.path(start, ep.goal)) + 5
 
 
+@pytest.mark.slow
 def test_the_model_overfits_16_real_episodes(glove_obs, graphs, val_seen):
     policy = tiny_policy(glove_obs.views, graphs, hidden=64)
     sample = val_seen[:16]
@@ -123,6 +125,7 @@ def small_trainer(out, glove_obs, source, resume=False, **overrides):
     return Trainer(config, out, source, resume=resume, progress=False, observations=glove_obs)
 
 
+@pytest.mark.slow
 def test_kill_and_resume_continues_to_the_same_weights(tmp_path, glove_obs, source):
     straight = small_trainer(tmp_path / "a", glove_obs, source)
     straight.train(max_batches=4)
@@ -228,6 +231,7 @@ def test_the_known_graph_distances_and_routes_are_those_of_its_edges():
     assert np.isinf(m.hops(0)[12:]).all() and m.hops(13).tolist() == [np.inf] * 12 + [1.0, 0.0]
 
 
+@pytest.mark.slow
 def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
     # A run resumed after an epoch boundary must not take a worse epoch for the best one: the score of the best
     # epoch has to be in last.pt (it used to be saved only after last.pt was written).
@@ -239,6 +243,7 @@ def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
     assert load_checkpoint(tmp_path / "run" / "best.pt")["progress"]["best"] == best
 
 
+@pytest.mark.slow
 def test_the_best_epoch_is_chosen_on_the_same_episodes_every_epoch(tmp_path, glove_obs, source):
     # After the last epoch the whole splits are validated; the best checkpoint must still be chosen on the subset
     # every earlier epoch was scored on (it used to compare the whole split's score with the subsets').
@@ -293,6 +298,7 @@ def test_object_token_local_branch(glove_obs, graphs, val_seen):
     assert policy.model(batch)["logits"].shape[0] == 2
 
 
+@pytest.mark.slow
 def test_training_on_r4r_reads_r4r_episodes(tmp_path, glove_obs, source):
     trainer = small_trainer(tmp_path / "run", glove_obs, source, dataset="r4r", train_episodes=4, val_episodes=2,
                             val_splits=("val_seen",))
@@ -304,6 +310,7 @@ def test_training_on_r4r_reads_r4r_episodes(tmp_path, glove_obs, source):
         replace(TINY, dataset="rxr")
 
 
+@pytest.mark.slow
 def test_training_the_confidence_head_alone_leaves_the_planner_as_it_was(tmp_path, glove_obs, source, graphs,
                                                                          val_seen):
     """``trainable=confidence`` on ``on_policy`` rollouts: every weight but the head's is bit-equal afterwards, so

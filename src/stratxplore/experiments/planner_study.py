@@ -23,7 +23,8 @@ from ..data.r2r import Episode
 from ..env.batch import BatchEnv
 from ..env.graph import NavGraph
 from ..train.first_view_dropout import hide_first_views
-from ..train.imitation import first_hop_slots, teacher_targets
+from ..train.imitation import first_hop_slots
+from ..train.teacher import teacher_targets
 from .step_log import Step, greedy_steps, split_sample
 
 

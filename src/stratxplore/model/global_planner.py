@@ -11,7 +11,8 @@ import torch
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer, Instructions, Linear, map_distinct
+from .layers import CrossModalLayer
+from .packing import Instructions, Linear, map_distinct
 
 
 class GlobalPlanner(nn.Module):

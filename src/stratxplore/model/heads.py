@@ -1,7 +1,7 @@
 import torch
 from torch import nn
 
-from .layers import FastDropout, Linear
+from .packing import FastDropout, Linear
 
 
 def ffn(hidden: int, out: int, dropout: float = 0.1, inputs: int | None = None) -> nn.Sequential:

@@ -11,7 +11,8 @@ the candidate tokens.
 from torch import nn
 
 from .config import ModelConfig
-from .layers import CrossModalLayer, Instructions, Linear, distinct, map_distinct
+from .layers import CrossModalLayer
+from .packing import Instructions, Linear, distinct, map_distinct
 
 
 class LocalPlanner(nn.Module):

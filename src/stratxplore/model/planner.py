@@ -18,8 +18,8 @@ from torch import nn
 from .config import ModelConfig
 from .global_planner import GlobalPlanner
 from .heads import DynamicFusion, ffn
-from .layers import FastDropout, Instructions, Linear, distinct
 from .local_planner import LocalPlanner
+from .packing import FastDropout, Instructions, Linear, distinct
 from .text_encoder import TextEncoder
 
 

@@ -14,7 +14,8 @@ from torch import nn
 
 from ..data.io import atomic_write, exclusive
 from .config import ModelConfig
-from .layers import Linear, TextLayer, Tokens
+from .layers import TextLayer
+from .packing import Linear, Tokens
 
 # Instructions whose adapted tokens are kept at inference (about 120 KB each): far more than one batch of
 # episodes holds, so a rollout never recomputes them.

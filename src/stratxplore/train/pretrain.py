@@ -24,8 +24,9 @@ from ..data.tokenizer import MASK_ID
 from ..env.batch import BatchEnv
 from ..recovery.targets import DEVIATED, ON_TRACK, RECOVERING, deviation_label_codes
 from .checkpoint import python_rng, restore_python_rng
-from .imitation import confidence_labels, confidence_loss
+from .imitation import confidence_loss
 from .perturb import kind_distribution, perturb_path
+from .teacher import confidence_labels
 from .trainer import Trainer
 
 
