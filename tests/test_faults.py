@@ -66,6 +66,7 @@ def _holder(path: Path, seconds: float = 60.0) -> subprocess.Popen:
     ["study", "r2r", "--agents", "shortest", "--splits", "val_seen", "--episodes", "3", "--out", "{out}"],
     ["features", "build", "--embedding", "glove", "--out", "{out}"],
 ], ids=["run", "train", "study", "features"])
+@pytest.mark.slow
 def test_a_second_writer_of_an_output_stops_at_once_naming_the_first(tmp_path, command):
     out = tmp_path / "out"
     holder = _holder(out)
@@ -192,6 +193,7 @@ def test_an_unreadable_partial_store_is_started_anew(tmp_path):
     ["run", "--agent", "shortest", "--split", "val_seen", "--out", "{disk}/p.json"],
     ["data", "r4r", "--split", "val_seen", "--out", "{disk}/r4r.json"],
 ], ids=["run", "r4r"])
+@pytest.mark.slow
 def test_a_command_writing_onto_a_full_disk_says_so_in_one_line_and_keeps_the_old_file(small_disk, command):
     argv = [a.format(disk=small_disk) for a in command]
     target = Path(argv[-1])
@@ -204,6 +206,7 @@ def test_a_command_writing_onto_a_full_disk_says_so_in_one_line_and_keeps_the_ol
     assert sorted(p.name for p in small_disk.iterdir()) == sorted(["ballast", target.name])  # no temp file left
 
 
+@pytest.mark.slow
 def test_training_onto_a_full_disk_stops_in_one_line_naming_the_checkpoint(small_disk):
     _fill(small_disk, 200_000)
     code, _, err = _cli("train", "--config", "configs/tiny.yaml", "--out", small_disk / "run", "--set",
@@ -234,6 +237,7 @@ def _copy_checkpoint(tmp_path, **changes) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_nan_weight_is_refused_by_every_command_that_reads_it(tmp_path):
     state = torch.load(CHECKPOINT, weights_only=True)
     name = next(k for k, v in state["model"].items() if v.is_floating_point())
@@ -256,6 +260,7 @@ def test_a_nan_weight_is_refused_by_every_command_that_reads_it(tmp_path):
     ("recovery", {"cooldown": "3"}, "cooldown must be a whole number"),
     ("recovery", {"frontier_choice": "learned", "frontier_weights": [float("nan")] * 8}, "frontier_weights must be"),
 ])
+@pytest.mark.slow
 def test_settings_beside_a_checkpoint_are_checked_by_type_and_range_when_read(tmp_path, kind, settings, named):
     path = _copy_checkpoint(tmp_path, **{kind: json.dumps({kind: settings})})
     code, _, err = _cli("run", "--agent", "stratxplore", "--checkpoint", path, "--split", "val_seen", "--episodes",
@@ -354,6 +359,9 @@ CASES = [  # (argv, words the line must hold); {tmp} is a fresh folder, {file} a
     ([*TRAIN, "--set", "lr=abc"], "lr must be a number"),
     ([*TRAIN, "--set", "batch_size=0"], "batch_size must be >= 1"),
     ([*TRAIN, "--set", "device=toaster"], "device must be"),
+    ([*TRAIN, "--set", "val_splits=val_seen"], "val_splits must be a list"),
+    ([*TRAIN, "--set", "select_on=val_unsen"], "select_on must be one of the val_splits"),
+    ([*TRAIN, "--set", "model.hidden=30", "model.heads=4"], "model.hidden (30) must be a multiple of model.heads"),
     (["train", "--out", "{file}"], "is a file, not a folder"),
     (["train", "--out", "{tmp}/r", "--config", "{tmp}/missing.yaml"], "--config"),
     (["features", "bev", "--scan", "x", "--viewpoint", "y", "--heading", "nan", "--png", "{tmp}/b.png"], "--heading"),
@@ -395,6 +403,7 @@ def test_a_malformed_recovery_or_kidnap_field_is_named_by_show_and_report(tmp_pa
         assert code == 1 and str(pred) in line and named in line, line
 
 
+@pytest.mark.slow
 def test_the_installed_command_prints_one_line_not_a_traceback(tmp_path):
     code, _, err = _cli("run", "--agent", "random", "--split", "val_seen", "--episodes", "-1", "--out", tmp_path / "p")
     assert code == 2 and "argument --episodes: must be a whole number >= 1, got '-1'" in _one_line(err)

@@ -10,6 +10,7 @@ import yaml
 
 from ..data.errors import DataError
 from ..data.fields import check_fields, check_ranges
+from ..data.r2r import R2R_SPLITS
 from ..model.config import ModelConfig
 
 DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the devices a run may name (torch.device's spelling)
@@ -91,6 +92,12 @@ class TrainConfig:
                                  "branch_weight", "teacher_cache_mb"),
                      fractions=("lr_min", "loss_lambda", "mirror_prob", "first_view_dropout"),
                      positive=("lr", "d_max"))
+        if self.train_split not in R2R_SPLITS[:-1] or not set(self.val_splits) <= set(R2R_SPLITS[:-1]):
+            raise ValueError(f"train_split and val_splits must be among {', '.join(R2R_SPLITS[:-1])} (the test "
+                             f"split has no goals), got {self.train_split!r} and {list(self.val_splits)}")
+        if self.val_splits and self.select_on not in self.val_splits:  # it would score 0 at every epoch
+            raise ValueError(f"select_on must be one of the val_splits {list(self.val_splits)}, got "
+                             f"{self.select_on!r}")
         if not DEVICE.fullmatch(self.device):
             raise ValueError(f"device must be cpu, cuda or cuda:N, got {self.device!r}")
         if any(w < 0 for w in self.pretrain_tasks.values()) or not any(self.pretrain_tasks.values()):
@@ -122,7 +129,7 @@ def from_dict(raw: dict, where: str = "config", saved: bool = False) -> TrainCon
         fields = raw.get("model", {})
         model = ModelConfig.saved(fields) if saved else ModelConfig(**fields)
         rest = {k: v for k, v in raw.items() if k != "model" and not (saved and k in REMOVED)}
-        if "val_splits" in rest:
+        if isinstance(rest.get("val_splits"), list):  # YAML's list (a string stays one, and is refused)
             rest["val_splits"] = tuple(rest["val_splits"])
         return TrainConfig(model=model, **rest)
     except (TypeError, ValueError) as err:
