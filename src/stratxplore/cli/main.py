@@ -600,16 +600,18 @@ def _run(args) -> int:
     trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)
     print(f"wrote {len(trajectories)} trajectories to {args.out}")
-    beta = getattr(getattr(agent, "policy", None), "opening_prior", None)
-    if beta is not None:  # a planner: say which prior it ran with, as the switch's settings are said below
-        from ..agents.neural import policy_settings_path
+    from ..agents.base import Wrapper
+    from ..agents.neural import NeuralPolicy, policy_settings_path
+    from ..agents.recovery_agent import RecoveryAgent
 
+    policy = agent.policy if isinstance(agent, Wrapper) else None
+    if isinstance(policy, NeuralPolicy):  # a planner: say which prior it ran with, as the switch's settings below
+        beta = policy.opening_prior
         saved = args.opening_prior is None and beta
         print(f"planner: opening prior {float(beta)}" + (f" (saved in {policy_settings_path(args.checkpoint)})"
                                                          if saved else ""))
-    logs = getattr(agent, "logs", None)
-    if logs is not None:
-        config = agent.config
+    if isinstance(agent, RecoveryAgent):
+        config, logs = agent.config, agent.logs
         print(f"recovery: c_thresh {config.confidence_threshold}, switch reads {config.switch_candidates} candidates, "
               f"cap {config.max_explorations}, cooldown {config.cooldown}, free routes {config.free_routes}")
         fired = sum(1 for log in logs.values() if log.explorations)

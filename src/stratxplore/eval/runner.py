@@ -5,7 +5,7 @@ from dataclasses import dataclass, replace
 
 from tqdm import tqdm
 
-from ..agents.base import Agent, resume_episodes, save_episode
+from ..agents.base import Agent, FreeActions, Logged, resume_episodes, save_episode
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
@@ -72,7 +72,7 @@ def _run(agent, items, start, graphs, batch_size, max_steps, progress, intervene
             obs = start(env, items[first:first + batch_size])
             while True:
                 # o.step counts every action taken; only the charged ones spend the budget.
-                free = getattr(agent, "free_actions", {})
+                free = agent.free_actions if isinstance(agent, FreeActions) else {}
                 moving = [not o.done and o.step - free.get(o.instr_id, 0) < max_steps and o.step < 2 * max_steps
                           for o in obs]
                 if not any(moving):
@@ -83,7 +83,7 @@ def _run(agent, items, start, graphs, batch_size, max_steps, progress, intervene
                 asked = [o if m else replace(o, done=True) for o, m in zip(obs, moving)]
                 obs = env.step([a if m else None for a, m in zip(agent.act(asked), moving)])
             out.extend(env.trajectories())
-            logs = getattr(agent, "logs", None)
+            logs = agent.logs if isinstance(agent, Logged) else None
             for t in out[first:] if logs is not None else ():  # before the next batch may reuse an instr_id
                 t["recovery"] = logs[t["instr_id"]].record()
             bar.update(len(obs))
