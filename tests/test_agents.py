@@ -6,6 +6,7 @@ from stratxplore.eval.evaluate import evaluate
 from stratxplore.eval.runner import run_agent
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dataset, split", [("r2r", "val_unseen"), ("r2r", "val_seen"), ("r2r", "train"),
                                             ("r4r", "val_seen")])
 def test_oracle_scores_100(source, graphs, dataset, split):
@@ -34,6 +35,7 @@ def test_random_walk_is_seeded_and_independent_of_batching(source, graphs):
     assert 0 <= report.summary["sr"] < 50
 
 
+@pytest.mark.slow
 def test_the_neural_policy_scores_every_node_of_its_map(glove_obs, graphs, val_seen):
     """``node_scores`` (read by ``frontier_choice="planner"``): the planner's probability of every node of its map,
     the current one and each candidate after the first step, and they share one softmax with the stop token."""

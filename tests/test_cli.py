@@ -58,6 +58,7 @@ def test_evaluate_reports_missing_episodes_and_errors(tmp_path, capsys):
     assert "record 0 (instr_id nope_0): unknown instr_id" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_data_check_command(capsys):
     assert main(["data", "check", "--quiet"]) == 0
     assert "all files match" in capsys.readouterr().out
@@ -77,6 +78,7 @@ def test_features_objects_report(capsys):
     assert report["scans"] == 1 and report["placed"] == 100 and report["residual_median_m"] < 0.05
 
 
+@pytest.mark.slow
 def test_features_build_and_bev_png(tmp_path, capsys):
     from stratxplore.features.store import FeatureStore
 
@@ -92,6 +94,7 @@ def test_features_build_and_bev_png(tmp_path, capsys):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
     out = tmp_path / "pred.json"
     assert main(["run", "--agent", "heuristic", "--recovery", "--embedding", "glove", "--split", "val_seen",
@@ -108,6 +111,7 @@ def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
     assert "| val_seen | yes |" in study.with_suffix(".md").read_text()
 
 
+@pytest.mark.slow
 def test_the_recovery_study_runs_with_the_switch_flags_given(tmp_path, monkeypatch):
     """`study recovery --confidence-threshold ...` once ran the paper's switch whatever the flags said."""
     from stratxplore.experiments import recovery_study
@@ -120,6 +124,7 @@ def test_the_recovery_study_runs_with_the_switch_flags_given(tmp_path, monkeypat
     assert seen[0].confidence_threshold == 0.3 and seen[0].switch_candidates == "unvisited"
 
 
+@pytest.mark.slow
 def test_compare_is_the_quick_start_job(tmp_path, capsys):
     table = tmp_path / "table.json"
     assert main(["compare", "--split", "val_seen", "--embedding", "glove", "--quiet", "--json", str(table)]) == 0
@@ -130,6 +135,7 @@ def test_compare_is_the_quick_start_job(tmp_path, capsys):
     assert rows["shortest"]["sr"] == 100 and rows["random"]["episodes"] == 1021
 
 
+@pytest.mark.slow
 def test_train_run_and_resume_commands(tmp_path, capsys):
     out = tmp_path / "run"
     tiny = str(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")

@@ -31,6 +31,7 @@ def test_objects_skip_entries_seen_nowhere(source):
     assert next(o for o in seen if o.object_id == "69").name == "bath cabinet"  # 'bath#cabinet' in the file
 
 
+@pytest.mark.slow
 def test_data_check_passes_on_the_bundle(source):
     assert check_data(source, progress=False) == []
 

@@ -73,6 +73,7 @@ def test_embedding_cache_computes_each_text_once(tmp_path):
     assert out[:, 0].tolist() == [2, 3, 1]
 
 
+@pytest.mark.slow
 def test_a_view_that_sees_a_toilet_is_closer_to_toilet(objects, vocab, minilm):
     objs = objects[TOILET_VP]
     feats = view_features(objs, vocab.rows, vocab.vectors)

@@ -89,6 +89,7 @@ def _build(out, stop_at=-1, how="SIGKILL"):
                           preexec_fn=_as_from_a_terminal)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stop_at, how", [(0, "SIGKILL"), (24, "SIGKILL"), (25, "SIGKILL"), (26, "SIGKILL"),
                                           (119, "SIGKILL"), (60, "SIGINT"), (40, "timer"), (150, "timer")])
 def test_an_interrupted_build_resumes_to_the_uninterrupted_store(tmp_path, stop_at, how):
@@ -108,6 +109,7 @@ def test_an_interrupted_build_resumes_to_the_uninterrupted_store(tmp_path, stop_
     assert FeatureStore(out).dim == 16
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_features_build_prints_one_line_and_the_rerun_completes(tmp_path):
     out = tmp_path / "views_glove.h5"
     cmd = [sys.executable, "-m", "stratxplore.cli", "features", "build", "--embedding", "glove", "--out", str(out),
@@ -158,6 +160,7 @@ def _trainer(out, source, **kwargs):
     return Trainer(config, out, source, progress=False, **kwargs)
 
 
+@pytest.mark.slow
 def test_a_folder_with_a_run_refuses_a_new_run_unless_resumed_or_forced(tmp_path, source):
     out = tmp_path / "run"
     _trainer(out, source).train()
@@ -171,6 +174,7 @@ def test_a_folder_with_a_run_refuses_a_new_run_unless_resumed_or_forced(tmp_path
     assert forced.state["step"] == 0 and not (out / "last.pt").exists() and not (out / "best.pt").exists()
 
 
+@pytest.mark.slow
 def test_run_files_are_atomic_keep_the_umask_and_stale_temp_files_go(tmp_path, source):
     out = tmp_path / "run"
     out.mkdir()
@@ -187,6 +191,7 @@ def test_run_files_are_atomic_keep_the_umask_and_stale_temp_files_go(tmp_path, s
     assert not list(out.glob(".*.tmp"))
 
 
+@pytest.mark.slow
 def test_missing_or_damaged_random_states_are_clear_errors(tmp_path, source):
     out = tmp_path / "run"
     trainer = _trainer(out, source)
@@ -263,6 +268,7 @@ print(minilm.cache_info().misses, "training code loaded:", "stratxplore.train" i
 """
 
 
+@pytest.mark.slow
 def test_the_text_encoder_loads_once_silently_and_agents_need_no_training_code():
     weights = ROOT / "results" / "checkpoints" / "default.weights.pt"
     done = subprocess.run([sys.executable, "-c", ONE_LOAD, str(weights)], capture_output=True, text=True)
@@ -292,6 +298,7 @@ def _scans_of_tiny_run(config, source, graphs):
     return scans
 
 
+@pytest.mark.slow
 def test_a_users_768_d_features_train_and_run(tmp_path, source, graphs, capsys):
     config = with_overrides(TINY, ["train_episodes=4", "val_episodes=2"])
     store = tmp_path / "clip.h5"

@@ -29,6 +29,7 @@ def test_logistic_fit_recovers_known_weights():
     assert np.allclose(w, [2.0, -1.0, 0.5], atol=1e-6)
 
 
+@pytest.mark.slow
 def test_calibration_sets_moves_and_weights(calibrated):
     assert calibrated.expected_moves == 5  # R2R references have 5 edges on average
     assert len(calibrated.calibration) == 5 and any(w != 0 for w in calibrated.calibration)

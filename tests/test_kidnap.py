@@ -116,6 +116,7 @@ def factory(source, graphs):
     return AgentFactory(source, graphs, AgentOptions(embedding="glove"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", SCENARIOS)
 def test_a_kidnapped_episode_has_one_jump_at_step_k(factory, val_seen, graphs, scenario):
     episodes = val_seen[:16]
@@ -243,6 +244,7 @@ class _NoObjects:
         return np.zeros((36, 4))
 
 
+@pytest.mark.slow
 def test_the_forked_study_gives_what_each_run_on_its_own_gives(factory, val_seen, graphs, glove_obs):
     """``kidnap_runs`` takes the steps before the kidnap once and shares continuations to the same node: every
     trajectory (and recovery log) must be what a separate kidnapped run of the whole episode gives, for agents with

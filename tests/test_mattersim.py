@@ -352,6 +352,7 @@ def test_setters_after_initialize_are_ignored_as_in_the_simulator():
 
 
 # Unchanged code: ``import MatterSim`` through ``stratxplore mattersim-path``.
+@pytest.mark.slow
 def test_mattersim_path_runs_unchanged_code_in_a_subprocess(tmp_path):
     cli = [sys.executable, "-m", "stratxplore.cli"]
     folder = subprocess.run(cli + ["mattersim-path"], capture_output=True, text=True, check=True).stdout.strip()

@@ -10,6 +10,8 @@ import torch.multiprocessing as mp
 
 from stratxplore.train.config import load_config
 
+pytestmark = pytest.mark.slow
+
 TINY = load_config(Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml")
 
 

@@ -287,6 +287,7 @@ def test_score_options_are_checked():
             RecoveryConfig(**bad)
 
 
+@pytest.mark.slow
 def test_the_agent_feeds_the_memories_what_the_paper_says(source, graphs, val_seen):
     """Visited knowledge over the directions without a candidate; each candidate's own direction for frontiers;
     the scene-object memory updated."""

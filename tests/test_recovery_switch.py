@@ -107,6 +107,7 @@ def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_re
             RecoveryConfig(**{name: 1.5})
 
 
+@pytest.mark.slow
 def test_the_wrapped_agent_stops_where_the_switch_says_stop(val_seen, graphs, source, minilm):
     """A planner unsure of every move and fairly sure it should stop, yet never stopping itself: with
     ``stop_threshold`` each episode ends where it starts, at the switch's first decision; without, it explores."""
@@ -226,6 +227,7 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
         load_recovery_settings(checkpoint)
 
 
+@pytest.mark.slow
 def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     from pathlib import Path
 
@@ -279,6 +281,7 @@ def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_
     assert not saves_switch(parse(study + ["--episodes", "6"]))
 
 
+@pytest.mark.slow
 def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_path, capsys):
     from stratxplore.cli.main import main
 
@@ -297,6 +300,7 @@ def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_pa
     assert "HEURISTIC_SWITCH" in printed and "| val_unseen, chosen |" in out.with_suffix(".md").read_text()
 
 
+@pytest.mark.slow
 def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_path, capsys):
     from pathlib import Path
 
@@ -320,6 +324,7 @@ def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_
     assert "The learned frontier choice" in out.with_suffix(".md").read_text()
 
 
+@pytest.mark.slow
 def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
     from pathlib import Path
 
@@ -336,6 +341,7 @@ def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
     assert "Chosen on R4R val_seen" in out.with_suffix(".md").read_text()
 
 
+@pytest.mark.slow
 def test_threshold_zero_is_the_planner_alone(source, graphs, val_seen):
     """c_thresh = 0 never fires: the wrapped planner walks exactly as the planner does."""
     from stratxplore.agents.factory import AgentFactory, AgentOptions
@@ -352,6 +358,7 @@ def test_threshold_zero_is_the_planner_alone(source, graphs, val_seen):
 
 
 # Upper bounds and ablations.
+@pytest.mark.slow
 def test_true_confidence_marks_the_way_on(val_seen, graphs, source):
     from stratxplore.agents.factory import AgentFactory, AgentOptions
     from stratxplore.env import BatchEnv
@@ -371,6 +378,7 @@ def test_true_confidence_marks_the_way_on(val_seen, graphs, source):
         assert all(truth[v] == 0.0 for v in far)
 
 
+@pytest.mark.slow
 def test_ablations_on_a_few_real_episodes(val_seen, graphs, source):
     from stratxplore.agents.factory import AgentFactory, AgentOptions
     from stratxplore.experiments.ablations import ablations, ablations_markdown, run_ablations

@@ -4,6 +4,8 @@ import json
 import re
 import struct
 
+import pytest
+
 from conftest import make_graph
 from stratxplore.cli.main import main
 from stratxplore.experiments.report import markdown_to_html
@@ -61,6 +63,7 @@ def test_code_blocks_lists_and_wrapped_paragraphs_in_the_report():
     assert "<ul><li>first item continued</li><li>second</li></ul>" in page
 
 
+@pytest.mark.slow
 def test_the_report_links_only_to_files_it_wrote(tmp_path, val_seen, graphs):
     episodes = val_seen[:6]
     results = tmp_path / "results"

@@ -60,6 +60,7 @@ def sighted(source, graphs):
                                         observations.vocab.vectors)
 
 
+@pytest.mark.slow
 def test_sighted_views_add_objects_in_sight_and_keep_the_annotated_ones(sighted, source, graphs):
     observations, objects = sighted
     episodes = load_task("r2r", "val_unseen", source, graphs)[::50]
@@ -94,6 +95,7 @@ def test_the_first_moves_view_holds_an_object_far_more_often_with_objects_in_sig
     assert np.mean(in_sight) > np.mean(annotated) + 0.3
 
 
+@pytest.mark.slow
 def test_a_viewpoint_nothing_is_listed_near_gets_its_annotations_only(source, graphs):
     # Every object is listed at some viewpoint: with max_distance 0 nothing in sight is near enough.
     observations = ObjectObservations(source, make_embedder("glove"))

@@ -5,6 +5,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -97,6 +98,7 @@ def test_the_planner_study_of_the_train_split_reports_its_states_once():
     assert planner_summary(result, "train").count("train 0.6667 (3 states)") == 1
 
 
+@pytest.mark.slow
 def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     out = tmp_path / "planner.json"
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
@@ -129,6 +131,7 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert png.read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.slow
 def test_an_overwhelming_opening_prior_makes_the_first_move_the_compasss(source, graphs, val_seen):
     """On real episodes whose opening names a move, the committed planner with a prior far larger than its own
     scores takes the compass's candidate at the first step, and it takes its own choice where the prior is 0."""
@@ -155,6 +158,7 @@ def test_an_overwhelming_opening_prior_makes_the_first_move_the_compasss(source,
     assert first[0.0] != compass  # the planner alone is not the compass on these
 
 
+@pytest.mark.slow
 def test_the_right_first_moves_view_is_empty_exactly_where_no_annotated_object_lies_in_it(source, graphs, val_seen):
     from stratxplore.agents.neural import NeuralPolicy
     from stratxplore.data.objects import load_objects
