@@ -18,44 +18,39 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def positive_int(text: str) -> int:
-    value = _int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 1, got {text!r}")
+def _checked(parse, ok, what: str):
+    """A type that parses a value with ``parse`` and refuses it unless ``ok(value)``, saying it must be ``what``."""
+    def check(text: str):
+        value = parse(text)
+        if not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+        return value
+    return check
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
+def _float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if math.isnan(value):
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}")
     return value
 
 
-def count(text: str) -> int:
-    """A non-negative whole number."""
-    value = _int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a whole number >= 0, got {text!r}")
-    return value
-
-
-def seed(text: str) -> int:
-    return _int(text)
-
-
-def finite_float(text: str) -> float:
-    value = _float(text)
-    if not finite32(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-    return value
-
-
-def non_negative(text: str) -> float:
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return value
-
-
-def probability(text: str) -> float:
-    value = _float(text)
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be a number in [0, 1], got {text!r}")
-    return value
+seed = _int
+positive_int = _checked(_int, lambda v: v >= 1, "a whole number >= 1")
+count = _checked(_int, lambda v: v >= 0, "a whole number >= 0")
+finite_float = _checked(_float, finite32, "a finite number")
+non_negative = _checked(_float, lambda v: v >= 0 and finite32(v), "a finite number >= 0")
+probability = _checked(_float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
 def probability_or_none(text: str) -> float | None:
@@ -144,23 +139,6 @@ class Distinct(argparse.Action):
         if repeated:
             parser.error(f"argument {option_string}: {', '.join(map(str, repeated))} given more than once")
         setattr(namespace, self.dest, values)
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
-
-
-def _float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-    if math.isnan(value):
-        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}")
-    return value
 
 
 def _writable_parent(path: Path, text: str) -> None:
