@@ -44,33 +44,46 @@ def finite32(value: float) -> bool:
 
 def _mismatch(value, hint) -> str | None:
     """None where ``value`` fits ``hint``, else what it must be (for the message)."""
-    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    origin = typing.get_origin(hint)
     if origin in (Union, types.UnionType):
-        if value is None and type(None) in args:
-            return None
-        rest = [a for a in args if a is not type(None)]
-        problems = [_mismatch(value, a) for a in rest]
-        if any(p is None for p in problems):
-            return None
-        return " or ".join(problems) + (" or null" if type(None) in args else "")
+        return _union(value, typing.get_args(hint))
     if origin is Literal:
+        args = typing.get_args(hint)
         return None if value in args and type(value) is type(args[0]) else f"one of {', '.join(map(repr, args))}"
     if origin in (tuple, list):
-        if not isinstance(value, (tuple, list)):
-            return "a list"
-        item = args[0] if args else typing.Any
-        for v in value:
-            if _mismatch(v, item) is not None:
-                return f"a list, each {_mismatch(v, item)}"
-        return None
+        return _items(value, (typing.get_args(hint) or (typing.Any,))[0])
     if origin is dict:
-        if not isinstance(value, dict):
-            return "a mapping"
-        key, item = args
-        for k, v in value.items():
-            if _mismatch(k, key) is not None or _mismatch(v, item) is not None:
-                return f"a mapping of {_mismatch(_NOTHING, key)} to {_mismatch(_NOTHING, item)}"
+        return _mapping(value, *typing.get_args(hint))
+    if dataclasses.is_dataclass(hint):
+        return None if isinstance(value, hint) else f"a {hint.__name__}"
+    return _scalar(value, hint)
+
+
+def _union(value, args) -> str | None:
+    if value is None and type(None) in args:
         return None
+    problems = [_mismatch(value, a) for a in args if a is not type(None)]
+    if any(p is None for p in problems):
+        return None
+    return " or ".join(problems) + (" or null" if type(None) in args else "")
+
+
+def _items(value, item) -> str | None:
+    if not isinstance(value, (tuple, list)):
+        return "a list"
+    problem = next((_mismatch(v, item) for v in value if _mismatch(v, item) is not None), None)
+    return None if problem is None else f"a list, each {problem}"
+
+
+def _mapping(value, key, item) -> str | None:
+    if not isinstance(value, dict):
+        return "a mapping"
+    if all(_mismatch(k, key) is None and _mismatch(v, item) is None for k, v in value.items()):
+        return None
+    return f"a mapping of {_mismatch(_NOTHING, key)} to {_mismatch(_NOTHING, item)}"
+
+
+def _scalar(value, hint) -> str | None:
     if hint is bool:
         return None if isinstance(value, bool) else "true or false"
     if hint is int:
@@ -81,6 +94,4 @@ def _mismatch(value, hint) -> str | None:
         return None if finite32(float(value)) else "a finite number (as float32)"
     if hint is str:
         return None if isinstance(value, str) else "a string"
-    if dataclasses.is_dataclass(hint):
-        return None if isinstance(value, hint) else f"a {hint.__name__}"
     return None

@@ -47,7 +47,21 @@ def check_annotations(record: Mapping, graph: NavGraph, where: str) -> None:
         if not isinstance(value, str) or value not in graph:
             fail(field, f"{value!r} is not a viewpoint of scan {graph.scan}")
 
-    explorations = record.get("recovery", [])
+    _check_recovery(record.get("recovery", []), fail, viewpoint)
+    kidnap = record.get("kidnap")
+    if kidnap is not None:
+        if not isinstance(kidnap, Mapping):
+            fail("kidnap", "must be an object with 'from', 'to', 'step' and 'scenario'")
+        viewpoint("kidnap.from", kidnap.get("from"))
+        viewpoint("kidnap.to", kidnap.get("to"))
+        step = kidnap.get("step")
+        if isinstance(step, bool) or not isinstance(step, int) or step < 0:
+            fail("kidnap.step", f"must be a whole number >= 0, got {step!r}")
+        if not isinstance(kidnap.get("scenario"), str):
+            fail("kidnap.scenario", f"must be a scenario's name, got {kidnap.get('scenario')!r}")
+
+
+def _check_recovery(explorations, fail, viewpoint) -> None:
     if not isinstance(explorations, list):
         fail("recovery", "must be a list of explorations")
     for i, e in enumerate(explorations):
@@ -62,17 +76,6 @@ def check_annotations(record: Mapping, graph: NavGraph, where: str) -> None:
             score = f.get("score")
             if isinstance(score, bool) or not isinstance(score, int | float) or not math.isfinite(score):
                 fail(f"{name}.score", f"must be a finite number, got {score!r}")
-    kidnap = record.get("kidnap")
-    if kidnap is not None:
-        if not isinstance(kidnap, Mapping):
-            fail("kidnap", "must be an object with 'from', 'to', 'step' and 'scenario'")
-        viewpoint("kidnap.from", kidnap.get("from"))
-        viewpoint("kidnap.to", kidnap.get("to"))
-        step = kidnap.get("step")
-        if isinstance(step, bool) or not isinstance(step, int) or step < 0:
-            fail("kidnap.step", f"must be a whole number >= 0, got {step!r}")
-        if not isinstance(kidnap.get("scenario"), str):
-            fail("kidnap.scenario", f"must be a scenario's name, got {kidnap.get('scenario')!r}")
 
 
 def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGraph], out: str | os.PathLike,

@@ -19,16 +19,7 @@ from .config import ModelConfig
 def read_state(path: str | Path) -> dict:
     """The contents of a checkpoint or weights file, loaded without running any code from it."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            head = f.read(2)
-    except FileNotFoundError:
-        raise DataError(str(path), None, "checkpoint not found") from None
-    except OSError as err:
-        raise DataError(str(path), None, f"cannot be read ({err.strerror})") from None
-    if head != b"PK" and head[:1] != b"\x80":  # torch.save's zip archive, or a legacy pickle stream
-        raise DataError(str(path), None, "not a PyTorch checkpoint (torch.save writes a zip archive; this file is "
-                        "something else, JSON or text perhaps)")
+    _check_head(path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:
@@ -42,13 +33,31 @@ def read_state(path: str | Path) -> dict:
     if not isinstance(state, dict) or not isinstance(state.get("config"), dict) or not isinstance(
             state.get("model"), dict):
         raise DataError(str(path), None, "not a stratxplore checkpoint (no 'config' and 'model' entries)")
-    for name, tensor in state["model"].items():
+    _check_weights(path, state["model"])
+    return state
+
+
+def _check_head(path: Path) -> None:
+    """A file that is not a PyTorch archive is said to be one, not "a file with Python objects"."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(2)
+    except FileNotFoundError:
+        raise DataError(str(path), None, "checkpoint not found") from None
+    except OSError as err:
+        raise DataError(str(path), None, f"cannot be read ({err.strerror})") from None
+    if head != b"PK" and head[:1] != b"\x80":  # torch.save's zip archive, or a legacy pickle stream
+        raise DataError(str(path), None, "not a PyTorch checkpoint (torch.save writes a zip archive; this file is "
+                        "something else, JSON or text perhaps)")
+
+
+def _check_weights(path: Path, weights: dict) -> None:
+    for name, tensor in weights.items():
         if not isinstance(tensor, torch.Tensor):
             raise DataError(str(path), f"weight {name}", f"a {type(tensor).__name__}, not a tensor")
         if tensor.is_floating_point() and not torch.isfinite(tensor).all():
             raise DataError(str(path), f"weight {name}", "non-finite values (NaN or infinity): the planner would "
                             "give NaN scores")
-    return state
 
 
 def model_config(state: dict, where: str = "checkpoint") -> ModelConfig:
