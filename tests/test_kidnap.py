@@ -2,7 +2,6 @@
 a kidnapped episode has exactly one jump, at step k, after which every agent goes on."""
 
 import json
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -166,18 +165,18 @@ def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidn
 
     from conftest import tiny_policy
     from stratxplore.agents.recovery_agent import RecoveryAgent
-    from stratxplore.recovery import RecoveryConfig
+    from stratxplore.recovery import RecoveryConfig, RelocationConfig
 
     episodes, policy = val_seen[:12], tiny_policy(glove_obs.views, graphs)
     never = RecoveryConfig(confidence_threshold=0.0)
-    stops = replace(never, relocated_threshold=1.0, relocated_stop_threshold=0.0)
+    stops = RelocationConfig(threshold=1.0, stop_threshold=0.0)
     for scenario in ("visited", "3-hop"):
         torch.manual_seed(0)
         plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs, scenario, seed=0,
                               max_steps=8, progress=False)
         torch.manual_seed(0)
-        moved = run_kidnapped(RecoveryAgent(policy, _NoObjects(), stops), episodes, graphs, scenario, seed=0,
-                              max_steps=8, progress=False)
+        moved = run_kidnapped(RecoveryAgent(policy, _NoObjects(), never, relocation=stops), episodes, graphs,
+                              scenario, seed=0, max_steps=8, progress=False)
         kidnapped = [t for t in moved if "kidnap" in t]
         assert kidnapped and len(kidnapped) < len(moved)
         for before, after in zip(plain, moved):
@@ -187,33 +186,32 @@ def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidn
             else:
                 assert after == before
         assert any(len(a["trajectory"]) < len(b["trajectory"]) for a, b in zip(moved, plain)), "none went on"
-        assert run_agent(RecoveryAgent(policy, _NoObjects(), stops), episodes, graphs, max_steps=8,
+        assert run_agent(RecoveryAgent(policy, _NoObjects(), never, relocation=stops), episodes, graphs, max_steps=8,
                          progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs,
                                                       max_steps=8, progress=False)
 
 
 def test_with_return_steps_a_kidnapped_agent_walks_back_to_where_it_was_and_others_run_as_without(
         val_seen, graphs, glove_obs):
-    """``relocated_return_steps``: after a Visited kidnap (the agent lands on a node it stood on, so its map holds a
-    route back) its next action walks that route to where the kidnap took it from, unless it stops where it
+    """``RelocationConfig.return_steps``: after a Visited kidnap (the agent lands on a node it stood on, so its map
+    holds a route back) its next action walks that route to where the kidnap took it from, unless it stops where it
     lands; an episode that was not kidnapped, and a run without kidnaps, are as without the option."""
     import torch
 
     from conftest import tiny_policy
     from stratxplore.agents.recovery_agent import RecoveryAgent
-    from stratxplore.recovery import RecoveryConfig
+    from stratxplore.recovery import RecoveryConfig, RelocationConfig
 
     episodes, policy = val_seen[:12], tiny_policy(glove_obs.views, graphs)
-    plain_config = RecoveryConfig(confidence_threshold=0.0)
-    back_config = replace(plain_config, relocated_return_steps=2)
+    plain_config, back = RecoveryConfig(confidence_threshold=0.0), RelocationConfig(return_steps=2)
     torch.manual_seed(0)
     plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), plain_config), episodes, graphs, "visited", seed=0,
                           max_steps=8, progress=False)
     torch.manual_seed(0)
-    back = run_kidnapped(RecoveryAgent(policy, _NoObjects(), back_config), episodes, graphs, "visited", seed=0,
-                         max_steps=8, progress=False)
+    walked_back = run_kidnapped(RecoveryAgent(policy, _NoObjects(), plain_config, relocation=back), episodes, graphs,
+                                "visited", seed=0, max_steps=8, progress=False)
     returned = 0
-    for before, after in zip(plain, back):
+    for before, after in zip(plain, walked_back):
         if "kidnap" not in after:
             assert after == before
             continue
@@ -227,7 +225,7 @@ def test_with_return_steps_a_kidnapped_agent_walks_back_to_where_it_was_and_othe
             assert set(rest[1:home]) <= set(walked[:leg + 1])  # through nodes it had stood on
             returned += 1
     assert returned, "no kidnapped episode walked back"
-    assert run_agent(RecoveryAgent(policy, _NoObjects(), back_config), episodes, graphs, max_steps=8,
+    assert run_agent(RecoveryAgent(policy, _NoObjects(), plain_config, relocation=back), episodes, graphs, max_steps=8,
                      progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), plain_config), episodes,
                                                   graphs, max_steps=8, progress=False)
 

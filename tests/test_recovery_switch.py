@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from stratxplore.eval.runner import run_agent
-from stratxplore.recovery import RecoveryConfig, RecoveryModule, StepInput
+from stratxplore.recovery import RecoveryConfig, RecoveryModule, Relocation, RelocationConfig, StepInput
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
 
@@ -74,37 +74,40 @@ def test_a_lost_agent_that_would_rather_stop_stops_instead_of_exploring():
 
 
 def test_after_a_relocation_the_switch_reads_its_relocated_thresholds_for_the_rest_of_the_episode():
-    """``relocated_threshold`` and ``relocated_stop_threshold`` (not the paper's) replace c_thresh and the stop
+    """``RelocationConfig.threshold`` and ``stop_threshold`` (not the paper's) replace c_thresh and the stop
     threshold from the first step the agent reports ``relocated`` on; before it, and without them, nothing changes."""
-    def decisions(config, relocated_at, stop_probability=0.2):
-        module = RecoveryModule(np.zeros((0, 2)), 2, config)
+    def decisions(config, relocation, relocated_at, stop_probability=0.2):
+        module = Relocation(RecoveryModule(np.zeros((0, 2)), 2, config), relocation)
         return [module.step(StepInput(f"a{t}", [f"a{t + 1}", f"s{t}"], [0.6, 0.4], [0.3, 0.3],
                                       stop_probability=stop_probability,
                                       expected="elsewhere" if t == relocated_at else None))
                 for t in range(6)]
 
-    moved = RecoveryConfig(confidence_threshold=0.2, relocated_threshold=0.5)
-    assert replace(moved, stop_threshold=0.3).after_relocation() == replace(moved, confidence_threshold=0.5,
-                                                                            stop_threshold=0.3)
-    assert [d.explore for d in decisions(moved, 3)] == [False] * 3 + [True] * 3
-    assert not any(d.explore for d in decisions(moved, None))
-    assert not any(d.explore for d in decisions(RecoveryConfig(confidence_threshold=0.2), 3))
-    stops = replace(moved, relocated_stop_threshold=0.1)
-    assert [(d.explore, d.stop) for d in decisions(stops, 3)][2:4] == [(False, False), (False, True)]
-    assert [d.explore for d in decisions(stops, 3, stop_probability=0.05)][3:] == [True] * 3
-    # relocated_explores=False: where it fires after the relocation and does not stop, the planner acts.
-    stay = replace(stops, relocated_explores=False)
-    assert not any(d.explore for d in decisions(stay, 3, stop_probability=0.05))
-    assert [d.stop for d in decisions(stay, 3)] == [False] * 3 + [True] * 3
-    unmoved = decisions(RecoveryConfig(confidence_threshold=0.5, relocated_explores=False), None)
-    assert [d.explore for d in unmoved] == [d.explore for d in decisions(RecoveryConfig(confidence_threshold=0.5),
-                                                                        None)] and any(d.explore for d in unmoved)
+    low, moved = RecoveryConfig(confidence_threshold=0.2), RelocationConfig(threshold=0.5)
+    assert moved.switch(replace(low, stop_threshold=0.3)) == replace(low, confidence_threshold=0.5,
+                                                                     stop_threshold=0.3)
+    assert [d.explore for d in decisions(low, moved, 3)] == [False] * 3 + [True] * 3
+    assert not any(d.explore for d in decisions(low, moved, None))
+    assert not any(d.explore for d in decisions(low, RelocationConfig(), 3))
+    stops = replace(moved, stop_threshold=0.1)
+    assert [(d.explore, d.stop) for d in decisions(low, stops, 3)][2:4] == [(False, False), (False, True)]
+    assert [d.explore for d in decisions(low, stops, 3, stop_probability=0.05)][3:] == [True] * 3
+    # explores=False: where it fires after the relocation and does not stop, the planner acts.
+    stay = replace(stops, explores=False)
+    assert not any(d.explore for d in decisions(low, stay, 3, stop_probability=0.05))
+    assert [d.stop for d in decisions(low, stay, 3)] == [False] * 3 + [True] * 3
+    half = RecoveryConfig(confidence_threshold=0.5)
+    unmoved = decisions(half, RelocationConfig(explores=False), None)
+    plain = RecoveryModule(np.zeros((0, 2)), 2, half)
+    assert [d.explore for d in unmoved] == [plain.step(StepInput(f"a{t}", [f"a{t + 1}", f"s{t}"], [0.6, 0.4],
+                                                                 [0.3, 0.3])).explore for t in range(6)]
+    assert any(d.explore for d in unmoved)
     # The stop threshold before the relocation stays in force where no relocated one is set.
-    before = RecoveryConfig(confidence_threshold=0.4, stop_threshold=0.1, relocated_threshold=0.5)
-    assert all(d.stop for d in decisions(before, 3)[1:])
-    for name in ("relocated_threshold", "relocated_stop_threshold"):
-        with pytest.raises(ValueError, match=name):
-            RecoveryConfig(**{name: 1.5})
+    before = RecoveryConfig(confidence_threshold=0.4, stop_threshold=0.1)
+    assert all(d.stop for d in decisions(before, moved, 3)[1:])
+    for name in ("threshold", "stop_threshold"):
+        with pytest.raises(ValueError, match=f"relocated_{name}"):
+            RelocationConfig(**{name: 1.5})
 
 
 @pytest.mark.slow
@@ -245,7 +248,8 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert result["chosen"] in (0, 0.99) and result["switch"]["max_explorations"] == 1
     # The settings after a relocation are not the calibration's to choose: those saved beside the checkpoint stay.
     saved = load_recovery_settings(checkpoint)
-    assert all(result["switch"][k] == saved.get(k, getattr(RecoveryConfig(), k)) for k in RELOCATED_FIELDS)
+    defaults = RelocationConfig().names()
+    assert all(result["switch"][k] == saved.get(k, defaults[k]) for k in RELOCATED_FIELDS)
     assert [r["row"] for r in result["report"]] == ["the planner alone", "chosen"]
     assert result["report"][0]["fired_pct"] == 0 and result["report"][1]["confidence_threshold"] == result["chosen"]
     assert "c_thresh" in out.with_suffix(".md").read_text()

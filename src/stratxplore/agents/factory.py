@@ -14,7 +14,7 @@ from ..data.source import DataSource
 from ..env.graph import GraphStore
 from ..env.tasks import load_task
 from ..features.provider import ObjectObservations
-from ..recovery import RecoveryConfig
+from ..recovery import RecoveryConfig, RelocationConfig
 from .base import Agent
 
 AGENTS = ("random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore")
@@ -41,6 +41,7 @@ class AgentOptions:
     # from --confidence-threshold) override both.
     chosen_switch: bool = True
     dataset: str = "r2r"  # the task the agents run on (the heuristic's chosen switch is the task's)
+    # Switch settings given for this run (RecoveryConfig fields, and ``relocated_*`` RelocationConfig ones).
     recovery_overrides: Mapping[str, object] = field(default_factory=dict)
 
 
@@ -84,21 +85,31 @@ class AgentFactory:
             policy = self.neural_policy()
             if name == "neural":
                 return PolicyAgent(policy)
-            agent = RecoveryAgent(policy, policy.observations, self.recovery_config("neural"))
+            agent = RecoveryAgent(policy, policy.observations, self.recovery_config("neural"),
+                                  relocation=self.relocation_config("neural"))
             agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
             return agent
         from .heuristic import LandmarkPolicy
 
         policy = LandmarkPolicy(self.observations(), self.heuristic_config())
         if name == "heuristic+recovery" or opts.recovery:
-            return RecoveryAgent(policy, self.observations(), self.recovery_config("heuristic"))
+            return RecoveryAgent(policy, self.observations(), self.recovery_config("heuristic"),
+                                 relocation=self.relocation_config("heuristic"))
         return PolicyAgent(policy)
 
     def recovery_config(self, policy: str | None) -> RecoveryConfig:
         """The base config, then the switch chosen on val_seen for ``policy`` ("neural": the settings saved beside
         the checkpoint; "heuristic": ``HEURISTIC_SWITCH`` of the task; None: none), then the overrides."""
+        return replace(self.options.recovery_config, **self._switch(policy)[0])
+
+    def relocation_config(self, policy: str | None) -> RelocationConfig:
+        """What the agent of ``policy`` does once relocated: as chosen for it (as ``recovery_config``), then the
+        overrides."""
+        return self._switch(policy)[1]
+
+    def _switch(self, policy: str | None) -> tuple[dict, RelocationConfig]:
         from .heuristic import HEURISTIC_SWITCH
-        from .recovery_agent import load_recovery_settings
+        from .recovery_agent import load_recovery_settings, split_settings
 
         opts = self.options
         if policy not in ("neural", "heuristic", None):
@@ -108,7 +119,7 @@ class AgentFactory:
             settings = load_recovery_settings(opts.checkpoint)
         elif opts.chosen_switch and policy == "heuristic":
             settings = HEURISTIC_SWITCH[opts.dataset]
-        return replace(opts.recovery_config, **{**settings, **opts.recovery_overrides})
+        return split_settings({**settings, **opts.recovery_overrides})
 
     def neural_policy(self):
         from .neural import NeuralPolicy

@@ -11,7 +11,8 @@ from ..data.io import beside, read_beside, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
-from ..recovery import Decision, RecoveryConfig, RecoveryModule, StepInput
+from ..recovery import Decision, RecoveryConfig, RecoveryModule, Relocation, RelocationConfig, StepInput
+from ..recovery.relocation import NAMES as RELOCATED_FIELDS
 from .policy import Policy
 
 
@@ -32,17 +33,19 @@ class EpisodeLog:
 
 
 class RecoveryAgent:
-    """``frontier_oracle`` (for upper bounds in studies): given an episode's first observation, a function that
-    names the target among the candidate frontiers, instead of the scores."""
+    """``relocation``: what the agent does once it finds it was moved (not the paper's; the default does nothing).
+    ``frontier_oracle`` (for upper bounds in studies): given an episode's first observation, a function that names
+    the target among the candidate frontiers, instead of the scores."""
 
     episode_fields = ("modules", "logs", "free_actions", "expected")  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, policy: Policy, observations: ObjectObservations, config: RecoveryConfig = RecoveryConfig(),
-                 frontier_oracle: Callable[[Observation], Callable[[list[str]], str]] | None = None):
-        self.policy, self.obs, self.config = policy, observations, config
+                 frontier_oracle: Callable[[Observation], Callable[[list[str]], str]] | None = None,
+                 relocation: RelocationConfig = RelocationConfig()):
+        self.policy, self.obs, self.config, self.relocation = policy, observations, config, relocation
         self.frontier_oracle = frontier_oracle
         self.name = f"{policy.name}+recovery"
-        self.modules: dict[str, RecoveryModule] = {}
+        self.modules: dict[str, RecoveryModule | Relocation] = {}
         self.logs: dict[str, EpisodeLog] = {}
         # Actions not charged to the episode's move budget (``RecoveryConfig.free_routes``); the runner reads it.
         self.free_actions: dict[str, int] = {}
@@ -54,7 +57,8 @@ class RecoveryAgent:
         for o in observations:
             entities = self.obs.entities(o.episode.instruction)[1]
             oracle = self.frontier_oracle(o) if self.frontier_oracle else None
-            self.modules[o.instr_id] = RecoveryModule(entities, self.obs.dim, self.config, oracle)
+            module = RecoveryModule(entities, self.obs.dim, self.config, oracle)
+            self.modules[o.instr_id] = Relocation(module, self.relocation) if self.relocation.acts else module
             self.logs[o.instr_id] = EpisodeLog()
             self.free_actions[o.instr_id] = 0
             self.expected[o.instr_id] = None
@@ -93,13 +97,13 @@ class RecoveryAgent:
         return actions
 
 
-# The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it.
-# The switch after a relocation: chosen on kidnaps (results/kidnap_relocated_sweep.sh, kidnap_return_sweep.sh,
-# kidnap_return_gate.sh), not by the calibration.
-RELOCATED_FIELDS = ("relocated_threshold", "relocated_stop_threshold", "relocated_explores",
-                    "relocated_return_steps", "relocated_return_threshold")
-SWITCH_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
-                 "frontier_choice", "frontier_weights", "stop_threshold", *RELOCATED_FIELDS)
+# The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it, as
+# RecoveryConfig fields and, for what it does once relocated, RelocationConfig's with their prefix (``relocated_``):
+# those are chosen on kidnaps (results/kidnap_relocated_sweep.sh, kidnap_return_sweep.sh, kidnap_return_gate.sh),
+# not by the calibration.
+CONFIG_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
+                 "frontier_choice", "frontier_weights", "stop_threshold")
+SWITCH_FIELDS = (*CONFIG_FIELDS, *RELOCATED_FIELDS)
 
 
 def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
@@ -107,20 +111,33 @@ def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
     return beside(checkpoint, "recovery")
 
 
-def save_recovery_settings(checkpoint: str | os.PathLike, config: RecoveryConfig, **provenance) -> Path:
-    """Write ``config``'s switch fields beside ``checkpoint`` (atomically), with how they were chosen."""
-    return write_beside(checkpoint, "recovery", {name: getattr(config, name) for name in SWITCH_FIELDS}, **provenance)
+def switch_settings(config: RecoveryConfig, relocation: RelocationConfig) -> dict:
+    """The switch as it is saved: ``config``'s switch fields, then ``relocation``'s."""
+    return {**{name: getattr(config, name) for name in CONFIG_FIELDS}, **relocation.names()}
+
+
+def split_settings(settings: dict) -> tuple[dict, RelocationConfig]:
+    """Saved (or given) switch settings as (RecoveryConfig fields, the RelocationConfig)."""
+    return ({k: v for k, v in settings.items() if k not in RELOCATED_FIELDS}, RelocationConfig.named(settings))
+
+
+def save_recovery_settings(checkpoint: str | os.PathLike, config: RecoveryConfig,
+                           relocation: RelocationConfig = RelocationConfig(), **provenance) -> Path:
+    """Write the switch (``switch_settings``) beside ``checkpoint`` (atomically), with how it was chosen."""
+    return write_beside(checkpoint, "recovery", switch_settings(config, relocation), **provenance)
 
 
 def load_recovery_settings(checkpoint: str | os.PathLike | None) -> dict:
-    """The saved switch settings of ``checkpoint`` as RecoveryConfig fields ({} when none were saved)."""
+    """The saved switch settings of ``checkpoint``, RecoveryConfig fields and ``relocated_*`` ones ({} when none
+    were saved), each checked as its config checks it."""
     settings = read_beside(checkpoint, "recovery")
-    unknown = set(settings) - {f.name for f in fields(RecoveryConfig)}
+    unknown = set(settings) - {f.name for f in fields(RecoveryConfig)} - set(RELOCATED_FIELDS)
     if unknown:
         raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
                         f"unknown RecoveryConfig fields {sorted(unknown)}")
     try:
-        replace(RecoveryConfig(), **settings)  # validated as a config would be
+        own, _ = split_settings(settings)  # the RelocationConfig checks its own
+        replace(RecoveryConfig(), **own)  # validated as a config would be
     except (ValueError, TypeError) as err:
         raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
                         f"not a recovery settings file ({err})") from None

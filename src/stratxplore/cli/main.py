@@ -645,7 +645,7 @@ def _study_recovery(args) -> int:
 
 
 def _calibrate_recovery(args, source, graphs, factory) -> int:
-    from ..agents.recovery_agent import RELOCATED_FIELDS, SWITCH_FIELDS, load_recovery_settings, save_recovery_settings
+    from ..agents.recovery_agent import load_recovery_settings, save_recovery_settings, split_settings, switch_settings
     from ..data.io import atomic_write, write_json_atomic
     from ..env.tasks import fixed_sample
     from ..experiments.recovery_study import (
@@ -660,9 +660,8 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     policy = factory.neural_policy()
     # The paper's switch with the flags given, and the settings after a relocation saved beside the checkpoint
     # (chosen on kidnaps by results/kidnap_relocated_sweep.sh; no calibration episode is relocated).
-    saved = load_recovery_settings(args.checkpoint)
-    base = replace(factory.recovery_config(None), **{
-        k: saved[k] for k in RELOCATED_FIELDS if k in saved and k not in factory.options.recovery_overrides})
+    relocation = split_settings({**load_recovery_settings(args.checkpoint), **factory.options.recovery_overrides})[1]
+    base = factory.recovery_config(None)
     seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
     scorer = None
     if base.frontier_choice == "learned" and base.frontier_weights is None:
@@ -682,7 +681,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     chosen = replace(base, confidence_threshold=result["chosen"])
     if result["off"]:
         chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
-    switch = {name: getattr(chosen, name) for name in SWITCH_FIELDS}
+    switch = switch_settings(chosen, relocation)
     unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)
     alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all")  # never fires
     report = [{"row": label, "confidence_threshold": config.confidence_threshold,
@@ -698,7 +697,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     write_json_atomic(out.with_suffix(".json"), result, indent=2)
     atomic_write(out.with_suffix(".md"), lambda f: f.write(table + "\n"))
     if saves_switch(args):
-        saved = save_recovery_settings(args.checkpoint, chosen, chosen_on="val_seen", by=result["by"],
+        saved = save_recovery_settings(args.checkpoint, chosen, relocation, chosen_on="val_seen", by=result["by"],
                                        grid=result["grid"], **({"frontier_scorer": scorer} if scorer else {}))
         print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
     return 0

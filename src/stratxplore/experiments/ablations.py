@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..agents.policy import Policy
-from ..agents.recovery_agent import SWITCH_FIELDS, RecoveryAgent
+from ..agents.recovery_agent import CONFIG_FIELDS, RecoveryAgent
 from ..data.r2r import Episode
 from ..env.batch import Observation
 from ..env.graph import NavGraph
@@ -66,7 +66,7 @@ def ablations(base: RecoveryConfig, whole_map: bool = False) -> list[Ablation]:
     rows += [Ablation("unit vectors in S_align", "score options", r(base, alignment_vectors="unit")),
              Ablation("DTW over the warping path", "score options", r(base, dtw_denominator="warping_path")),
              Ablation("S_novel against the current viewpoint", "score options", r(base, novelty_reference="current"))]
-    switch = {name: getattr(base, name) for name in SWITCH_FIELDS}
+    switch = {name: getattr(base, name) for name in CONFIG_FIELDS}
     rows += [Ablation("paper", "variant", base),
              Ablation("released code", "variant", RecoveryConfig.released(**switch))]
     return rows

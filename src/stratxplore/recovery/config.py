@@ -1,7 +1,7 @@
 """Settings of the recovery module. The defaults are the paper's definitions; each option names a place where the
 authors' released code differs (docs/recovery.md has the table)."""
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Literal
 
 from ..data.fields import check_fields
@@ -29,22 +29,6 @@ class RecoveryConfig:
     # Not the paper's: when the switch fires where the planner's stop probability is at least this, stop instead
     # of exploring (every move looking wrong can mean the agent stands at the goal); None: always explore.
     stop_threshold: float | None = None
-    # Not the paper's: once the agent finds itself where its last move did not take it (it was relocated: a
-    # kidnapping; ``StepInput.relocated``, read from ``StepInput.expected``), the switch reads these instead of
-    # ``confidence_threshold`` and ``stop_threshold`` for the rest of the episode (``after_relocation``). None:
-    # the same as before the relocation. With ``relocated_explores=False``, where it fires after a relocation and
-    # does not stop, the planner acts.
-    relocated_threshold: float | None = None
-    relocated_stop_threshold: float | None = None
-    relocated_explores: bool = True
-    # Not the paper's: at a relocation, walk back to where the last move should have taken it
-    # (``StepInput.expected``; recovery.relocation): by the known route where there is one, else at most this many
-    # moves toward it in a straight line until there is. Back there, the relocation is forgotten (the settings
-    # above apply only where the agent did not get back). 0: the agent does not try.
-    relocated_return_steps: int = 0
-    # ... and only where every candidate's S_conf at the landing (those the switch reads) is below this: a landing
-    # the planner is sure of (ahead on the path) is kept. 1.0: wherever the landing leaves a candidate below 1.
-    relocated_return_threshold: float = 1.0
 
     # The released code's choices, off by default.
     novelty_measure: Literal["inverse_cosine", "l2"] = "inverse_cosine"
@@ -76,18 +60,12 @@ class RecoveryConfig:
         check_fields(self)  # types, finite floats, the allowed values of every Literal
         if not 0 <= self.confidence_threshold <= 1:
             raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
-        if not 0 <= self.relocated_return_threshold <= 1:
-            raise ValueError(f"relocated_return_threshold must be in [0, 1], got {self.relocated_return_threshold}")
-        for name in ("stop_threshold", "relocated_threshold", "relocated_stop_threshold"):
-            value = getattr(self, name)
-            if value is not None and not 0 <= value <= 1:
-                raise ValueError(f"{name} must be in [0, 1] or None, got {value}")
+        if self.stop_threshold is not None and not 0 <= self.stop_threshold <= 1:
+            raise ValueError(f"stop_threshold must be in [0, 1] or None, got {self.stop_threshold}")
         if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0 or self.decayed_action_min < 0:
             raise ValueError("gamma, novelty_gate and decayed_action_min must be >= 0 and novelty_cap >= 1")
         if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:
             raise ValueError("max_explorations and cooldown must be >= 0")
-        if self.relocated_return_steps < 0:
-            raise ValueError(f"relocated_return_steps must be >= 0, got {self.relocated_return_steps}")
         if self.frontier_weights is not None:
             object.__setattr__(self, "frontier_weights", tuple(float(w) for w in self.frontier_weights))
             if len(self.frontier_weights) != len(LEARNED_FEATURES):
@@ -96,13 +74,6 @@ class RecoveryConfig:
         unknown = set(self.dropped_scores) - set(SCORES)
         if unknown:
             raise ValueError(f"dropped_scores: unknown scores {sorted(unknown)} (known: {', '.join(SCORES)})")
-
-    def after_relocation(self) -> "RecoveryConfig":
-        """The switch once the agent was relocated: ``relocated_threshold`` as c_thresh and
-        ``relocated_stop_threshold`` as the stop threshold, each where set."""
-        threshold, stop = self.relocated_threshold, self.relocated_stop_threshold
-        return replace(self, confidence_threshold=self.confidence_threshold if threshold is None else threshold,
-                       stop_threshold=self.stop_threshold if stop is None else stop)
 
     @classmethod
     def released(cls, **overrides) -> "RecoveryConfig":

@@ -3,9 +3,8 @@
 Any policy that, per step, gives action scores over its candidates and a recovery confidence per candidate can use
 it: hand each step to ``RecoveryModule.step``; when it returns ``explore``, walk ``route`` (the known path to the
 chosen frontier, one action); when it returns ``stop`` (only with a stop threshold), stop; otherwise act as the
-policy wanted. Set ``StepInput.expected`` to where the agent's last move should have taken it: standing elsewhere,
-it was relocated (a kidnapping), and the switch then reads its settings after a relocation, where they are set, or
-first returns (``Decision.returns``) the way back there (``relocated_return_steps``).
+policy wanted. What an agent does once it finds it was moved (a kidnapping) is a wrapper around this module, not
+the paper's: ``relocation.Relocation``.
 """
 
 import zlib
@@ -18,8 +17,9 @@ from .action_memory import ActionMemory
 from .config import RecoveryConfig
 from .frontier import FrontierSelection, select_frontier
 from .frontier_scorer import learned_choice
-from .relocation import Point, step_toward
 from .scene_memory import SceneObjectMemory
+
+Point = tuple[float, float, float]
 
 
 def should_explore(confidences: Sequence[float], confidence_threshold: float = 0.5) -> bool:
@@ -41,8 +41,10 @@ class StepInput:
     frontier_scores: Mapping[str, float] | None = None  # a planner over the whole graph: its score of each node
     # now, far frontiers included (read by ``frontier_choice="planner"`` and ``"learned"``)
     stop_probability: float | None = None  # the planner's probability of stopping here (``stop_threshold``)
-    expected: str | None = None  # where the last move should have taken it (None: unknown, as at the start)
-    candidate_points: Sequence[Point] | None = None  # each candidate's position (``relocated_return_steps``)
+    # Read by ``relocation.Relocation`` only: where the last move should have taken the agent (None: unknown, as
+    # at the start), and each candidate's position (for the way back).
+    expected: str | None = None
+    candidate_points: Sequence[Point] | None = None
 
     @property
     def relocated(self) -> bool:
@@ -56,7 +58,7 @@ class Decision:
     route: list[str] = field(default_factory=list)  # nodes to walk, the current one excluded; the target last
     selection: FrontierSelection | None = None
     stop: bool = False  # the switch fired and the planner would rather stop here (``stop_threshold``)
-    returns: bool = False  # relocated, it walks ``route`` on its way back (``relocated_return_steps``)
+    returns: bool = False  # relocated, it walks ``route`` on its way back (``relocation.Relocation``)
 
 
 class RecoveryModule:
@@ -74,35 +76,28 @@ class RecoveryModule:
         self.t, self.start = 0, None
         self.explorations = 0
         self.last_exploration: int | None = None  # the step of the latest exploration
-        self.relocated = False  # since a step with ``StepInput.relocated``: ``config`` is then its after_relocation()
-        self.points: dict[str, Point] = {}  # every candidate's position seen so far
-        self.home: str | None = None  # on the way back to it after a relocation
-        self.walked_home: list[str] = []  # the nodes stood on since the relocation, on the way back
 
     def step(self, inp: StepInput) -> Decision:
+        self.observe(inp)
+        return self.decide(inp)
+
+    def observe(self, inp: StepInput) -> None:
+        """Add the step to the memories."""
         if self.start is None:
             self.start = inp.node
         self.memory.observe(self.t, inp.node, inp.candidates, inp.action_scores, inp.lengths, inp.knowledge,
                             inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
-        if inp.candidate_points is not None and self.config.relocated_return_steps:
-            self.points.update(zip(inp.candidates, map(tuple, inp.candidate_points)))
-        if (inp.relocated and not self.relocated and self.home is None and self.config.relocated_return_steps
-                and should_explore(self._tested(inp), self.config.relocated_return_threshold)):
-            self.home, self.walked_home = inp.expected, []
-        if self.home is not None:
-            back = self._way_back(inp)
-            if back:
-                self.t += 1
-                return Decision(False, back, returns=True)
-        if (inp.relocated and not self.relocated) or self.home is not None:  # not back: lost, and it knows
-            self.relocated, self.config, self.home = True, self.config.after_relocation(), None
+
+    def decide(self, inp: StepInput, explore: bool = True) -> Decision:
+        """The switch at the step just observed. ``explore`` False: where it fires and does not stop, the planner
+        acts (``relocation.RelocationConfig.explores``)."""
         decision = Decision(False)
-        fires = self._may_explore() and should_explore(self._tested(inp), self.config.confidence_threshold)
+        fires = self._may_explore() and should_explore(self.tested(inp), self.config.confidence_threshold)
         if fires and self._stops(inp):
             decision = Decision(False, stop=True)
-        elif fires and (self.config.relocated_explores or not self.relocated):
+        elif fires and explore:
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
                                                      inp.node, self.config, inp.frontier_scores), inp)
             # No frontier left: nothing to explore, the planner acts.
@@ -112,6 +107,10 @@ class RecoveryModule:
                 self.last_exploration = self.t
         self.t += 1
         return decision
+
+    def skip(self) -> None:
+        """The step just observed passes without the switch (a wrapper acted on it)."""
+        self.t += 1
 
     def _choose(self, selection: FrontierSelection, inp: StepInput) -> FrontierSelection:
         """The scores' target, or another choice among the same frontiers (ablations and bounds)."""
@@ -137,21 +136,6 @@ class RecoveryModule:
             target = nodes[int(np.argmin([f.distance for f in selection.ranked]))]
         return replace(selection, target=target, path=self.memory.path(here, target))
 
-    def _way_back(self, inp: StepInput) -> list[str]:
-        """The next leg home (``self.home``): its known route, the current node excluded, and then home is
-        reached; else one move toward it in a straight line, while moves are left; [] where there is none."""
-        self.walked_home.append(inp.node)
-        try:
-            route = self.memory.path(inp.node, self.home)[1:]
-            self.home = None  # back there with the next action
-            return route
-        except ValueError:  # cut off from the part of the map the agent came from
-            pass
-        if len(self.walked_home) > self.config.relocated_return_steps or self.home not in self.points:
-            return []
-        step = step_toward(inp.candidates, self.points, self.points[self.home], avoid=self.walked_home)
-        return [] if step is None else [step]
-
     def _stops(self, inp: StepInput) -> bool:
         threshold = self.config.stop_threshold
         return threshold is not None and inp.stop_probability is not None and inp.stop_probability >= threshold
@@ -162,7 +146,7 @@ class RecoveryModule:
             return False
         return self.last_exploration is None or self.t - self.last_exploration > cooldown
 
-    def _tested(self, inp: StepInput) -> list[float]:
+    def tested(self, inp: StepInput) -> list[float]:
         """The confidences the all-below test reads: every candidate's, or only those not visited yet (a visited
         candidate cannot be taken again, so its confidence says nothing about the way on)."""
         if self.config.switch_candidates == "all":
