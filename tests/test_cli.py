@@ -191,3 +191,16 @@ def test_the_paper_table_studies(tmp_path, capsys, dataset):
     assert head in table
     # R2R val_unseen carries the paper's SR / SPL (Table III's baselines); R4R has no paper figure recorded here.
     assert ("| StratXplore (paper) |  |  | 76 |  | 65 |  | |" in table) == (dataset == "r2r")
+
+
+def test_the_step_limit_is_the_tasks_unless_given():
+    from stratxplore.cli.main import build_parser, parse
+
+    def limit(*argv):
+        return parse(build_parser(), list(argv)).max_steps
+
+    for command in (["run", "--agent", "random", "--split", "val_seen", "--out", "p.json"], ["compare"],
+                    ["study", "recovery"]):
+        assert limit(*command) == 15 and limit(*command, "--dataset", "r4r") == 30
+        assert limit(*command, "--dataset", "r4r", "--max-steps", "7") == 7
+    assert limit("study", "r4r") == 30 and limit("study", "kidnap") == 15

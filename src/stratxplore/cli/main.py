@@ -18,7 +18,7 @@ from ..data.io import exclusive
 from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
-from ..env.tasks import DATASETS, load_task
+from ..env.tasks import DATASETS, STEP_LIMIT, load_task
 from ..eval.metrics import SPL_REFERENCES
 from ..features.embeddings import EMBEDDINGS
 from ..recovery.config import FRONTIER_CHOICES
@@ -43,11 +43,12 @@ from .options import (
 )
 
 AGENTS = ("random", "shortest", "heuristic", "neural", "stratxplore")
+STEP_HELP = "actions before an episode is stopped (default: the task's, 15 on R2R and 30 on R4R)"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parse(parser, argv)
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
@@ -71,6 +72,14 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     finally:
         sys.unraisablehook = previous
+
+
+def parse(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> argparse.Namespace:
+    """The parsed command line, with the defaults that depend on other options filled in."""
+    args = parser.parse_args(argv)
+    if getattr(args, "max_steps", 0) is None:  # the task's step limit where none was given
+        args.max_steps = STEP_LIMIT[args.dataset]
+    return args
 
 
 def _outputs(args) -> list[Path]:
@@ -139,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     _task_args(p)
     p.add_argument("--out", type=output_file, required=True, help="predictions file (leaderboard JSON)")
     p.add_argument("--seed", type=seed, default=0, help="seed of the random agent and of calibration sampling")
-    p.add_argument("--max-steps", type=positive_int, default=30, help="actions before an episode is stopped")
+    p.add_argument("--max-steps", type=positive_int, help=STEP_HELP)
     p.add_argument("--episodes", type=positive_int, help="only the split's first N episodes (a quick look)")
     p.add_argument("--recovery", action="store_true", help="wrap the agent's policy with the recovery module")
     p.add_argument("--released-variant", action="store_true",
@@ -190,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--splits", nargs="+", default=["val_seen", "val_unseen"], choices=["val_seen", "val_unseen"])
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm")
     p.add_argument("--released-variant", action="store_true")
-    p.add_argument("--max-steps", type=positive_int, default=15)
+    p.add_argument("--max-steps", type=positive_int, help=STEP_HELP)
     p.add_argument("--seed", type=seed, default=0, help="seed of the calibration sample")
     p.add_argument("--out", type=output_stem, help="writes OUT.md and OUT.json (default: results/recovery_study, or "
                                             "results/recovery_calibration with --calibrate)")
@@ -245,7 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--episodes", type=positive_int, default=None if dataset == "r2r" else 1000,
                        help="a fixed random sample of each split" + (" (default: all of it)" if dataset == "r2r" else
                             " (default: 1000; R4R val_unseen has 45,234)"))
-        p.add_argument("--max-steps", type=positive_int, default=15 if dataset == "r2r" else 30,
+        p.add_argument("--max-steps", type=positive_int, default=STEP_LIMIT[dataset],
                        help="actions before an episode is stopped")
         p.add_argument("--seed", type=seed, default=0, help="seed of the heuristic's calibration sample")
         p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
@@ -293,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
     _planner_args(p)
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--embedding", choices=EMBEDDINGS, default="minilm", help="for the heuristic agents")
-    p.add_argument("--max-steps", type=positive_int, default=15, help="actions before an episode is stopped")
+    p.add_argument("--max-steps", type=positive_int, help=STEP_HELP)
     p.add_argument("--episodes", type=positive_int, help="a fixed random sample of the split (default: all of it)")
     p.add_argument("--json", type=output_file, help="also write the table as JSON here")
     _switch_args(p)

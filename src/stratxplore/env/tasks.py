@@ -10,6 +10,8 @@ from ..data.source import DataSource
 from .graph import NavGraph
 
 DATASETS = ("r2r", "r4r")
+# Actions before an episode is stopped, per task: R4R's reference paths have 11 moves on average, R2R's 5.
+STEP_LIMIT = {"r2r": 15, "r4r": 30}
 
 
 def fixed_sample(pool: list[Episode], n: int | None) -> list[Episode]:
@@ -31,4 +33,4 @@ def load_task(dataset: str, split: str, source: DataSource, graphs: Mapping[str,
     return episodes(parse_paths(records, f"R4R {split} (generated)"))
 
 
-__all__ = ["DATASETS", "R2R_SPLITS", "load_task"]
+__all__ = ["DATASETS", "R2R_SPLITS", "STEP_LIMIT", "load_task"]
