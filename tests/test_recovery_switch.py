@@ -239,7 +239,7 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--episodes", "6",
+    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--first", "6",
                  "--thresholds", "0", "0.99", "--max-explorations", "1", "--out", str(out), "--quiet"]) == 0
     result = json.loads(out.with_suffix(".json").read_text())
     never, always = result["grid"]
@@ -282,7 +282,7 @@ def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_
     study = ["study", "recovery", "--calibrate", "--checkpoint", str(CHECKPOINT)]
     assert saves_switch(parse(study))
     assert not saves_switch(parse(study + ["--no-save"]))
-    assert not saves_switch(parse(study + ["--episodes", "6"]))
+    assert not saves_switch(parse(study + ["--first", "6"]))
 
 
 @pytest.mark.slow
@@ -290,7 +290,7 @@ def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_pa
     from stratxplore.cli.main import main
 
     out = tmp_path / "heuristic"
-    assert main(["study", "recovery", "--calibrate", "--episodes", "8", "--thresholds", "0", "0.4", "--out", str(out),
+    assert main(["study", "recovery", "--calibrate", "--first", "8", "--thresholds", "0", "0.4", "--out", str(out),
                  "--quiet"]) == 0
     result = json.loads(out.with_suffix(".json").read_text())
     # 2 candidate sets x 3 choices x 2 budgets x 2 thresholds, less the 6 that never fire (every candidate, 0)
@@ -313,7 +313,7 @@ def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--episodes", "6",
+    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--first", "6",
                  "--thresholds", "0.5", "--frontier-choice", "learned", "--frontier-train-episodes", "24",
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads(out.with_suffix(".json").read_text())
@@ -337,7 +337,7 @@ def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
     assert main(["study", "recovery", "--calibrate", "--dataset", "r4r", "--checkpoint", str(checkpoint),
-                 "--episodes", "3", "--unseen-episodes", "2", "--thresholds", "0", "--max-steps", "6",
+                 "--first", "3", "--unseen-episodes", "2", "--thresholds", "0", "--max-steps", "6",
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads(out.with_suffix(".json").read_text())
     assert result["dataset"] == "r4r" and result["unseen_episodes"] == 2 and result["max_steps"] == 6

@@ -149,7 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=output_file, required=True, help="predictions file (leaderboard JSON)")
     p.add_argument("--seed", type=seed, default=0, help="seed of the random agent and of calibration sampling")
     p.add_argument("--max-steps", type=positive_int, help=STEP_HELP)
-    p.add_argument("--episodes", type=positive_int, help="only the split's first N episodes (a quick look)")
+    p.add_argument("--episodes", type=positive_int, help="a fixed random sample of the split (default: all of it)")
     p.add_argument("--recovery", action="store_true", help="wrap the agent's policy with the recovery module")
     p.add_argument("--released-variant", action="store_true",
                    help="recovery with every difference of the authors' released code (docs/recovery.md)")
@@ -212,9 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spl-tolerance", type=non_negative_or_none, default="2", metavar="X|none",
                    help="choose only among thresholds whose val_seen SPL is at most X below the planner alone's "
                         "(default 2; none: by SR alone)")
-    p.add_argument("--episodes", type=positive_int,
-                   help="calibrate on the first N val_seen episodes only (a quick look; "
-                        "nothing is saved)")
+    p.add_argument("--first", type=positive_int, metavar="N",
+                   help="with --calibrate: calibrate on the first N val_seen episodes only, and report the first N of "
+                        "val_unseen (a quick look; nothing is saved)")
     p.add_argument("--no-save", dest="save", action="store_false",
                    help="with --calibrate on the whole of val_seen: write the report only, and leave the switch "
                         "saved beside the checkpoint as it is (a look at another frontier choice)")
@@ -600,11 +600,12 @@ def _needs_goals(args, agents) -> None:
 
 def _run(args) -> int:
     from ..data.io import write_json_atomic
+    from ..env.tasks import fixed_sample
     from ..eval.runner import run_agent
 
     _needs_goals(args, [args.agent])
     source, graphs = _context(args)
-    episodes = load_task(args.dataset, args.split, source, graphs)[:args.episodes]
+    episodes = fixed_sample(load_task(args.dataset, args.split, source, graphs), args.episodes)
     agent = _factory(args, source, graphs).make(args.agent)
     trajectories = run_agent(agent, episodes, graphs, max_steps=args.max_steps, progress=not args.quiet)
     write_json_atomic(args.out, trajectories)
@@ -671,7 +672,7 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     # (chosen on kidnaps by results/kidnap_relocated_sweep.sh; no calibration episode is relocated).
     relocation = split_settings({**load_recovery_settings(args.checkpoint), **factory.options.recovery_overrides})[1]
     base = factory.recovery_config(None)
-    seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
+    seen = load_task(args.dataset, "val_seen", source, graphs)[:args.first]
     scorer = None
     if base.frontier_choice == "learned" and base.frontier_weights is None:
         from ..experiments.frontier_learning import fit_frontier_scorer
@@ -691,14 +692,14 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
     if result["off"]:
         chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
     switch = switch_settings(chosen, relocation)
-    unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)
+    unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.first], args.unseen_episodes)
     alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all")  # never fires
     report = [{"row": label, "confidence_threshold": config.confidence_threshold,
                **wrapped_run(policy, policy.observations, config, unseen, graphs, args.max_steps,
                              progress=not args.quiet)}
               for label, config in (("the planner alone", alone), ("chosen", chosen))]
     result.update(dataset=args.dataset, chosen_on="val_seen", reported_on="val_unseen", report=report, switch=switch,
-                  checkpoint=str(args.checkpoint), episodes=args.episodes, unseen_episodes=len(unseen),
+                  checkpoint=str(args.checkpoint), episodes=args.first, unseen_episodes=len(unseen),
                   max_steps=args.max_steps, **({"frontier_scorer": scorer} if scorer else {}))
     table = calibration_markdown(result)
     print(table)
@@ -714,8 +715,8 @@ def _calibrate_recovery(args, source, graphs, factory) -> int:
 
 def saves_switch(args) -> bool:
     """Whether a planner's calibration saves its choice beside the checkpoint: only when it was chosen on the whole
-    of val_seen (not a quick look on ``--episodes``), and not told ``--no-save``."""
-    return args.episodes is None and args.save
+    of val_seen (not a quick look on ``--first``), and not told ``--no-save``."""
+    return args.first is None and args.save
 
 
 def _calibrate_heuristic_switch(args, source, graphs, factory) -> int:
@@ -725,13 +726,13 @@ def _calibrate_heuristic_switch(args, source, graphs, factory) -> int:
     from ..experiments.recovery_study import CALIBRATION_GRID, calibrate_heuristic_switch, switch_calibration_markdown
     from ..recovery import RecoveryConfig
 
-    seen = load_task(args.dataset, "val_seen", source, graphs)[:args.episodes]
-    unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.episodes], args.unseen_episodes)
+    seen = load_task(args.dataset, "val_seen", source, graphs)[:args.first]
+    unseen = fixed_sample(load_task(args.dataset, "val_unseen", source, graphs)[:args.first], args.unseen_episodes)
     result = calibrate_heuristic_switch(
         factory.make("heuristic").policy, factory.observations(), factory.recovery_config(None), seen, unseen, graphs,
         args.thresholds or CALIBRATION_GRID, args.max_steps, progress=not args.quiet,
         spl_tolerance=args.spl_tolerance)
-    result.update(dataset=args.dataset, episodes=args.episodes, max_steps=args.max_steps)
+    result.update(dataset=args.dataset, episodes=args.first, max_steps=args.max_steps)
     table = switch_calibration_markdown(result)
     print(table)
     out = args.out or Path("results/recovery_calibration_heuristic" + ("" if args.dataset == "r2r" else

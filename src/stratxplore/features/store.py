@@ -196,7 +196,7 @@ def _write_view_features(path: Path, keys, compute, attrs: dict, resume: bool, f
         done &= set(f.keys())
         todo = [k for k in keys if k not in done]
         for i, key in enumerate(tqdm(todo, desc="view features", unit="vp", disable=not progress)):
-            value = compute(key)
+            value = np.asarray(compute(key))
             if i % flush_every == 0:  # room for the rest of the build, then for each batch before it starts
                 _check_space(path, partial, value.nbytes, len(todo) - i if i == 0 else min(flush_every,
                                                                                            len(todo) - i))
