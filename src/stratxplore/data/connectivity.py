@@ -75,6 +75,10 @@ def _check_record(rec, i: int, n: int, where: str, seen: set[str]) -> None:
     if rec["image_id"] in seen:
         fail(f"duplicate image_id {rec['image_id']!r}")
     seen.add(rec["image_id"])
+    _check_values(rec, n, fail)
+
+
+def _check_values(rec: dict, n: int, fail) -> None:
     if not isinstance(rec["included"], bool):
         fail("'included' must be true or false")
     pose = rec["pose"]

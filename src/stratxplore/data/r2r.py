@@ -109,6 +109,14 @@ def _parse_path(rec, i: int, where: str) -> NavPath:
         fail("'path_id' must be an integer or a string")
     if not isinstance(rec["scan"], str) or not rec["scan"]:
         fail("'scan' must be a non-empty string")
+    _check_route(rec, fail)
+    path, heading, instructions, distance = rec["path"], rec["heading"], rec["instructions"], rec.get("distance")
+    return NavPath(rec["path_id"], rec["scan"], tuple(path), float(heading), tuple(instructions),
+                   None if distance is None else float(distance))
+
+
+def _check_route(rec: dict, fail) -> None:
+    """The path, heading, instructions and distance of a record."""
     path = rec["path"]
     if not isinstance(path, list) or not path or not all(isinstance(v, str) and v for v in path):
         fail("'path' must be a non-empty list of viewpoint ids")
@@ -121,8 +129,6 @@ def _parse_path(rec, i: int, where: str) -> NavPath:
     distance = rec.get("distance")
     if distance is not None and (not isinstance(distance, (int, float)) or not math.isfinite(distance) or distance < 0):
         fail("'distance' must be a non-negative number")
-    return NavPath(rec["path_id"], rec["scan"], tuple(path), float(heading), tuple(instructions),
-                   None if distance is None else float(distance))
 
 
 REVERIE_SPLITS = ("train", "val_seen", "val_unseen", "test")

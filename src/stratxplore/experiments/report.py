@@ -23,62 +23,68 @@ def markdown_to_html(text: str) -> str:
     paragraphs (hard-wrapped lines joined), `code` and **bold**."""
     out, block, kind = [], [], None  # the lines of the open block and its kind: table, code, list, paragraph
 
-    def inline(s: str) -> str:
-        s = html.escape(s)
-        s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
-        return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", s)
-
     def flush():
-        if kind == "table":
-            rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in block
-                    if not re.fullmatch(r"\|[\s:|-]+\|", line.strip())]
-            out.append("<table>" + "".join(
-                "<tr>" + "".join(f"<{'th' if i == 0 else 'td'}>{inline(c)}</{'th' if i == 0 else 'td'}>"
-                                 for c in row) + "</tr>" for i, row in enumerate(rows)) + "</table>")
-        elif kind == "code":
-            out.append("<pre><code>" + html.escape("\n".join(block)) + "</code></pre>")
-        elif kind == "list":
-            out.append("<ul>" + "".join(f"<li>{inline(item)}</li>" for item in block) + "</ul>")
-        elif kind == "paragraph":
-            out.append(f"<p>{inline(' '.join(block))}</p>")
+        if kind is not None and (block or kind == "code"):
+            out.append(_block_html(kind, block))
         block.clear()
 
     for line in text.splitlines():
         stripped = line.strip()
-        if kind == "code":
-            if stripped.startswith("```"):
-                flush()
-                kind = None
-            else:
-                block.append(line)
-            continue
-        if stripped.startswith("```"):
-            flush()
-            kind = "code"
+        fence = stripped.startswith("```")
+        if kind == "code" and not fence:
+            block.append(line)
             continue
         heading = re.match(r"(#{1,4}) (.*)", line)
-        if not stripped or heading:
+        if fence or not stripped or heading:  # a block ends (a fence opens or closes one)
             flush()
-            kind = None
+            kind = "code" if fence and kind != "code" else None
             if heading:
                 level = len(heading.group(1)) + 1
-                out.append(f"<h{level}>{inline(heading.group(2))}</h{level}>")
+                out.append(f"<h{level}>{_inline(heading.group(2))}</h{level}>")
             continue
-        if stripped.startswith("|"):
-            new_kind = "table"
-        elif stripped.startswith("- "):
-            new_kind = "list"
-        elif kind == "list" and line.startswith("  "):  # an item's continuation line
+        new_kind = _line_kind(line, kind)
+        if new_kind == "continuation":  # of a list item
             block[-1] += " " + stripped
             continue
-        else:
-            new_kind = "paragraph"
         if new_kind != kind:
             flush()
             kind = new_kind
         block.append(stripped[2:] if new_kind == "list" else stripped)
     flush()
     return "\n".join(out)
+
+
+def _line_kind(line: str, kind: str | None) -> str:
+    stripped = line.strip()
+    if stripped.startswith("|"):
+        return "table"
+    if stripped.startswith("- "):
+        return "list"
+    if kind == "list" and line.startswith("  "):
+        return "continuation"
+    return "paragraph"
+
+
+def _inline(s: str) -> str:
+    s = html.escape(s)
+    s = re.sub(r"`([^`]+)`", r"<code>\1</code>", s)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", s)
+
+
+def _block_html(kind: str, block: list[str]) -> str:
+    """One block's HTML: a table (its separator row left out, the first row the header), code, a list or a
+    paragraph."""
+    if kind == "table":
+        rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in block
+                if not re.fullmatch(r"\|[\s:|-]+\|", line.strip())]
+        return "<table>" + "".join(
+            "<tr>" + "".join(f"<{'th' if i == 0 else 'td'}>{_inline(c)}</{'th' if i == 0 else 'td'}>"
+                             for c in row) + "</tr>" for i, row in enumerate(rows)) + "</table>"
+    if kind == "code":
+        return "<pre><code>" + html.escape("\n".join(block)) + "</code></pre>"
+    if kind == "list":
+        return "<ul>" + "".join(f"<li>{_inline(item)}</li>" for item in block) + "</ul>"
+    return f"<p>{_inline(' '.join(block))}</p>"
 
 
 def load_checked(path: str | os.PathLike, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph]) -> list[dict]:

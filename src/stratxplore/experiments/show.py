@@ -104,36 +104,8 @@ def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGrap
     leap = (graph.node(kidnap["from"]), graph.node(kidnap["to"])) if kidnap else None
     jump = jump_leg(walked, graph, kidnap) if kidnap else None  # drawn as an arrow, not as a leg the agent walked
     for ax, floor in zip(axes[0], shown):
-        on = level == floor
-        rows, cols = np.nonzero(graph.navigable & on[:, None] & on[None, :])
-        for a, b in zip(rows, cols):
-            if a < b:
-                ax.plot(*xy[[a, b]].T, color="0.85", lw=0.8, zorder=1)
-        ax.scatter(*xy[on].T, s=8, color="0.6", zorder=2)
-        _path(ax, xy, [n for n in reference if level[n] == floor], "tab:green", 6, "reference", 3)
-        _path(ax, xy, walked, "tab:blue", 2.2, "agent", 4, level == floor, jump)
-        for k, n in enumerate(walked):
-            if level[n] == floor:
-                ax.annotate(str(k), xy[n], fontsize=6, color="tab:blue", xytext=(3, 3), textcoords="offset points")
-        for vid, score in frontiers.items():
-            n = graph.node(vid)
-            if level[n] == floor:
-                ax.scatter(*xy[n], s=60, facecolor="none", edgecolor="tab:orange", lw=1.5, zorder=5,
-                           marker="s" if vid in targets else "o")
-                ax.annotate(f"{score:.2f}", xy[n], fontsize=6, color="tab:orange", xytext=(4, -8),
-                            textcoords="offset points")
-        if leap:
-            a, b = leap
-            ax.annotate("", xy[b], xy[a], arrowprops=dict(arrowstyle="->", color="tab:red", lw=2, ls="--"), zorder=6)
-        start, goal = reference[0], reference[-1]
-        if level[start] == floor:
-            ax.scatter(*xy[start], s=120, marker="^", color="tab:green", edgecolor="k", zorder=7, label="start")
-        if level[goal] == floor:
-            ax.scatter(*xy[goal], s=220, marker="*", color="gold", edgecolor="k", zorder=7, label="goal")
-            ax.add_patch(plt.Circle(xy[goal], 3.0, color="gold", alpha=0.12, zorder=0))
-        ax.set_aspect("equal")
+        _draw_floor(ax, plt, graph, level == floor, xy, walked, reference, jump, frontiers, targets, leap)
         ax.set_title(f"{episode.scan}, floor {floor}", fontsize=9)
-        ax.tick_params(labelsize=7)
     handles, labels = axes[0][0].get_legend_handles_labels()
     if frontiers:
         handles.append(plt.Line2D([], [], marker="o", ls="", mfc="none", mec="tab:orange"))
@@ -152,6 +124,40 @@ def draw_episode(episode: Episode, record: Mapping, graphs: Mapping[str, NavGrap
     atomic_write(out, lambda f: fig.savefig(f, format="png", dpi=DPI), binary=True)
     plt.close(fig)
     return metrics
+
+
+
+def _draw_floor(ax, plt, graph: NavGraph, on: np.ndarray, xy: np.ndarray, walked, reference, jump, frontiers,
+                targets, leap) -> None:
+    """One floor's panel: the graph, the reference and the agent's path, the frontiers weighed, the kidnap."""
+    rows, cols = np.nonzero(graph.navigable & on[:, None] & on[None, :])
+    for a, b in zip(rows, cols):
+        if a < b:
+            ax.plot(*xy[[a, b]].T, color="0.85", lw=0.8, zorder=1)
+    ax.scatter(*xy[on].T, s=8, color="0.6", zorder=2)
+    _path(ax, xy, [n for n in reference if on[n]], "tab:green", 6, "reference", 3)
+    _path(ax, xy, walked, "tab:blue", 2.2, "agent", 4, on, jump)
+    for k, n in enumerate(walked):
+        if on[n]:
+            ax.annotate(str(k), xy[n], fontsize=6, color="tab:blue", xytext=(3, 3), textcoords="offset points")
+    for vid, score in frontiers.items():
+        n = graph.node(vid)
+        if on[n]:
+            ax.scatter(*xy[n], s=60, facecolor="none", edgecolor="tab:orange", lw=1.5, zorder=5,
+                       marker="s" if vid in targets else "o")
+            ax.annotate(f"{score:.2f}", xy[n], fontsize=6, color="tab:orange", xytext=(4, -8),
+                        textcoords="offset points")
+    if leap:
+        a, b = leap
+        ax.annotate("", xy[b], xy[a], arrowprops=dict(arrowstyle="->", color="tab:red", lw=2, ls="--"), zorder=6)
+    start, goal = reference[0], reference[-1]
+    if on[start]:
+        ax.scatter(*xy[start], s=120, marker="^", color="tab:green", edgecolor="k", zorder=7, label="start")
+    if on[goal]:
+        ax.scatter(*xy[goal], s=220, marker="*", color="gold", edgecolor="k", zorder=7, label="goal")
+        ax.add_patch(plt.Circle(xy[goal], 3.0, color="gold", alpha=0.12, zorder=0))
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=7)
 
 
 def _path(ax, xy, nodes, color, width, label, z, keep=None, gap_after=None):

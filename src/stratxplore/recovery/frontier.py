@@ -117,13 +117,7 @@ def _alignments(memory, entities, start, candidates, knowledge, aligned, config)
         return out
     # Every visited node on the paths to the aligned frontiers, parents first (nearer the start), then one batch
     # of Euclidean costs against the entities.
-    needed = set()
-    for i in targets:
-        v = candidates[i]
-        while v != start and parent[v] not in needed:
-            v = parent[v]
-            needed.add(v)
-    prefix = sorted(needed, key=dist.__getitem__)
+    prefix = _path_prefix([candidates[i] for i in targets], start, parent, dist)
     index = {v: k for k, v in enumerate(prefix)}
     vectors = np.array([memory.knowledge(v) for v in prefix] + [knowledge[i] for i in targets])
     vectors = vectors.reshape(len(vectors), -1)
@@ -149,3 +143,14 @@ def _alignments(memory, entities, start, candidates, knowledge, aligned, config)
         last = dtw_next_row(above[0], costs[len(prefix) + k])
         out[i] = alignment_score(float(last[-1]), above[1] + 1, len(entities), plus_one)
     return out
+
+
+def _path_prefix(frontiers, start, parent, dist) -> list:
+    """The visited nodes on the known shortest paths from ``start`` to ``frontiers``, nearest the start first (so
+    parents come before their children)."""
+    needed = set()
+    for v in frontiers:
+        while v != start and parent[v] not in needed:
+            v = parent[v]
+            needed.add(v)
+    return sorted(needed, key=dist.__getitem__)
