@@ -11,7 +11,7 @@ model:
   dropout: 0.1
   feature_dim: 385
   local_branch: panorama
-  max_steps: 20
+  step_embeddings: 20
   text: minilm
   freeze_text: true
 embedding: minilm

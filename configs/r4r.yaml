@@ -12,7 +12,7 @@ model:
   dropout: 0.1
   feature_dim: 385
   local_branch: panorama
-  max_steps: 20
+  step_embeddings: 20
   text: minilm
   freeze_text: true
   text_adapter_layers: 1

@@ -417,3 +417,18 @@ def test_a_killed_writer_leaves_its_output_free(tmp_path):
     with exclusive(out):
         write_json_atomic(out, [1])
     assert json.loads(out.read_text()) == [1] and not lock_path(out).exists()
+
+
+def test_a_renamed_model_field_reads_by_its_old_name_in_files_and_checkpoints(tmp_path):
+    from stratxplore.model.config import ModelConfig
+    from stratxplore.train.config import load_config
+
+    old = tmp_path / "old.yaml"
+    old.write_text((ROOT / "configs" / "tiny.yaml").read_text())
+    config = load_config(old)
+    text = old.read_text().replace("model:\n", "model:\n  max_steps: 12\n", 1)
+    old.write_text(text)
+    assert load_config(old).model.step_embeddings == 12 and config.model.step_embeddings == 20
+    assert ModelConfig.saved({"max_steps": 7}).step_embeddings == 7
+    with pytest.raises(ValueError, match="model.max_steps is the old name of model.step_embeddings"):
+        ModelConfig.read({"max_steps": 7, "step_embeddings": 8})

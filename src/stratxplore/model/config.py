@@ -6,6 +6,8 @@ from ..data.fields import check_fields, check_ranges
 # Fields added after the first released checkpoints, with the values that reproduce them: a saved configuration
 # without one of these fields was trained without it.
 LEGACY = {"geometry": False, "confidence_input": "local", "revisit": False}
+# Fields renamed since, by their old names: a saved configuration or a YAML file with the old name still reads.
+RENAMED = {"max_steps": "step_embeddings"}
 
 
 @dataclass(frozen=True)
@@ -21,7 +23,7 @@ class ModelConfig:
     feature_dim: int = 385  # per-view feature size (object embedding + coverage)
     local_branch: Literal["panorama", "bev", "objects"] = "panorama"  # the local branch's context tokens
     bev_cells: int = 441  # 21 x 21
-    max_steps: int = 20  # step embeddings
+    step_embeddings: int = 20  # steps told apart by the step embeddings (later ones share the last)
     text: Literal["minilm", "scratch"] = "minilm"  # scratch: a small random BERT (tests, ablations)
     text_dim: int = 384
     text_layers: int = 6  # used by "scratch" only; MiniLM has 6
@@ -44,7 +46,7 @@ class ModelConfig:
 
     def __post_init__(self):
         check_fields(self, "model.")
-        check_ranges(self, "model.", at_least_1=("hidden", "heads", "feature_dim", "bev_cells", "max_steps",
+        check_ranges(self, "model.", at_least_1=("hidden", "heads", "feature_dim", "bev_cells", "step_embeddings",
                                                  "text_dim", "text_layers", "vocab_size"),
                      at_least_0=("global_layers", "local_layers", "text_adapter_layers", "mrc_classes", "og_dim"),
                      fractions=("dropout", "feature_dropout"))
@@ -52,9 +54,14 @@ class ModelConfig:
             raise ValueError(f"model.hidden ({self.hidden}) must be a multiple of model.heads ({self.heads})")
 
     @classmethod
+    def read(cls, fields: dict) -> "ModelConfig":
+        """A configuration from a file: fields by their current names or their ``RENAMED`` old ones."""
+        return cls(**renamed(fields))
+
+    @classmethod
     def saved(cls, fields: dict) -> "ModelConfig":
         """The configuration a checkpoint was saved with (absent fields take their ``LEGACY`` values)."""
-        return cls(**{**LEGACY, **fields})
+        return cls(**{**LEGACY, **renamed(fields)})
 
     @property
     def pose_dim(self) -> int:
@@ -63,3 +70,11 @@ class ModelConfig:
     @property
     def angle_dim(self) -> int:
         return 8 if self.geometry else 4
+
+
+def renamed(fields: dict) -> dict:
+    """``fields`` with every old name of ``RENAMED`` given its new one (both at once is an error)."""
+    both = [old for old, new in RENAMED.items() if old in fields and new in fields]
+    if both:
+        raise ValueError(f"model.{both[0]} is the old name of model.{RENAMED[both[0]]}: give one of them")
+    return {RENAMED.get(k, k): v for k, v in fields.items()}

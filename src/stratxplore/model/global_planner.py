@@ -21,17 +21,17 @@ class GlobalPlanner(nn.Module):
         h = config.hidden
         self.feat = nn.Sequential(Linear(config.feature_dim, h), nn.LayerNorm(h))
         self.pose = nn.Sequential(Linear(config.pose_dim, h), nn.LayerNorm(h))
-        self.step = nn.Embedding(config.max_steps + 2, h)
+        self.step = nn.Embedding(config.step_embeddings + 2, h)
         self.kind = nn.Embedding(3, h)  # stop, visited, frontier
         self.gasa = nn.Sequential(Linear(1, config.heads), nn.Tanh(), Linear(config.heads, config.heads))
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.global_layers))
-        self.max_steps = config.max_steps
+        self.step_embeddings = config.step_embeddings
 
     def forward(self, feats, pose, step, kind, mask, dist, words: Instructions):
         """feats (B, N, F), pose (B, N, 5 or 8), step (B, N), kind (B, N), mask (B, N), dist (B, N, N) metres,
         ``words`` the rows' instructions -> G (B, N, H)."""
-        visited_at = self.step(step.clamp(max=self.max_steps + 1))
+        visited_at = self.step(step.clamp(max=self.step_embeddings + 1))
         x = map_distinct(self.feat, feats) + self.pose(pose) + visited_at + self.kind(kind)
         bias = self.graph_bias(dist)  # (B, heads, N, N)
         for layer in self.layers:

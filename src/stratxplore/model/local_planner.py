@@ -22,8 +22,8 @@ class LocalPlanner(nn.Module):
         self.feat = nn.Sequential(Linear(config.feature_dim, h), nn.LayerNorm(h))
         self.angle = nn.Sequential(Linear(config.angle_dim, h), nn.LayerNorm(h))
         self.kind = nn.Embedding(3, h)  # stop, candidate, context
-        self.step = nn.Embedding(config.max_steps + 2, h) if config.geometry else None
-        self.max_steps = config.max_steps
+        self.step = nn.Embedding(config.step_embeddings + 2, h) if config.geometry else None
+        self.step_embeddings = config.step_embeddings
         self.layers = nn.ModuleList(CrossModalLayer(h, config.heads, config.dropout)
                                     for _ in range(config.local_layers))
 
@@ -36,7 +36,7 @@ class LocalPlanner(nn.Module):
         feat_rows = distinct(feats.reshape(-1, feats.shape[-1]))
         angle_rows = distinct(angle.reshape(-1, angle.shape[-1]))
         x = map_distinct(self.feat, feats, feat_rows) + map_distinct(self.angle, angle, angle_rows) + self.kind(kind)
-        steps = None if self.step is None else step.clamp(max=self.max_steps + 1)
+        steps = None if self.step is None else step.clamp(max=self.step_embeddings + 1)
         if steps is not None:
             x = x + self.step(steps)[:, None]
         updated = None if queries is None else mask[:, :queries] & (kind[:, :queries] < 2)  # (B, Q)
@@ -47,7 +47,7 @@ class LocalPlanner(nn.Module):
         if updated is not None and len(self.layers) == 1 and not feats.requires_grad:
             alike = (feat_rows[1] * len(angle_rows[0]) + angle_rows[1]).view(kind.shape) * 3 + kind  # (B, T)
             if steps is not None:
-                alike = alike * (self.max_steps + 2) + steps[:, None]
+                alike = alike * (self.step_embeddings + 2) + steps[:, None]
         for i, layer in enumerate(self.layers):
             last = i == len(self.layers) - 1
             x = layer(x, mask, words, queries=updated if last else None, alike=alike)

@@ -127,7 +127,7 @@ def from_dict(raw: dict, where: str = "config", saved: bool = False) -> TrainCon
     """``saved``: read from a checkpoint, where absent model fields take their legacy values."""
     try:
         fields = raw.get("model", {})
-        model = ModelConfig.saved(fields) if saved else ModelConfig(**fields)
+        model = ModelConfig.saved(fields) if saved else ModelConfig.read(fields)
         rest = {k: v for k, v in raw.items() if k != "model" and not (saved and k in REMOVED)}
         if isinstance(rest.get("val_splits"), list):  # YAML's list (a string stays one, and is refused)
             rest["val_splits"] = tuple(rest["val_splits"])
