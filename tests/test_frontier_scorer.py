@@ -75,9 +75,12 @@ def test_frontier_weights_from_json_are_a_tuple_of_the_right_length():
 def test_learned_weights_travel_with_the_switch_settings_beside_the_checkpoint(tmp_path):
     from dataclasses import replace
 
-    from stratxplore.agents.recovery_agent import load_recovery_settings, save_recovery_settings
+    from stratxplore.agents.recovery_agent import load_recovery_settings, save_recovery_settings, split_settings
+    from stratxplore.recovery import RelocationConfig
 
     config = RecoveryConfig(confidence_threshold=0.2, frontier_choice="learned",
                             frontier_weights=tuple(np.linspace(-1, 1, len(LEARNED_FEATURES))))
-    save_recovery_settings(tmp_path / "run.weights.pt", config)
-    assert replace(RecoveryConfig(), **load_recovery_settings(tmp_path / "run.weights.pt")) == config
+    relocation = RelocationConfig(return_steps=2, return_threshold=0.7)
+    save_recovery_settings(tmp_path / "run.weights.pt", config, relocation)
+    own, read = split_settings(load_recovery_settings(tmp_path / "run.weights.pt"))
+    assert replace(RecoveryConfig(), **own) == config and read == relocation
