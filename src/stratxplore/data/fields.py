@@ -71,7 +71,7 @@ def _union(value, args) -> str | None:
 def _items(value, item) -> str | None:
     if not isinstance(value, (tuple, list)):
         return "a list"
-    problem = next((_mismatch(v, item) for v in value if _mismatch(v, item) is not None), None)
+    problem = next((p for p in (_mismatch(v, item) for v in value) if p is not None), None)
     return None if problem is None else f"a list, each {problem}"
 
 

@@ -4,7 +4,7 @@ authors' released code differs (docs/recovery.md has the table)."""
 from dataclasses import dataclass
 from typing import Literal
 
-from ..data.fields import check_fields
+from ..data.fields import check_fields, check_ranges
 
 SCORES = ("action", "recency", "novelty", "alignment")  # S_act, S_recency, S_novel, S_align
 FRONTIER_CHOICES = ("score", "random", "nearest", "confidence", "planner", "learned")
@@ -53,19 +53,12 @@ class RecoveryConfig:
     seed: int = 0  # of frontier_choice="random", mixed with the episode's start
 
     def __post_init__(self):
-        if self.frontier_weights is not None and isinstance(self.frontier_weights, list):  # a JSON list: hashable
-            object.__setattr__(self, "frontier_weights", tuple(self.frontier_weights))
-        if isinstance(self.dropped_scores, list):
-            object.__setattr__(self, "dropped_scores", tuple(self.dropped_scores))
+        for name in ("frontier_weights", "dropped_scores"):  # a JSON list becomes a tuple: the config stays hashable
+            if isinstance(getattr(self, name), list):
+                object.__setattr__(self, name, tuple(getattr(self, name)))
         check_fields(self)  # types, finite floats, the allowed values of every Literal
-        if not 0 <= self.confidence_threshold <= 1:
-            raise ValueError(f"confidence_threshold must be in [0, 1], got {self.confidence_threshold}")
-        if self.stop_threshold is not None and not 0 <= self.stop_threshold <= 1:
-            raise ValueError(f"stop_threshold must be in [0, 1] or None, got {self.stop_threshold}")
-        if self.gamma < 0 or self.novelty_cap < 1 or self.novelty_gate < 0 or self.decayed_action_min < 0:
-            raise ValueError("gamma, novelty_gate and decayed_action_min must be >= 0 and novelty_cap >= 1")
-        if (self.max_explorations is not None and self.max_explorations < 0) or self.cooldown < 0:
-            raise ValueError("max_explorations and cooldown must be >= 0")
+        check_ranges(self, fractions=("confidence_threshold", "stop_threshold"), at_least_1=("novelty_cap",),
+                     at_least_0=("gamma", "novelty_gate", "decayed_action_min", "max_explorations", "cooldown"))
         if self.frontier_weights is not None:
             object.__setattr__(self, "frontier_weights", tuple(float(w) for w in self.frontier_weights))
             if len(self.frontier_weights) != len(LEARNED_FEATURES):
