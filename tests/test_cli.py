@@ -106,21 +106,23 @@ def test_run_heuristic_with_recovery_and_the_study(tmp_path, capsys):
     study = tmp_path / "study"
     assert main(["study", "recovery", "--splits", "val_seen", "--embedding", "glove", "--out", str(study),
                  "--quiet"]) == 0
-    results = json.loads(study.with_suffix(".json").read_text())["results"]["val_seen"]
+    results = json.loads((study / "result.json").read_text())["results"]["val_seen"]
     assert set(results) == {"without_recovery", "with_recovery", "switch"}
-    assert "| val_seen | yes |" in study.with_suffix(".md").read_text()
+    assert "| val_seen | yes |" in (study / "table.md").read_text()
 
 
 @pytest.mark.slow
 def test_the_recovery_study_runs_with_the_switch_flags_given(tmp_path, monkeypatch):
-    """`study recovery --confidence-threshold ...` once ran the paper's switch whatever the flags said."""
+    """`study recovery --switch confidence_threshold=...` (once its own flags) once ran the paper's switch whatever
+    the flags said."""
     from stratxplore.experiments import recovery_study
 
     seen = []
     monkeypatch.setattr(recovery_study, "recovery_study", lambda *args, **kw: seen.append(args[4]) or {})
     monkeypatch.setattr(recovery_study, "study_markdown", lambda results: "")
-    assert main(["study", "recovery", "--splits", "val_seen", "--embedding", "glove", "--confidence-threshold", "0.3",
-                 "--switch-candidates", "unvisited", "--out", str(tmp_path / "study"), "--quiet"]) == 0
+    assert main(["study", "recovery", "--splits", "val_seen", "--embedding", "glove", "--switch",
+                 "confidence_threshold=0.3", "switch_candidates=unvisited", "--out", str(tmp_path / "study"),
+                 "--quiet"]) == 0
     assert seen[0].confidence_threshold == 0.3 and seen[0].switch_candidates == "unvisited"
 
 
@@ -165,7 +167,7 @@ def test_train_run_and_resume_commands(tmp_path, capsys):
            "--episodes", "4", "--out", str(pred), "--quiet"]
     assert main(run) == 0
     assert f"planner: opening prior 0.7 (saved in {out / 'best.policy.json'})" in capsys.readouterr().out
-    assert main([*run, "--opening-prior", "0"]) == 0
+    assert main([*run, "--planner", "opening_prior=0"]) == 0
     assert "planner: opening prior 0.0\n" in capsys.readouterr().out
     assert main(["run", "--agent", "neural", "--split", "val_seen", "--out", str(pred)]) == 1
     assert "need a checkpoint (--checkpoint)" in capsys.readouterr().err
@@ -179,8 +181,8 @@ def test_the_paper_table_studies(tmp_path, capsys, dataset):
     out = tmp_path / dataset
     assert main(["study", dataset, "--agents", "random", "shortest", "--episodes", "5", "--embedding", "glove",
                  "--out", str(out), "--quiet"]) == 0
-    table = out.with_suffix(".md").read_text()
-    saved = json.loads(out.with_suffix(".json").read_text())
+    table = (out / "table.md").read_text()
+    saved = json.loads((out / "result.json").read_text())
     results = saved["results"]
     assert set(results) == {"val_seen", "val_unseen"} and saved["max_steps"] == (15 if dataset == "r2r" else 30)
     assert results["val_seen"]["shortest"]["sr"] == 100 and results["val_unseen"]["random"]["episodes"] == 5
@@ -197,10 +199,11 @@ def test_the_step_limit_is_the_tasks_unless_given():
     from stratxplore.cli.main import build_parser, parse
 
     def limit(*argv):
-        return parse(build_parser(), list(argv)).max_steps
+        args = parse(build_parser(), list(argv))
+        return args.built.agents.max_steps if hasattr(args, "built") else args.max_steps
 
     for command in (["run", "--agent", "random", "--split", "val_seen", "--out", "p.json"], ["compare"],
-                    ["study", "recovery"]):
+                    ["study", "recovery"], ["study", "calibrate"]):
         assert limit(*command) == 15 and limit(*command, "--dataset", "r4r") == 30
         assert limit(*command, "--dataset", "r4r", "--max-steps", "7") == 7
     assert limit("study", "r4r") == 30 and limit("study", "kidnap") == 15

@@ -213,7 +213,7 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
     r4r = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, dataset="r4r"))
     assert r4r.recovery_config("heuristic") == RecoveryConfig(**HEURISTIC_SWITCH["r4r"])
     assert factory.recovery_config(None) == RecoveryConfig()
-    given = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, recovery_overrides={
+    given = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, switch={
         "confidence_threshold": 0.7}))
     assert given.recovery_config("neural") == RecoveryConfig(confidence_threshold=0.7, max_explorations=1)
     assert given.recovery_config("heuristic") == RecoveryConfig(**{**HEURISTIC_SWITCH["r2r"],
@@ -239,9 +239,9 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--first", "6",
-                 "--thresholds", "0", "0.99", "--max-explorations", "1", "--out", str(out), "--quiet"]) == 0
-    result = json.loads(out.with_suffix(".json").read_text())
+    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--first", "6",
+                 "--thresholds", "0", "0.99", "--switch", "max_explorations=1", "--out", str(out), "--quiet"]) == 0
+    result = json.loads((out / "result.json").read_text())
     never, always = result["grid"]
     assert never["confidence_threshold"] == 0 and never["fired_pct"] == 0
     assert always["explorations_per_episode"] <= 1
@@ -252,37 +252,49 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert all(result["switch"][k] == saved.get(k, defaults[k]) for k in RELOCATED_FIELDS)
     assert [r["row"] for r in result["report"]] == ["the planner alone", "chosen"]
     assert result["report"][0]["fired_pct"] == 0 and result["report"][1]["confidence_threshold"] == result["chosen"]
-    assert "c_thresh" in out.with_suffix(".md").read_text()
+    assert "c_thresh" in (out / "table.md").read_text()
     assert "saved the switch settings" not in capsys.readouterr().out  # a quick look (--episodes) saves nothing
     assert not (tmp_path / "default.recovery.json").exists()
 
 
-def test_the_relocated_switch_flags_take_a_number_or_none(capsys):
-    from stratxplore.cli.main import _switch_overrides, build_parser
+def test_switch_settings_on_the_command_line_are_typed_by_their_config(capsys):
+    """``--switch KEY=VALUE``: each value as RecoveryConfig or RelocationConfig holds it ("none" is None, a whole
+    number given for a float is a float); a wrong key or value is the parser's one line naming the setting."""
+    from stratxplore.cli.main import build_parser, parse
 
-    def overrides(*flags):
-        return _switch_overrides(build_parser().parse_args(["study", "kidnap", "--checkpoint", str(CHECKPOINT),
-                                                            *flags]))
+    def switch(*settings):
+        argv = ["study", "kidnap", "--checkpoint", str(CHECKPOINT)] + (["--switch", *settings] if settings else [])
+        return dict(parse(build_parser(), argv).built.agents.switch)
 
-    assert overrides() == {}
-    assert overrides("--relocated-threshold", "none", "--relocated-stop-threshold", "0.1") == {
+    assert switch() == {}
+    assert switch("relocated_threshold=none", "relocated_stop_threshold=0.1") == {
         "relocated_threshold": None, "relocated_stop_threshold": 0.1}
-    assert overrides("--no-relocated-explores") == {"relocated_explores": False}
-    assert overrides("--relocated-return-steps", "2", "--relocated-return-threshold", "0.7") == {
-        "relocated_return_steps": 2, "relocated_return_threshold": 0.7}
-    with pytest.raises(SystemExit):
-        overrides("--relocated-threshold", "half")
-    assert "argument --relocated-threshold: must be a number, got 'half'" in capsys.readouterr().err
+    assert switch("relocated_explores=false") == {"relocated_explores": False}
+    both = switch("relocated_return_steps=2", "relocated_return_threshold=1", "confidence_threshold=0")
+    assert both == {"relocated_return_steps": 2, "relocated_return_threshold": 1.0, "confidence_threshold": 0.0}
+    assert all(type(both[k]) is float for k in ("relocated_return_threshold", "confidence_threshold"))
+    assert switch("max_explorations=none", "frontier_choice=nearest") == {"max_explorations": None,
+                                                                          "frontier_choice": "nearest"}
+    for bad, words in (("relocated_threshold=half", "relocated_threshold must be a number or null, got 'half'"),
+                       ("confidence_threshold=1.5", "confidence_threshold must be in [0, 1], got 1.5"),
+                       ("cooldown=1.5", "cooldown must be a whole number"),
+                       ("frontier_choice=best", "frontier_choice must be one of"),
+                       ("threshold=0.5", "must be KEY=VALUE with KEY one of confidence_threshold,"),
+                       ("confidence_threshold", "must be KEY=VALUE")):
+        with pytest.raises(SystemExit):
+            switch(bad)
+        assert f"argument --switch: {words}" in capsys.readouterr().err
 
 
 def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_not_told_no_save():
-    from stratxplore.cli.main import build_parser, saves_switch
+    from stratxplore.cli.main import build_parser, parse
 
-    parse = build_parser().parse_args
-    study = ["study", "recovery", "--calibrate", "--checkpoint", str(CHECKPOINT)]
-    assert saves_switch(parse(study))
-    assert not saves_switch(parse(study + ["--no-save"]))
-    assert not saves_switch(parse(study + ["--first", "6"]))
+    def saves(*flags):
+        return parse(build_parser(), ["study", "calibrate", "--checkpoint", str(CHECKPOINT), *flags]).built.saves
+
+    assert saves()
+    assert not saves("--no-save")
+    assert not saves("--first", "6")
 
 
 @pytest.mark.slow
@@ -290,9 +302,9 @@ def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_pa
     from stratxplore.cli.main import main
 
     out = tmp_path / "heuristic"
-    assert main(["study", "recovery", "--calibrate", "--first", "8", "--thresholds", "0", "0.4", "--out", str(out),
+    assert main(["study", "calibrate", "--first", "8", "--thresholds", "0", "0.4", "--out", str(out),
                  "--quiet"]) == 0
-    result = json.loads(out.with_suffix(".json").read_text())
+    result = json.loads((out / "result.json").read_text())
     # 2 candidate sets x 3 choices x 2 budgets x 2 thresholds, less the 6 that never fire (every candidate, 0)
     assert len(result["grid"]) == 18 and result["policy"] == "heuristic"
     assert {r["frontier_choice"] for r in result["grid"]} == {"score", "nearest", "confidence"}
@@ -301,7 +313,7 @@ def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_pa
     assert all(r["episodes"] == 8 for r in result["grid"] + result["report"])
     assert result["report"][0]["fired_pct"] == 0.0  # the policy alone never explores
     printed = capsys.readouterr().out
-    assert "HEURISTIC_SWITCH" in printed and "| val_unseen, chosen |" in out.with_suffix(".md").read_text()
+    assert "HEURISTIC_SWITCH" in printed and "| val_unseen, chosen |" in (out / "table.md").read_text()
 
 
 @pytest.mark.slow
@@ -313,10 +325,10 @@ def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "recovery", "--calibrate", "--checkpoint", str(checkpoint), "--first", "6",
-                 "--thresholds", "0.5", "--frontier-choice", "learned", "--frontier-train-episodes", "24",
+    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--first", "6",
+                 "--thresholds", "0.5", "--switch", "frontier_choice=learned", "--frontier-train-episodes", "24",
                  "--out", str(out), "--quiet"]) == 0
-    result = json.loads(out.with_suffix(".json").read_text())
+    result = json.loads((out / "result.json").read_text())
     scorer = result["frontier_scorer"]
     assert scorer["train"]["decisions"] > 0 and scorer["train_episodes"] == 24
     assert result["switch"]["frontier_choice"] == "learned"
@@ -325,7 +337,7 @@ def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_
     # The fit picks the frontier closest to the goal on its own decisions at least as often as the paper's S does.
     assert scorer["train"]["learned"]["picks_closest"] >= scorer["train"]["score"]["picks_closest"]
     assert "frontier scorer: picks the frontier closest to the goal" in capsys.readouterr().out
-    assert "The learned frontier choice" in out.with_suffix(".md").read_text()
+    assert "The learned frontier choice" in (out / "table.md").read_text()
 
 
 @pytest.mark.slow
@@ -336,13 +348,13 @@ def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "recovery", "--calibrate", "--dataset", "r4r", "--checkpoint", str(checkpoint),
+    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", str(checkpoint),
                  "--first", "3", "--unseen-episodes", "2", "--thresholds", "0", "--max-steps", "6",
                  "--out", str(out), "--quiet"]) == 0
-    result = json.loads(out.with_suffix(".json").read_text())
+    result = json.loads((out / "result.json").read_text())
     assert result["dataset"] == "r4r" and result["unseen_episodes"] == 2 and result["max_steps"] == 6
     assert [r["episodes"] for r in result["grid"] + result["report"]] == [3, 2, 2]
-    assert "Chosen on R4R val_seen" in out.with_suffix(".md").read_text()
+    assert "Chosen on R4R val_seen" in (out / "table.md").read_text()
 
 
 @pytest.mark.slow

@@ -64,7 +64,8 @@ def test_every_picture_of_the_report_loads_and_every_table_shows(report):
     shown = in_browser(report)
     assert shown["title"] == "stratxplore results"
     assert len(shown["images"]) >= 4 and all(i["loaded"] and i["drawn"] for i in shown["images"]), shown["images"]
-    tables = sum(len(re.findall(r"^\|[-:| ]+\|$", p.read_text(), re.M)) for p in (ROOT / "results").glob("*.md"))
+    tables = sum(len(re.findall(r"^\|[-:| ]+\|$", p.read_text(), re.M)) for p in
+                 [ROOT / "results" / "INDEX.md", *(ROOT / "results").glob("*/table.md")])
     assert len(shown["tables"]) == tables  # one per Markdown table of the results
     assert all(t["drawn"] and t["rows"] >= 2 for t in shown["tables"])
 

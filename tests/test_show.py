@@ -68,7 +68,8 @@ def test_the_report_links_only_to_files_it_wrote(tmp_path, val_seen, graphs):
     episodes = val_seen[:6]
     results = tmp_path / "results"
     (results / "default").mkdir(parents=True)
-    (results / "README.md").write_text("| agent | SR |\n|---|---:|\n| x | 1 |\n")
+    (results / "x").mkdir()
+    (results / "x" / "table.md").write_text("| agent | SR |\n|---|---:|\n| x | 1 |\n")
     planner = [{"instr_id": ep.instr_id, "trajectory": [[ep.start, 0, 0]]} for ep in episodes]
     wrapped = [{"instr_id": ep.instr_id, "trajectory": [[v, 0, 0] for v in ep.path], "recovery": [
         {"step": 0, "target": ep.path[1], "route": [ep.path[1]], "frontiers": []}]} for ep in episodes[:3]]

@@ -100,11 +100,12 @@ def test_the_planner_study_of_the_train_split_reports_its_states_once():
 
 @pytest.mark.slow
 def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
-    out = tmp_path / "planner.json"
+    out = tmp_path / "planner"
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
-                 "--train-episodes", "3", "--json", str(out), "--quiet"]) == 0
+                 "--train-episodes", "3", "--out", str(out), "--quiet"]) == 0
     assert "teacher-forced step accuracy" in capsys.readouterr().out
-    planner = json.loads(out.read_text())
+    assert "teacher-forced step accuracy" in (out / "table.md").read_text()
+    planner = json.loads((out / "result.json").read_text())
     tf = planner["teacher_forced_accuracy"]
     assert tf["val_seen"]["states"] >= 6 * 4 and tf["train"]["states"] >= 3 * 4  # R2R paths have 4+ moves
     assert sum(v["states"] for v in planner["by_direction"].values()) == tf["val_seen"]["states"]
@@ -117,14 +118,14 @@ def test_study_commands_on_a_few_real_episodes(tmp_path, capsys):
     assert 0 <= planner["first_step_without_views"] <= 1 and 0 <= planner["first_step_averaged"] <= 1
     assert 0 <= planner["left_right_swap"]["states"] <= planner["by_direction"]["side"]["states"]
     assert main(["study", "planner", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
-                 "--train-episodes", "3", "--max-steps", "1", "--mirror-ensemble", "--json", str(out),
-                 "--quiet"]) == 0
-    assert json.loads(out.read_text())["first_step"]["states"] == 6
+                 "--train-episodes", "3", "--max-steps", "1", "--planner", "mirror_ensemble=true", "--out",
+                 str(out), "--quiet"]) == 0
+    assert json.loads((out / "result.json").read_text())["first_step"]["states"] == 6
 
-    out, png = tmp_path / "confidence.json", tmp_path / "reliability.png"
+    out = tmp_path / "confidence"
     assert main(["study", "confidence", "--checkpoint", str(CHECKPOINT), "--split", "val_seen", "--episodes", "6",
-                 "--json", str(out), "--png", str(png), "--quiet"]) == 0
-    confidence = json.loads(out.read_text())
+                 "--out", str(out), "--quiet"]) == 0
+    confidence, png = json.loads((out / "result.json").read_text()), out / "reliability.png"
     auc = confidence["auc_on_course"]
     assert confidence["steps"] >= 6 and (auc is None or 0 <= auc <= 1)
     assert sum(r["steps"] for r in confidence["reliability"]) == confidence["steps"]

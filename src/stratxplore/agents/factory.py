@@ -10,6 +10,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..data.errors import DataError
+from ..data.fields import check_fields, check_ranges
 from ..data.source import DataSource
 from ..env.graph import GraphStore
 from ..env.tasks import load_task
@@ -22,27 +23,38 @@ NEEDS_CHECKPOINT = ("neural", "stratxplore")
 
 
 @dataclass(frozen=True)
+class PlannerOptions:
+    """How the trained planner acts at inference, beyond its weights (each measured in docs/training.md)."""
+
+    # DUET's end: an episode that reaches its move budget ends at its most stop-worthy visited node.
+    stop_at_best: bool = False
+    mirror_ensemble: bool = False  # each step averaged over it and its left-right reflection (a second pass)
+    # beta of the first-step prior toward the opening's turn (agents.compass); None: the one saved beside the
+    # checkpoint (``agents.neural.load_policy_settings``), else 0
+    opening_prior: float | None = None
+
+    def __post_init__(self):
+        check_fields(self)
+        check_ranges(self, at_least_0=("opening_prior",))
+
+
+@dataclass(frozen=True)
 class AgentOptions:
     seed: int = 0  # the random walk's, and the heuristic calibration's sample
     embedding: str = "minilm"  # object and landmark embedding of the heuristic and the recovery module
     checkpoint: str | os.PathLike | None = None  # the trained planner of neural and stratxplore
     features: str | os.PathLike | None = None  # an HDF5 store of (36, D) view features for the planner
     device: str = "cpu"
-    # The planner's DUET end: an episode that reaches this many actions ends at its most stop-worthy visited node.
-    step_limit: int | None = None
-    mirror_ensemble: bool = False  # the planner averages each step over it and its left-right reflection
-    # beta of the planner's first-step prior toward the opening's turn (agents.compass); None: the one saved beside
-    # the checkpoint (``agents.neural.load_policy_settings``), else 0
-    opening_prior: float | None = None
+    planner: PlannerOptions = PlannerOptions()
+    max_steps: int = 15  # the move budget the agents run under (the planner's ``stop_at_best`` reads it)
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()  # the paper's, or RecoveryConfig.released()
-    # The switch chosen on val_seen by ``study recovery --calibrate``: stratxplore's saved beside its checkpoint,
-    # heuristic+recovery's in ``HEURISTIC_SWITCH[dataset]``; False: the paper's switch. The fields given here (e.g.
-    # from --confidence-threshold) override both.
+    # The switch chosen on val_seen by ``study calibrate``: stratxplore's saved beside its checkpoint,
+    # heuristic+recovery's in ``HEURISTIC_SWITCH[dataset]``; False: the paper's switch. ``switch`` overrides both.
     chosen_switch: bool = True
     dataset: str = "r2r"  # the task the agents run on (the heuristic's chosen switch is the task's)
     # Switch settings given for this run (RecoveryConfig fields, and ``relocated_*`` RelocationConfig ones).
-    recovery_overrides: Mapping[str, object] = field(default_factory=dict)
+    switch: Mapping[str, object] = field(default_factory=dict)
 
 
 class AgentFactory:
@@ -119,18 +131,20 @@ class AgentFactory:
             settings = load_recovery_settings(opts.checkpoint)
         elif opts.chosen_switch and policy == "heuristic":
             settings = HEURISTIC_SWITCH[opts.dataset]
-        return split_settings({**settings, **opts.recovery_overrides})
+        return split_settings({**settings, **opts.switch})
 
     def neural_policy(self):
         from .neural import NeuralPolicy
 
+        planner = self.options.planner
         if self.options.checkpoint is None:
             raise DataError("agent", None, "the neural and stratxplore agents need a checkpoint (--checkpoint)")
         return NeuralPolicy.from_checkpoint(Path(self.options.checkpoint), self.source, self.graphs,
                                             observations=self.observations, features=self.options.features,
-                                            device=self.options.device, step_limit=self.options.step_limit,
-                                            mirror_ensemble=self.options.mirror_ensemble,
-                                            opening_prior=self.options.opening_prior)
+                                            device=self.options.device, step_limit=self.options.max_steps
+                                            if planner.stop_at_best else None,
+                                            mirror_ensemble=planner.mirror_ensemble,
+                                            opening_prior=planner.opening_prior)
 
 
 def make_agent(name: str, source: DataSource, graphs: GraphStore, options: AgentOptions = AgentOptions()) -> Agent:

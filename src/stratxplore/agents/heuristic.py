@@ -26,8 +26,8 @@ from ..recovery.targets import confidence_targets
 from .policy import PolicyOutput
 
 # The switch heuristic+recovery runs on each task unless told otherwise (RecoveryConfig fields; the rest are the
-# paper's), chosen on that task's val_seen by `stratxplore study recovery --calibrate [--dataset r4r]` without a
-# checkpoint, over 114 switches (results/recovery_calibration_heuristic*.md). R2R: explore only where every candidate
+# paper's), chosen on that task's val_seen by `stratxplore study calibrate [--dataset r4r]` without a
+# checkpoint, over 114 switches (results/recovery_calibration_heuristic*/). R2R: explore only where every candidate
 # has been visited (a dead end, a loop), to the paper's best S; val_seen SR 21.65 -> 23.11, val_unseen 17.58 ->
 # 17.97. Every threshold that reads this policy's own confidence loses SR there (the paper's, 0.5 over every
 # candidate: 21.65 -> 16.55): the confidence is mostly a timer of its moves, and the switch then fires in 95% of

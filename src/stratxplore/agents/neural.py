@@ -225,7 +225,7 @@ class NeuralPolicy:
         return [outputs.get(o.instr_id, PolicyOutput(np.zeros(0), np.zeros(0), True)) for o in observations]
 
 
-# The inference options chosen for a checkpoint on val_seen (``results/opening_prior.sh``) live beside it, as its
+# The inference options chosen for a checkpoint on val_seen (``results/opening_prior/run.sh``) live beside it, as its
 # switch does (``default.recovery.json``): the committed planner runs with them unless told otherwise.
 POLICY_FIELDS = ("opening_prior",)
 

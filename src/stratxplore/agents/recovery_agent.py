@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from ..data.errors import DataError
+from ..data.fields import coerce
 from ..data.io import beside, read_beside, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
@@ -97,10 +98,10 @@ class RecoveryAgent:
         return actions
 
 
-# The switch settings chosen for a checkpoint (``stratxplore study recovery --calibrate``) live beside it, as
+# The switch settings chosen for a checkpoint (``stratxplore study calibrate``) live beside it, as
 # RecoveryConfig fields and, for what it does once relocated, RelocationConfig's with their prefix (``relocated_``):
-# those are chosen on kidnaps (results/kidnap_relocated_sweep.sh, kidnap_return_sweep.sh, kidnap_return_gate.sh),
-# not by the calibration.
+# those are chosen on kidnaps (results/kidnap_relocated_sweep/, kidnap_return_sweep/, kidnap_return_gate/), not by
+# the calibration.
 CONFIG_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
                  "frontier_choice", "frontier_weights", "stop_threshold")
 SWITCH_FIELDS = (*CONFIG_FIELDS, *RELOCATED_FIELDS)
@@ -114,6 +115,19 @@ def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
 def switch_settings(config: RecoveryConfig, relocation: RelocationConfig) -> dict:
     """The switch as it is saved: ``config``'s switch fields, then ``relocation``'s."""
     return {**{name: getattr(config, name) for name in CONFIG_FIELDS}, **relocation.names()}
+
+
+def switch_value(name: str, value):
+    """``value`` of the switch setting ``name`` as its config holds it (a whole number given for a float is a
+    float), checked as that config checks it: ValueError naming the setting where it is wrong."""
+    if name in RELOCATED_FIELDS:
+        field = name.removeprefix("relocated_")
+        value = coerce(RelocationConfig, field, value)
+        RelocationConfig(**{field: value})
+    else:
+        value = coerce(RecoveryConfig, name, value)
+        RecoveryConfig(**{name: value})
+    return value
 
 
 def split_settings(settings: dict) -> tuple[dict, RelocationConfig]:

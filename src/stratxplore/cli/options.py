@@ -6,6 +6,8 @@ import math
 import os
 from pathlib import Path
 
+import yaml
+
 from ..data.fields import finite32
 from ..train.config import DEVICE
 
@@ -45,7 +47,7 @@ def _float(text: str) -> float:
     return value
 
 
-seed = _int
+seed = whole_number = _int
 positive_int = _checked(_int, lambda v: v >= 1, "a whole number >= 1")
 count = _checked(_int, lambda v: v >= 0, "a whole number >= 0")
 finite_float = _checked(_float, finite32, "a finite number")
@@ -129,6 +131,36 @@ def device(text: str) -> str:
         if index >= torch.cuda.device_count():
             raise argparse.ArgumentTypeError(f"{text!r}: this machine has {torch.cuda.device_count()} GPU(s)")
     return text
+
+
+def key_values(known, check):
+    """A type for ``KEY=VALUE`` where KEY is one of ``known``: the value read as YAML (``none`` is None), then
+    ``check(KEY, value)``, which returns it as its config holds it or raises ValueError saying what is wrong."""
+    def parse(text: str):
+        key, sep, raw = text.partition("=")
+        if not sep or key not in known:
+            raise argparse.ArgumentTypeError(f"must be KEY=VALUE with KEY one of {', '.join(known)}, got {text!r}")
+        try:
+            value = _value(raw)
+        except yaml.YAMLError:
+            raise argparse.ArgumentTypeError(f"{key}: not a value, got {raw!r}") from None
+        try:
+            return key, check(key, value)
+        except (ValueError, TypeError) as err:
+            raise argparse.ArgumentTypeError(str(err)) from None
+    return parse
+
+
+def _value(raw: str):
+    """A KEY=VALUE's value: ``none`` is None, a number is a number (YAML reads ``1e-3`` as a string), else YAML."""
+    if raw.strip().lower() == "none":
+        return None
+    for number in (int, float):
+        try:
+            return number(raw)
+        except ValueError:
+            pass
+    return yaml.safe_load(raw)
 
 
 class Distinct(argparse.Action):

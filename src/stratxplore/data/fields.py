@@ -95,3 +95,15 @@ def _scalar(value, hint) -> str | None:
     if hint is str:
         return None if isinstance(value, str) else "a string"
     return None
+
+
+def coerce(cls, name: str, value):
+    """``value`` as the field ``name`` of the dataclass ``cls`` holds it: a whole number given for a float field
+    is a float (``1`` from a command line or a YAML file means ``1.0``), a list given for a tuple a tuple."""
+    hint = typing.get_type_hints(cls)[name]
+    options = typing.get_args(hint) if typing.get_origin(hint) in (Union, types.UnionType) else (hint,)
+    if isinstance(value, int) and not isinstance(value, bool) and float in options and int not in options:
+        return float(value)
+    if isinstance(value, list) and any(typing.get_origin(o) is tuple for o in options):
+        return tuple(value)
+    return value

@@ -100,13 +100,8 @@ def reliability_png(result: dict, path, title: str) -> None:
     plt.close(fig)
 
 
-def run_confidence_study(checkpoint, split: str, source, graphs, episodes: int | None = None, max_steps: int = 15,
-                         device: str = "cpu", mirror_ensemble: bool = False, opening_prior: float | None = None,
+def run_confidence_study(policy, split: str, source, graphs, episodes: int | None = None, max_steps: int = 15,
                          progress: bool = True) -> dict:
-    """The study of a checkpoint's planner on (a fixed sample of) a split, acting greedily."""
-    from ..agents.neural import NeuralPolicy
-
-    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble,
-                                          opening_prior=opening_prior)
+    """The study of a planner (a ``NeuralPolicy``) on (a fixed sample of) a split, acting greedily."""
     sample = split_sample(source, graphs, split, episodes)
     return confidence_study(greedy_steps(policy, sample, graphs, max_steps, progress=progress))

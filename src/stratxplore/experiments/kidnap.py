@@ -358,8 +358,8 @@ def close_sweep_table(rows: Sequence[tuple[str, Mapping]]) -> tuple[list[str], d
 
 
 def write_close_sweep(stem, what: str, rows: Sequence[tuple[str, Mapping]], best: int, chosen) -> str:
-    """Write a sweep that chooses a switch against Close kidnaps on val_seen (``results/kidnap_relocated_sweep.sh``,
-    ``kidnap_return_sweep.sh``): ``stem``.md, ``what`` was swept then ``close_sweep_table`` of ``rows`` (the planner
+    """Write a sweep that chooses a switch against Close kidnaps on val_seen (``results/kidnap_relocated_sweep/run.sh``,
+    ``kidnap_return_sweep/run.sh``): ``stem``.md, ``what`` was swept then ``close_sweep_table`` of ``rows`` (the planner
     alone first) and the chosen row ``rows[best]``; ``stem``.json, the rows and ``chosen``. Returns the markdown."""
     table, rows_json = close_sweep_table(rows)
     planner, episodes = rows[0][1]["scenarios"]["close"]["d_sr"]["mean"], rows[0][1]["baseline"]["episodes"]

@@ -206,12 +206,9 @@ def planner_summary(result: dict, split: str) -> str:
     return "\n".join(lines)
 
 
-def run_planner_study(checkpoint, split: str, source, graphs, episodes: int | None = None, train_episodes: int = 200,
-                      max_steps: int = 15, device: str = "cpu", mirror_ensemble: bool = False,
-                      opening_prior: float | None = None, progress: bool = True) -> dict:
-    """The study of a checkpoint's planner on (a fixed sample of) a split and a train sample."""
-    policy = NeuralPolicy.from_checkpoint(checkpoint, source, graphs, device=device, mirror_ensemble=mirror_ensemble,
-                                          opening_prior=opening_prior)
+def run_planner_study(policy: NeuralPolicy, split: str, source, graphs, episodes: int | None = None,
+                      train_episodes: int = 200, max_steps: int = 15, progress: bool = True) -> dict:
+    """The study of a planner on (a fixed sample of) a split and a train sample."""
     sample = split_sample(source, graphs, split, episodes)
     states = teacher_forced_states(policy, sample, graphs, max_steps, progress=progress)
     train = [] if split == "train" else teacher_forced_states(

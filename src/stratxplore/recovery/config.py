@@ -45,7 +45,7 @@ class RecoveryConfig:
     # the target among the same frontiers (RecoveryModule also takes an oracle): best S, uniform (seeded), fewest
     # metres, the highest S_conf the planner gave the frontier when it was last a candidate, the highest score a
     # planner over the whole graph gives it now, at the step the switch fires, or the best of a linear score of
-    # LEARNED_FEATURES with ``frontier_weights`` (fit by `study recovery --calibrate --frontier-choice learned`).
+    # LEARNED_FEATURES with ``frontier_weights`` (fit by `study calibrate --switch frontier_choice=learned`).
     # Only "score" is the paper's.
     dropped_scores: tuple[str, ...] = ()  # any of "action", "recency", "novelty", "alignment"
     frontier_choice: Literal["score", "random", "nearest", "confidence", "planner", "learned"] = "score"

@@ -124,8 +124,8 @@ class RecoveryModule:
             target = nodes[int(rng.integers(len(nodes)))]
         elif self.config.frontier_choice == "learned":
             if self.config.frontier_weights is None:
-                raise ValueError("frontier_choice='learned' needs frontier_weights (`stratxplore study recovery "
-                                 "--calibrate --frontier-choice learned` fits them and saves them with the switch)")
+                raise ValueError("frontier_choice='learned' needs frontier_weights (`stratxplore study calibrate "
+                                 "--switch frontier_choice=learned` fits them and saves them with the switch)")
             target = nodes[learned_choice(selection.ranked, self.config.frontier_weights)]
         elif self.config.frontier_choice in ("confidence", "planner"):  # the largest field; ties: the scores' order
             if self.config.frontier_choice == "planner" and inp.frontier_scores is None:

@@ -38,10 +38,10 @@ class TrainConfig:
     recipe: Literal["duet", "teacher_forced", "on_policy"] = "teacher_forced"
     sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
     # Weight of the action loss at each episode's first decision, made with no history and where the planner is
-    # least accurate (0.56 on val_unseen, 0.66 over all steps); measured at 3 and 10, no gain (first_step.md).
+    # least accurate (0.56 on val_unseen, 0.66 over all steps); measured at 3 and 10, no gain (first_step/table.md).
     first_step_weight: float = 1.0
     # Each branch's own scores supervised too, with this weight each (``imitation.ActionLoss``); 0 = the fused
-    # scores only, as DUET. Measured at 0.5: each branch alone improves, their mix does not (branch_loss.md).
+    # scores only, as DUET. Measured at 0.5: each branch alone improves, their mix does not (branch_loss/table.md).
     branch_weight: float = 0.0
     # The mirror augmentation (train/mirror.py): each episode's teacher-forced rows seen reflected left to right,
     # "left" and "right" swapped in its instruction, with this probability per batch; 0 = off.

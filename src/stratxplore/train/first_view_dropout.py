@@ -6,7 +6,7 @@ candidates' headings is right more often than the planner wherever the opening n
 it has seen tell the planner where its training paths went; in a new house they mislead it. With the views hidden
 (every view and node feature zeroed) the first decision can be learned only from the words, the candidates'
 headings and the graph's geometry, so training with some first decisions blind makes that path strong enough to
-count when the views are there. Measured (results/first_view_dropout.md), at p = 0.5 it does so only a little: the
+count when the views are there. Measured (results/first_view_dropout/table.md), at p = 0.5 it does so only a little: the
 hidden pass gains 0.012 on val_unseen and the first step with the views 0.006, within a rerun's spread; off by
 default.
 """

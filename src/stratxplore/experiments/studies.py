@@ -1,0 +1,424 @@
+"""Every study that writes a table, registered by name (``experiments.study``): the paper's tables (``r2r``,
+``r4r``, ``kidnap``), recovery around the heuristic (``recovery``), the switch's calibration (``calibrate``), the
+bounds of recovery (``ablations``), and what the planner and its confidence do (``planner``, ``confidence``).
+
+Each class holds its options and turns them into calls of the module that does the work; ``docs/studies.md`` says
+what each measures.
+"""
+
+from dataclasses import asdict, dataclass, replace
+from typing import Literal
+
+from ..data.fields import check_fields, check_ranges
+from ..env.tasks import STEP_LIMIT, fixed_sample, load_task
+from .study import Context, Study, option, register
+
+ValSplit = Literal["val_seen", "val_unseen"]
+Split = Literal["train", "val_seen", "val_unseen"]
+Dataset = Literal["r2r", "r4r"]
+Compared = Literal["random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore"]
+Kidnapped = Literal["heuristic", "heuristic+recovery", "neural", "stratxplore"]
+STEP_HELP = "actions before an episode is stopped (default: the task's, 15 on R2R and 30 on R4R)"
+SAMPLE_HELP = "a fixed random sample of each split (default: all of it)"
+
+
+def _checked(study, at_least_1=(), at_least_0=(), fractions=()):
+    check_fields(study)
+    check_ranges(study, at_least_1=at_least_1, at_least_0=at_least_0, fractions=fractions)
+
+
+def _steps(study) -> int:
+    """The study's step limit: as given, else its task's."""
+    return study.max_steps or STEP_LIMIT[getattr(study, "dataset", "r2r")]
+
+
+@register
+@dataclass(frozen=True)
+class RecoveryStudy(Study):
+    name = "recovery"
+    help = "the heuristic policy with and without recovery (its chosen switch, or --switch's): metrics, switch " \
+           "rate, helped/hurt"
+    uses = ("heuristic", "switch")
+    default_out = "results/recovery_study"
+
+    splits: tuple[ValSplit, ...] = option(("val_seen", "val_unseen"), "the splits to run on")
+    dataset: Dataset = option("r2r", "the task")
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("max_steps",))
+
+    def run(self, context: Context) -> dict:
+        from .recovery_study import recovery_study
+
+        factory = context.factory
+        observations, heuristic = factory.observations(), factory.heuristic_config()
+        config = factory.recovery_config("heuristic")
+        results = {split: recovery_study(load_task(self.dataset, split, context.source, context.graphs),
+                                         context.graphs, observations, heuristic, config, _steps(self),
+                                         progress=context.progress) for split in self.splits}
+        return {"heuristic": heuristic.__dict__, "recovery": asdict(config), "results": results}
+
+    def render(self, result: dict) -> str:
+        from .recovery_study import study_markdown
+
+        return study_markdown(result["results"])
+
+
+@register
+@dataclass(frozen=True)
+class CalibrationStudy(Study):
+    """The switch of a planner (``--checkpoint``) or of the heuristic, chosen on val_seen and reported on
+    val_unseen; a planner's choice is saved beside its checkpoint."""
+
+    name = "calibrate"
+    help = "choose the recovery switch on val_seen (c_thresh on a grid; by SR, then SPL), report val_unseen at it; " \
+           "a planner's (--checkpoint) is saved beside its checkpoint for `run`, the heuristic's is checked " \
+           "against HEURISTIC_SWITCH"
+
+    dataset: Dataset = option("r2r", "the task")
+    thresholds: tuple[float, ...] | None = option(None, "the calibration grid (default: 0, 0.1, ..., 0.9)")
+    spl_tolerance: float | None = option(2.0, "choose only among thresholds whose val_seen SPL is at most X below "
+                                              "the planner alone's (none: by SR alone)", metavar="X|none")
+    first: int | None = option(None, "calibrate on the first N val_seen episodes only, and report the first N of "
+                                     "val_unseen (a quick look; nothing is saved)", metavar="N")
+    save: bool = option(True, "save a planner's switch chosen on the whole of val_seen beside its checkpoint "
+                              "(--no-save: write the report only, a look at another frontier choice)")
+    unseen_episodes: int | None = option(None, "report val_unseen on a fixed random sample of N episodes "
+                                               "(default: all of it; R4R val_unseen has 45,234)", metavar="N")
+    frontier_train_episodes: int = option(3000, "with --switch frontier_choice=learned: fit the frontier scorer on "
+                                                "the explorations of a fixed sample of N train instructions "
+                                                "(checked on 300 val_seen ones), then calibrate with it",
+                                          metavar="N")
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("first", "unseen_episodes", "frontier_train_episodes", "max_steps"),
+                 at_least_0=("spl_tolerance",))
+        bad = [t for t in self.thresholds or () if not 0 <= t <= 1]
+        if bad:
+            raise ValueError(f"thresholds must each be in [0, 1], got {bad[0]!r}")
+
+    def out(self, given):
+        if given is not None:
+            return given
+        from pathlib import Path
+
+        if self.agents.checkpoint is not None:
+            return Path("results/recovery_calibration")
+        return Path("results/recovery_calibration_heuristic" + ("" if self.dataset == "r2r" else f"_{self.dataset}"))
+
+    @property
+    def saves(self) -> bool:
+        """Whether a planner's calibration saves its choice beside the checkpoint: only when it was chosen on the
+        whole of val_seen (not a quick look on ``first``), and not told ``save=False``."""
+        return self.first is None and self.save
+
+    def _episodes(self, context: Context):
+        seen = load_task(self.dataset, "val_seen", context.source, context.graphs)[:self.first]
+        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, context.graphs)[:self.first],
+                              self.unseen_episodes)
+        return seen, unseen
+
+    def run(self, context: Context) -> dict:
+        if self.agents.checkpoint is None:
+            return self._heuristic(context)
+        return self._planner(context)
+
+    def _planner(self, context: Context) -> dict:
+        from ..agents.recovery_agent import (
+            load_recovery_settings,
+            save_recovery_settings,
+            split_settings,
+            switch_settings,
+        )
+        from .recovery_study import CALIBRATION_GRID, calibrate_threshold, wrapped_run
+
+        factory, graphs, steps = context.factory, context.graphs, _steps(self)
+        policy = factory.neural_policy()
+        # The paper's switch with the settings given, and the settings after a relocation saved beside the
+        # checkpoint (chosen on kidnaps: results/kidnap_relocated_sweep; no calibration episode is relocated).
+        relocation = split_settings({**load_recovery_settings(self.agents.checkpoint), **self.agents.switch})[1]
+        base = factory.recovery_config(None)
+        seen, unseen = self._episodes(context)
+        scorer = None
+        if base.frontier_choice == "learned" and base.frontier_weights is None:
+            base, scorer = self._fit_frontier(context, policy, base, seen)
+        result = calibrate_threshold(policy, policy.observations, base, seen, graphs,
+                                     self.thresholds or CALIBRATION_GRID, steps, progress=context.progress,
+                                     spl_tolerance=self.spl_tolerance)
+        chosen = replace(base, confidence_threshold=result["chosen"])
+        if result["off"]:
+            chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
+        alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all")  # never fires
+        report = [{"row": label, "confidence_threshold": config.confidence_threshold,
+                   **wrapped_run(policy, policy.observations, config, unseen, graphs, steps,
+                                 progress=context.progress)}
+                  for label, config in (("the planner alone", alone), ("chosen", chosen))]
+        result.update(dataset=self.dataset, chosen_on="val_seen", reported_on="val_unseen", report=report,
+                      switch=switch_settings(chosen, relocation), checkpoint=str(self.agents.checkpoint),
+                      episodes=self.first, unseen_episodes=len(unseen), max_steps=steps,
+                      **({"frontier_scorer": scorer} if scorer else {}))
+        if self.saves:
+            saved = save_recovery_settings(self.agents.checkpoint, chosen, relocation, chosen_on="val_seen",
+                                           by=result["by"], grid=result["grid"],
+                                           **({"frontier_scorer": scorer} if scorer else {}))
+            print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
+        return result
+
+    def _fit_frontier(self, context: Context, policy, base, seen):
+        from .frontier_learning import fit_frontier_scorer
+
+        train = fixed_sample(load_task(self.dataset, "train", context.source, context.graphs),
+                             self.frontier_train_episodes)
+        base, scorer = fit_frontier_scorer(policy, policy.observations, base, train, fixed_sample(seen, 300),
+                                           context.graphs, _steps(self), progress=context.progress)
+        held = scorer["held_out"]
+        print(f"frontier scorer: picks the frontier closest to the goal in {held['learned']['picks_closest']:.1%} "
+              f"of {held['decisions']} held-out val_seen explorations (the paper's S "
+              f"{held['score']['picks_closest']:.1%}, the nearest {held['nearest']['picks_closest']:.1%}, the "
+              f"planner {held['planner']['picks_closest']:.1%})")
+        return base, scorer
+
+    def _heuristic(self, context: Context) -> dict:
+        from ..agents.heuristic import HEURISTIC_SWITCH
+        from ..recovery import RecoveryConfig
+        from .recovery_study import CALIBRATION_GRID, calibrate_heuristic_switch
+
+        factory = context.factory
+        seen, unseen = self._episodes(context)
+        result = calibrate_heuristic_switch(
+            factory.make("heuristic").policy, factory.observations(), factory.recovery_config(None), seen, unseen,
+            context.graphs, self.thresholds or CALIBRATION_GRID, _steps(self), progress=context.progress,
+            spl_tolerance=self.spl_tolerance)
+        result.update(dataset=self.dataset, episodes=self.first, max_steps=_steps(self))
+        default = HEURISTIC_SWITCH[self.dataset]
+        same = RecoveryConfig(**default) == RecoveryConfig(**result["switch"])
+        print(f"HEURISTIC_SWITCH[{self.dataset!r}] (agents/heuristic.py), which heuristic+recovery runs, "
+              + ("is this choice" if same else f"differs from this choice: it holds {dict(default)}"))
+        return result
+
+    def render(self, result: dict) -> str:
+        from .recovery_study import calibration_markdown, switch_calibration_markdown
+
+        return calibration_markdown(result) if "report" in result else switch_calibration_markdown(result)
+
+
+@register
+@dataclass(frozen=True)
+class KidnapStudy(Study):
+    name = "kidnap"
+    help = "relocate each agent once mid-episode (Visited, Guiding, 3-hop, Close; Table III)"
+    default_out = "results/kidnap"
+
+    split: ValSplit = option("val_unseen", "the split")
+    seeds: tuple[int, ...] = option((0, 1, 2), "the kidnaps' seeds", distinct=True)
+    scenarios: tuple[Literal["visited", "guiding", "3-hop", "close"], ...] = option(
+        ("visited", "guiding", "3-hop", "close"), "the scenarios")
+    kidnapped: tuple[Kidnapped, ...] = option(("heuristic", "heuristic+recovery", "neural", "stratxplore"),
+                                              "the agents kidnapped", flag="--agents")
+    episodes: int | None = option(None, "a fixed random sample of the split (default: all of it)")
+    radius: float = option(3.0, "Close: metres from the reference path")
+    max_steps: int = option(15, "actions before an episode is stopped")
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"), at_least_0=("radius",))
+
+    def run(self, context: Context) -> dict:
+        from ..data.io import write_json_atomic
+        from .kidnap import kidnap_study
+        from .step_log import split_sample
+
+        episodes = split_sample(context.source, context.graphs, self.split, self.episodes)
+        agents = {name: context.factory.make(name) for name in self.kidnapped}
+
+        def save(agent, scenario, seed, trajectories):
+            if context.out is not None:
+                name = f"{agent.replace('+', '_')}_{scenario}_seed{seed}.json"
+                write_json_atomic(context.out / "trajectories" / name, trajectories)
+
+        results = kidnap_study({name: (lambda a=agent: a) for name, agent in agents.items()}, episodes,
+                               context.graphs, list(self.scenarios), list(self.seeds), self.max_steps, self.radius,
+                               progress=context.progress, save=save)
+        return {"split": self.split, "episodes": len(episodes), "seeds": list(self.seeds),
+                "checkpoint": str(self.agents.checkpoint), "results": results}
+
+    def render(self, result: dict) -> str:
+        from .kidnap import kidnap_markdown
+
+        return kidnap_markdown(result["results"], result["split"], result["seeds"])
+
+
+@dataclass(frozen=True)
+class _TaskStudy(Study):
+    """Every agent on the val splits of one task, beside the paper's table."""
+
+    dataset = "r2r"
+
+    splits: tuple[ValSplit, ...] = option(("val_seen", "val_unseen"), "the splits to run on")
+    compared: tuple[Compared, ...] | None = option(None, "the agents (default: all of them)", flag="--agents")
+    episodes: int | None = option(None, SAMPLE_HELP)
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"))
+
+    def run(self, context: Context) -> dict:
+        from ..agents.factory import AGENTS
+        from .tables import compare_agents
+
+        names = self.compared or AGENTS
+        results, sizes = {}, {}
+        for split in self.splits:
+            episodes = load_task(self.dataset, split, context.source, context.graphs)
+            sizes[split] = len(episodes)
+            results[split] = compare_agents([context.factory.make(name) for name in names],
+                                            fixed_sample(episodes, self.episodes), context.graphs,
+                                            max_steps=_steps(self), progress=context.progress)
+        return {"dataset": self.dataset, "checkpoint": str(self.agents.checkpoint), "max_steps": _steps(self),
+                "split_sizes": sizes, "results": results}
+
+    def render(self, result: dict) -> str:
+        from .paper import TABLE_I
+        from .tables import task_markdown
+
+        return task_markdown(self.dataset, result["results"], result["split_sizes"], result["max_steps"],
+                             TABLE_I if self.dataset == "r2r" else None)
+
+
+@register
+@dataclass(frozen=True)
+class R2RStudy(_TaskStudy):
+    name = dataset = "r2r"
+    help = "every agent on both val splits of R2R, beside the paper's Table I"
+    default_out = "results/r2r"
+
+
+@register
+@dataclass(frozen=True)
+class R4RStudy(_TaskStudy):
+    name = dataset = "r4r"
+    help = "every agent on both val splits of R4R, beside the paper's Table II"
+    default_out = "results/r4r"
+
+    episodes: int | None = option(1000, "a fixed random sample of each split (default: 1000; R4R val_unseen has "
+                                        "45,234)")
+
+
+@register
+@dataclass(frozen=True)
+class AblationsStudy(Study):
+    name = "ablations"
+    help = "upper bounds and ablations of recovery around the planner and the heuristic"
+    default_out = "results/ablations"
+
+    splits: tuple[ValSplit, ...] = option(("val_seen", "val_unseen"), "the splits to run on")
+    wrapped: tuple[Literal["neural", "heuristic"], ...] = option(
+        ("neural", "heuristic"), "the policies recovery wraps (neural needs --checkpoint)")
+    episodes: int | None = option(None, SAMPLE_HELP)
+    max_steps: int = option(15, "actions before an episode is stopped")
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"))
+        if "neural" in self.wrapped and self.agents.checkpoint is None:
+            raise ValueError("the neural planner's ablations need --checkpoint (or --wrapped heuristic)")
+
+    def run(self, context: Context) -> dict:
+        from .ablations import run_ablations
+        from .step_log import split_sample
+
+        factory = context.factory
+        episodes = {split: split_sample(context.source, context.graphs, split, self.episodes)
+                    for split in self.splits}
+        results, bases = {}, {}
+        for name in self.wrapped:
+            if name == "neural":
+                policy = factory.neural_policy()
+                observations, base = policy.observations, factory.recovery_config("neural")
+            else:
+                # Around the paper's switch, not HEURISTIC_SWITCH: that one explores only out of dead ends (13% of
+                # the val_seen sample), so every row but never and always ran the same explorations (SR 21.75 to
+                # 22.00) and no bound showed.
+                policy = factory.make("heuristic").policy
+                observations, base = factory.observations(), factory.recovery_config(None)
+            bases[name] = asdict(base)
+            results[name] = {split: run_ablations(policy, observations, base, eps, context.graphs, self.max_steps,
+                                                  progress=context.progress, whole_map=name == "neural")
+                             for split, eps in episodes.items()}
+        return {"checkpoint": str(self.agents.checkpoint), "episodes": self.episodes, "base": bases,
+                "results": results, "sizes": {split: len(eps) for split, eps in episodes.items()}}
+
+    def render(self, result: dict) -> str:
+        from .ablations import ablations_markdown
+
+        return ablations_markdown(result["results"], result["sizes"])
+
+
+@dataclass(frozen=True)
+class _PlannerLook(Study):
+    """A look at what a checkpoint's planner does on (a fixed sample of) one split; prints its summary."""
+
+    uses = ("planner",)
+
+    split: Split = option("val_unseen", "the split")
+    episodes: int | None = option(None, "a fixed random sample of the split (default: all of it)")
+    max_steps: int = option(15, "actions before an episode is stopped")
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"))
+        if self.agents.checkpoint is None:
+            raise ValueError(f"study {self.name} needs --checkpoint")
+
+
+@register
+@dataclass(frozen=True)
+class PlannerStudy(_PlannerLook):
+    name = "planner"
+    help = "teacher-forced accuracy by step and direction, the left/right swap test, when the planner stops"
+
+    train_episodes: int = option(200, "the train sample's size")
+
+    def __post_init__(self):
+        super().__post_init__()
+        _checked(self, at_least_1=("train_episodes",))
+
+    def run(self, context: Context) -> dict:
+        from .planner_study import run_planner_study
+
+        return run_planner_study(context.factory.neural_policy(), self.split, context.source, context.graphs,
+                                 episodes=self.episodes, train_episodes=self.train_episodes,
+                                 max_steps=self.max_steps, progress=context.progress)
+
+    def render(self, result: dict) -> str:
+        from .planner_study import planner_summary
+
+        return planner_summary(result, self.split)
+
+
+@register
+@dataclass(frozen=True)
+class ConfidenceStudy(_PlannerLook):
+    name = "confidence"
+    help = "the recovery confidence as a detector of being on course: ROC AUC, reliability, shares below " \
+           "thresholds, the F1-best threshold"
+
+    @property
+    def title(self) -> str:
+        return f"Recovery confidence on {self.split}"
+
+    def run(self, context: Context) -> dict:
+        from .confidence_study import run_confidence_study
+
+        return run_confidence_study(context.factory.neural_policy(), self.split, context.source, context.graphs,
+                                    episodes=self.episodes, max_steps=self.max_steps, progress=context.progress)
+
+    def render(self, result: dict) -> str:
+        from .confidence_study import confidence_summary
+
+        return confidence_summary(result, self.title)
+
+    def write(self, out, result: dict, table: str) -> None:
+        from .confidence_study import reliability_png
+
+        super().write(out, result, table)
+        reliability_png(result, out / "reliability.png", self.title)
