@@ -201,7 +201,8 @@ class CalibrationStudy(Study):
     def render(self, result: dict) -> str:
         from .recovery_study import calibration_markdown, switch_calibration_markdown
 
-        return calibration_markdown(result) if "report" in result else switch_calibration_markdown(result)
+        return switch_calibration_markdown(result) if result.get("policy") == "heuristic" else \
+            calibration_markdown(result)
 
 
 @register
@@ -264,10 +265,11 @@ class _TaskStudy(Study):
         _checked(self, at_least_1=("episodes", "max_steps"))
 
     def run(self, context: Context) -> dict:
-        from ..agents.factory import AGENTS
+        from ..agents.factory import AGENTS, NEEDS_CHECKPOINT
         from .tables import compare_agents
 
-        names = self.compared or AGENTS
+        # every agent unless told, those that need a planner where there is one
+        names = self.compared or [a for a in AGENTS if self.agents.checkpoint or a not in NEEDS_CHECKPOINT]
         results, sizes = {}, {}
         for split in self.splits:
             episodes = load_task(self.dataset, split, context.source, context.graphs)
