@@ -51,20 +51,12 @@ seed = whole_number = _int
 positive_int = _checked(_int, lambda v: v >= 1, "a whole number >= 1")
 count = _checked(_int, lambda v: v >= 0, "a whole number >= 0")
 finite_float = _checked(_float, finite32, "a finite number")
-non_negative = _checked(_float, lambda v: v >= 0 and finite32(v), "a finite number >= 0")
-probability = _checked(_float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]")
 
 
-def probability_or_none(text: str) -> float | None:
-    return None if text == "none" else probability(text)
 
 
-def count_or_none(text: str) -> int | None:
-    return None if text == "none" else count(text)
 
 
-def non_negative_or_none(text: str) -> float | None:
-    return None if text == "none" else non_negative(text)
 
 
 def readable_file(text: str) -> Path:
@@ -109,12 +101,6 @@ def output_folder(text: str) -> Path:
     return path
 
 
-def output_stem(text: str) -> Path:
-    """``OUT`` of a study that writes ``OUT.md`` and ``OUT.json``."""
-    path = Path(text)
-    for suffix in (".md", ".json"):
-        output_file(str(path.with_suffix(suffix)))
-    return path
 
 
 def device(text: str) -> str:
