@@ -279,7 +279,7 @@ def test_switch_settings_on_the_command_line_are_typed_by_their_config(capsys):
                        ("confidence_threshold=1.5", "confidence_threshold must be in [0, 1], got 1.5"),
                        ("cooldown=1.5", "cooldown must be a whole number"),
                        ("frontier_choice=best", "frontier_choice must be one of"),
-                       ("threshold=0.5", "must be KEY=VALUE with KEY one of confidence_threshold,"),
+                       ("threshold=0.5", "must be KEY=VALUE with KEY one of switch, confidence_threshold,"),
                        ("confidence_threshold", "must be KEY=VALUE")):
         with pytest.raises(SystemExit):
             switch(bad)
@@ -481,7 +481,7 @@ def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(mon
     # SPL of the planner alone 35; c 0.5 has the best SR but loses 12 SPL, c 0.2 loses 0.5, c 0.3 loses 3.
     metrics = {0.0: (38.9, 35.0), 0.2: (40.7, 34.5), 0.3: (40.7, 32.0), 0.5: (41.4, 23.0)}
 
-    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress):
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress, learned=None):
         sr, spl = metrics[config.confidence_threshold]  # the planner alone runs at 0 with every candidate tested
         return {"sr": sr, "spl": spl, "fired_pct": 0.0, "explorations_per_episode": 0.0}
 
@@ -504,7 +504,7 @@ def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(mon
 def test_a_switch_calibration_over_several_fields_chooses_a_row_and_keeps_its_order(monkeypatch):
     from stratxplore.experiments import recovery_study
 
-    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress):
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress, learned=None):
         # unvisited + nearest is best on SR; at equal SR and SPL the earlier row (the charged route) wins
         sr = {("all", "score"): 20.0, ("unvisited", "score"): 22.0, ("unvisited", "nearest"): 23.0}.get(
             (config.switch_candidates, config.frontier_choice), 21.0)
@@ -524,3 +524,30 @@ def test_a_switch_calibration_over_several_fields_chooses_a_row_and_keeps_its_or
                                                                    "spl": 19.0, "fired_pct": 0.0,
                                                                    "explorations_per_episode": 0.0})
     assert recovery_study.calibrate_switch(None, None, rows, [], {})["off"]
+
+
+def test_the_ground_truth_bounds_do_not_hang_on_the_saved_threshold():
+    """With the saved c_thresh 0 the ground-truth rows could never fire (no 0/1 truth is below 0) and equalled the
+    own-confidence rows: they read the truth at 0.5 whatever the base."""
+    from stratxplore.experiments.ablations import ablations
+
+    for base in (RecoveryConfig(confidence_threshold=0.0, switch_candidates="unvisited"), RecoveryConfig(),
+                 RecoveryConfig(switch="learned", gain_threshold=0.1)):
+        rows = {r.name: r for r in ablations(base, learned=True)}
+        for name in ("ground-truth confidence", "ground-truth confidence and ideal frontier"):
+            assert rows[name].true_confidence and rows[name].config.confidence_threshold == 0.5
+            assert rows[name].config.switch == "threshold"
+        assert rows["own confidence (c_thresh 0.5)"].config.switch == "threshold"
+        assert rows["learned switch (gain above 0.1)" if base.switch == "learned" else
+                    "learned switch (gain above 0)"].config.switch == "learned"
+    assert "learned switch and ideal frontier" not in {r.name for r in ablations(RecoveryConfig())}
+
+
+def test_the_ablation_groups_are_the_studys_choices():
+    import typing
+
+    from stratxplore.experiments.ablations import GROUPS, ablations
+    from stratxplore.experiments.studies import AblationGroup
+
+    assert typing.get_args(AblationGroup) == GROUPS
+    assert {r.group for r in ablations(RecoveryConfig(), whole_map=True, learned=True)} == set(GROUPS)

@@ -97,8 +97,9 @@ class AgentFactory:
             policy = self.neural_policy()
             if name == "neural":
                 return PolicyAgent(policy)
-            agent = RecoveryAgent(policy, policy.observations, self.recovery_config("neural"),
-                                  relocation=self.relocation_config("neural"))
+            config = self.recovery_config("neural")
+            agent = RecoveryAgent(policy, policy.observations, config, relocation=self.relocation_config("neural"),
+                                  learned=self.learned_switch() if config.switch == "learned" else None)
             agent.name = "stratxplore"  # the paper's agent: the neural planner wrapped by recovery
             return agent
         from .heuristic import LandmarkPolicy
@@ -132,6 +133,16 @@ class AgentFactory:
         elif opts.chosen_switch and policy == "heuristic":
             settings = HEURISTIC_SWITCH[opts.dataset]
         return split_settings({**settings, **opts.switch})
+
+    def learned_switch(self):
+        """The learned switch saved beside the checkpoint (``switch="learned"``), checked when read."""
+        from ..recovery.learned_switch import load_learned_switch, switch_path
+
+        model = load_learned_switch(self.options.checkpoint)
+        if model is None:
+            raise DataError(str(switch_path(self.options.checkpoint)), None, "switch=learned, but no learned "
+                            "switch was saved beside the checkpoint (`stratxplore study switch` fits one)")
+        return model
 
     def neural_policy(self):
         from .neural import NeuralPolicy

@@ -13,6 +13,7 @@ from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
 from ..recovery import Decision, RecoveryConfig, RecoveryModule, Relocation, RelocationConfig, StepInput
+from ..recovery.learned_switch import LearnedSwitch
 from ..recovery.relocation import NAMES as RELOCATED_FIELDS
 from .policy import Policy
 
@@ -36,15 +37,18 @@ class EpisodeLog:
 class RecoveryAgent:
     """``relocation``: what the agent does once it finds it was moved (not the paper's; the default does nothing).
     ``frontier_oracle`` (for upper bounds in studies): given an episode's first observation, a function that names
-    the target among the candidate frontiers, instead of the scores."""
+    the target among the candidate frontiers, instead of the scores. ``learned``: the model of the learned switch
+    (``RecoveryConfig.switch="learned"``); ``record``: each module keeps the learned switch's features of every
+    step (to fit one)."""
 
     episode_fields = ("modules", "logs", "free_actions", "expected")  # per instr_id (``agents.base.save_episode``)
 
     def __init__(self, policy: Policy, observations: ObjectObservations, config: RecoveryConfig = RecoveryConfig(),
                  frontier_oracle: Callable[[Observation], Callable[[list[str]], str]] | None = None,
-                 relocation: RelocationConfig = RelocationConfig()):
+                 relocation: RelocationConfig = RelocationConfig(), learned: LearnedSwitch | None = None,
+                 record: bool = False):
         self.policy, self.obs, self.config, self.relocation = policy, observations, config, relocation
-        self.frontier_oracle = frontier_oracle
+        self.frontier_oracle, self.learned, self.record = frontier_oracle, learned, record
         self.name = f"{policy.name}+recovery"
         self.modules: dict[str, RecoveryModule | Relocation] = {}
         self.logs: dict[str, EpisodeLog] = {}
@@ -58,11 +62,17 @@ class RecoveryAgent:
         for o in observations:
             entities = self.obs.entities(o.episode.instruction)[1]
             oracle = self.frontier_oracle(o) if self.frontier_oracle else None
-            module = RecoveryModule(entities, self.obs.dim, self.config, oracle)
+            module = RecoveryModule(entities, self.obs.dim, self.config, oracle, len(o.episode.instruction.split()),
+                                    self.learned, self.record)
             self.modules[o.instr_id] = Relocation(module, self.relocation) if self.relocation.acts else module
             self.logs[o.instr_id] = EpisodeLog()
             self.free_actions[o.instr_id] = 0
             self.expected[o.instr_id] = None
+
+    def module(self, instr_id: str) -> RecoveryModule:
+        """The paper's module of an episode (inside its relocation wrapper, where there is one)."""
+        module = self.modules[instr_id]
+        return module.module if isinstance(module, Relocation) else module
 
     def act(self, observations: Sequence[Observation]) -> list:
         outputs = self.policy.evaluate(observations)
@@ -98,12 +108,12 @@ class RecoveryAgent:
         return actions
 
 
-# The switch settings chosen for a checkpoint (``stratxplore study calibrate``) live beside it, as
-# RecoveryConfig fields and, for what it does once relocated, RelocationConfig's with their prefix (``relocated_``):
-# those are chosen on kidnaps (results/kidnap_relocated_sweep/, kidnap_return_sweep/, kidnap_return_gate/), not by
-# the calibration.
-CONFIG_FIELDS = ("confidence_threshold", "switch_candidates", "max_explorations", "cooldown", "free_routes",
-                 "frontier_choice", "frontier_weights", "stop_threshold")
+# The switch settings chosen for a checkpoint live beside it (``study calibrate``; ``study switch`` for the learned
+# one, whose model is ``default.switch.json``), as RecoveryConfig fields and, for what it does once relocated,
+# RelocationConfig's with their prefix (``relocated_``): those are chosen on kidnaps (results/kidnap_relocated_sweep/,
+# kidnap_return_sweep/, kidnap_return_gate/), not by the calibration.
+CONFIG_FIELDS = ("switch", "confidence_threshold", "gain_threshold", "switch_candidates", "max_explorations",
+                 "cooldown", "free_routes", "frontier_choice", "frontier_weights", "stop_threshold")
 SWITCH_FIELDS = (*CONFIG_FIELDS, *RELOCATED_FIELDS)
 
 

@@ -185,3 +185,13 @@ def read_beside(checkpoint: str | os.PathLike | None, kind: str) -> dict:
     except (ValueError, KeyError, TypeError) as err:
         raise DataError(str(path), kind, f"not a {kind} settings file ({type(err).__name__}: {err})") from None
     return settings
+
+
+def read_provenance(path: str | os.PathLike) -> dict:
+    """What a settings file written by ``write_beside`` says besides its settings (how they were chosen); {} for a
+    file that is not there or holds no object."""
+    try:
+        payload = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+    return payload if isinstance(payload, dict) else {}

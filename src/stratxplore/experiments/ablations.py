@@ -23,10 +23,14 @@ from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
 from ..recovery.config import SCORES
+from ..recovery.learned_switch import LearnedSwitch
 from ..recovery.targets import off_course, remaining_reference
-from .confidence_study import confidence_study
+from .confidence_study import confidence_study, roc_auc
+from .forks import ForkConfig, step_records
 from .step_log import greedy_steps
 
+GROUPS = ("switch", "scores", "choice", "gamma", "novelty gate", "S_act gate", "cap", "switch options",
+          "score options", "variant")
 SYMBOLS = {"action": "S_act", "recency": "S_recency", "novelty": "S_novel", "alignment": "S_align"}
 
 
@@ -39,22 +43,33 @@ class Ablation:
     ideal_frontier: bool = False  # the target is the candidate frontier closest to the goal
 
 
-def ablations(base: RecoveryConfig, whole_map: bool = False) -> list[Ablation]:
+def ablations(base: RecoveryConfig, whole_map: bool = False, learned: bool = False) -> list[Ablation]:
     """The rows, around ``base`` (the settings the agent runs with); ``whole_map``: the policy scores every node of
-    its map (``PolicyOutput.node_scores``), so the planner's own choice of frontier is a row too."""
+    its map (``PolicyOutput.node_scores``), so the planner's own choice of frontier is a row too; ``learned``: a
+    learned switch is at hand, and its rows are added (``base`` may itself be the learned switch)."""
     r = replace
+    paper = r(base, switch="threshold")
+    # The truth is 0 or 1, so any c_thresh in (0, 1] reads it alike: the bound does not hang on the saved one (at
+    # c_thresh 0 it could never fire).
+    truth = r(paper, confidence_threshold=0.5)
     # c_thresh 0 over every candidate never fires (over the unvisited ones it still would, once all are visited).
-    rows = [Ablation("never (the policy alone)", "switch", r(base, confidence_threshold=0.0, switch_candidates="all")),
-            Ablation("always (c_thresh 1)", "switch", r(base, confidence_threshold=1.0)),
-            Ablation("ground-truth confidence", "switch", base, true_confidence=True),
-            Ablation(f"own confidence (c_thresh {base.confidence_threshold})", "switch", base)]
+    rows = [Ablation("never (the policy alone)", "switch", r(paper, confidence_threshold=0.0, switch_candidates="all")),
+            Ablation("always (c_thresh 1)", "switch", r(paper, confidence_threshold=1.0)),
+            Ablation("ground-truth confidence", "switch", truth, true_confidence=True),
+            Ablation("own confidence (c_thresh 0.5)", "switch", r(paper, confidence_threshold=0.5))]
+    if paper.confidence_threshold != 0.5:
+        rows.append(Ablation(f"own confidence (c_thresh {paper.confidence_threshold})", "switch", paper))
+    if learned:
+        chosen = base if base.switch == "learned" else r(base, switch="learned")
+        rows += [Ablation(f"learned switch (gain above {chosen.gain_threshold:g})", "switch", chosen),
+                 Ablation("learned switch and ideal frontier", "choice", chosen, ideal_frontier=True)]
     rows += [Ablation(f"without {SYMBOLS[s]}", "scores", r(base, dropped_scores=(s,))) for s in SCORES]
     rows += [Ablation("random frontier", "choice", r(base, frontier_choice="random")),
              Ablation("nearest frontier", "choice", r(base, frontier_choice="nearest")),
              *([Ablation("the planner's frontier (its scores over the map now)", "choice",
                          r(base, frontier_choice="planner"))] if whole_map else []),
              Ablation("ideal frontier (closest to the goal)", "choice", base, ideal_frontier=True),
-             Ablation("ground-truth confidence and ideal frontier", "choice", base, True, True)]
+             Ablation("ground-truth confidence and ideal frontier", "choice", truth, True, True)]
     rows += [Ablation(f"gamma {g}", "gamma", r(base, gamma=g)) for g in (0.0, 0.05, 0.1, 0.2, 0.5)]
     rows += [Ablation(f"novelty gate {g}", "novelty gate", r(base, novelty_gate=g)) for g in (1.25, 1.5, 2.0, 3.0)]
     rows += [Ablation(f"S_act gate {g}", "S_act gate", r(base, alignment_min_action=g)) for g in (0.1, 0.3, 0.5)]
@@ -110,19 +125,27 @@ def closest_to_goal(graphs: Mapping[str, NavGraph]):
 
 def run_ablations(policy: Policy, observations: ObjectObservations, base: RecoveryConfig,
                   episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                  progress: bool = True, whole_map: bool = False) -> list[dict]:
-    """One row per ablation on ``episodes`` (``whole_map`` as in ``ablations``); rows with the same settings are run
-    once."""
+                  progress: bool = True, whole_map: bool = False, learned: LearnedSwitch | None = None,
+                  groups: Sequence[str] | None = None) -> list[dict]:
+    """One row per ablation on ``episodes`` (``whole_map`` as in ``ablations``; ``learned``: the learned switch,
+    for its rows; ``groups``: only the rows of these groups, and the policy alone); rows with the same settings
+    are run once."""
     auc = confidence_study(greedy_steps(policy, episodes, graphs, max_steps, progress=progress))["auc_on_course"]
+    learned_auc = None
+    if learned is not None:  # the learned switch reads its gain: high where the agent is off course
+        steps = step_records(policy, observations, episodes, graphs, ForkConfig(perturb=0.0, max_steps=max_steps),
+                             progress=progress)
+        learned_auc = round(roc_auc(learned.gain(steps["features"]), steps["off_course"]), 4)
     done: dict[tuple, dict] = {}
     baseline: dict[str, float] | None = None
     out = []
-    for row in ablations(base, whole_map):
+    rows = ablations(base, whole_map, learned is not None)
+    for row in [r for i, r in enumerate(rows) if i == 0 or groups is None or r.group in groups]:
         key = (row.config, row.true_confidence, row.ideal_frontier)
         if key not in done:
             wrapped = TrueConfidence(policy, graphs) if row.true_confidence else policy
             agent = RecoveryAgent(wrapped, observations, row.config,
-                                  closest_to_goal(graphs) if row.ideal_frontier else None)
+                                  closest_to_goal(graphs) if row.ideal_frontier else None, learned=learned)
             result = evaluate(run_agent(agent, episodes, graphs, max_steps=max_steps, progress=progress), episodes,
                               graphs)
             sr = dict(zip(result.instr_ids, result.metrics["sr"]))
@@ -133,7 +156,8 @@ def run_ablations(policy: Policy, observations: ObjectObservations, base: Recove
                          "explorations_per_episode": round(float(np.mean(explorations)), 3),
                          "helped": int(sum(sr[i] > baseline[i] for i in sr)),
                          "hurt": int(sum(sr[i] < baseline[i] for i in sr)),
-                         "auc": 1.0 if row.true_confidence else auc}
+                         "auc": 1.0 if row.true_confidence else learned_auc if row.config.switch == "learned"
+                         else auc}
         out.append({"name": row.name, "group": row.group, **done[key]})
     return out
 

@@ -15,6 +15,7 @@ from ..eval.evaluate import evaluate
 from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
+from ..recovery.learned_switch import LearnedSwitch
 
 
 def recovery_study(episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], observations: ObjectObservations,
@@ -69,9 +70,10 @@ CALIBRATION_GRID = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 def wrapped_run(policy: Policy, observations: ObjectObservations, config: RecoveryConfig,
                 episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                progress: bool = True) -> dict:
-    """Metrics of ``policy`` wrapped by recovery, with how often the switch fired."""
-    agent = RecoveryAgent(policy, observations, config)
+                progress: bool = True, learned: LearnedSwitch | None = None) -> dict:
+    """Metrics of ``policy`` wrapped by recovery (``learned``: the model of a learned switch), with how often the
+    switch fired."""
+    agent = RecoveryAgent(policy, observations, config, learned=learned)
     result = evaluate(run_agent(agent, episodes, graphs, max_steps=max_steps, progress=progress), episodes, graphs)
     explorations = [log.explorations for log in agent.logs.values()]
     return {**result.summary, "fired_pct": round(100 * float(np.mean([e > 0 for e in explorations])), 2),
@@ -94,7 +96,8 @@ def calibrate_threshold(policy: Policy, observations: ObjectObservations, config
 def calibrate_switch(policy: Policy, observations: ObjectObservations,
                      rows: Sequence[tuple[Mapping, RecoveryConfig]], episodes: Sequence[Episode],
                      graphs: Mapping[str, NavGraph], max_steps: int = 15, progress: bool = True,
-                     spl_tolerance: float | None = 2.0, ties: str = "the earlier row") -> dict:
+                     spl_tolerance: float | None = 2.0, ties: str = "the earlier row",
+                     learned: LearnedSwitch | None = None) -> dict:
     """Run the wrapped policy with each switch of ``rows`` (a label, e.g. ``{"confidence_threshold": 0.2}``, and
     its config); choose by SR, then SPL (two decimals), then the earlier row (``ties`` names it in the rule's
     text), among the rows whose SPL is at most ``spl_tolerance`` below the policy alone's on the same episodes (all
@@ -106,11 +109,11 @@ def calibrate_switch(policy: Policy, observations: ObjectObservations,
     confidence fires more: SR +2.6 for SPL -12.5 on val_seen), and the issue's target bounds the SPL loss by 2.
     Why "off": with ``switch_candidates="unvisited"`` even c_thresh 0 fires (once every candidate is visited), so
     without it the grid cannot say that recovery does not pay (on R4R val_seen every threshold lost SR)."""
-    runs = [{**label, **wrapped_run(policy, observations, config, episodes, graphs, max_steps, progress)}
+    runs = [{**label, **wrapped_run(policy, observations, config, episodes, graphs, max_steps, progress, learned)}
             for label, config in rows]
     by = f"SR, then SPL, then {ties}"
     # The policy alone: the paper's switch at 0 never fires; the grid may hold that run already.
-    never = replace(rows[0][1], confidence_threshold=0.0, switch_candidates="all")
+    never = replace(rows[0][1], switch="threshold", confidence_threshold=0.0, switch_candidates="all")
     alone = next((r for r, (_, config) in zip(runs, rows) if config == never), None) or wrapped_run(
         policy, observations, never, episodes, graphs, max_steps, progress)
     result = {"grid": runs, "by": by, "alone": alone}

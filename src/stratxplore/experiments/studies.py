@@ -18,6 +18,8 @@ Split = Literal["train", "val_seen", "val_unseen"]
 Dataset = Literal["r2r", "r4r"]
 Compared = Literal["random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore"]
 Kidnapped = Literal["heuristic", "heuristic+recovery", "neural", "stratxplore"]
+AblationGroup = Literal["switch", "scores", "choice", "gamma", "novelty gate", "S_act gate", "cap", "switch options",
+                        "score options", "variant"]  # ablations.GROUPS
 STEP_HELP = "actions before an episode is stopped (default: the task's, 15 on R2R and 30 on R4R)"
 SAMPLE_HELP = "a fixed random sample of each split (default: all of it)"
 
@@ -318,6 +320,8 @@ class AblationsStudy(Study):
     wrapped: tuple[Literal["neural", "heuristic"], ...] = option(
         ("neural", "heuristic"), "the policies recovery wraps (neural needs --checkpoint)")
     episodes: int | None = option(None, SAMPLE_HELP)
+    groups: tuple[AblationGroup, ...] | None = option(None, "only the rows of these groups (and the policy alone; "
+                                                            "default: every row)", distinct=True)
     max_steps: int = option(15, "actions before an episode is stopped")
 
     def __post_init__(self):
@@ -334,9 +338,13 @@ class AblationsStudy(Study):
                     for split in self.splits}
         results, bases = {}, {}
         for name in self.wrapped:
+            learned = None
             if name == "neural":
+                from ..recovery.learned_switch import load_learned_switch
+
                 policy = factory.neural_policy()
                 observations, base = policy.observations, factory.recovery_config("neural")
+                learned = load_learned_switch(self.agents.checkpoint)
             else:
                 # Around the paper's switch, not HEURISTIC_SWITCH: that one explores only out of dead ends (13% of
                 # the val_seen sample), so every row but never and always ran the same explorations (SR 21.75 to
@@ -345,9 +353,11 @@ class AblationsStudy(Study):
                 observations, base = factory.observations(), factory.recovery_config(None)
             bases[name] = asdict(base)
             results[name] = {split: run_ablations(policy, observations, base, eps, context.graphs, self.max_steps,
-                                                  progress=context.progress, whole_map=name == "neural")
+                                                  progress=context.progress, whole_map=name == "neural",
+                                                  learned=learned, groups=self.groups)
                              for split, eps in episodes.items()}
         return {"checkpoint": str(self.agents.checkpoint), "episodes": self.episodes, "base": bases,
+                "groups": self.groups,
                 "results": results, "sizes": {split: len(eps) for split, eps in episodes.items()}}
 
     def render(self, result: dict) -> str:
@@ -409,18 +419,145 @@ class ConfidenceStudy(_PlannerLook):
         return f"Recovery confidence on {self.split}"
 
     def run(self, context: Context) -> dict:
+        from ..recovery.learned_switch import load_learned_switch
         from .confidence_study import run_confidence_study
+        from .step_log import split_sample
+        from .switch_study import judge_detector
 
-        return run_confidence_study(context.factory.neural_policy(), self.split, context.source, context.graphs,
-                                    episodes=self.episodes, max_steps=self.max_steps, progress=context.progress)
+        policy = context.factory.neural_policy()
+        result = run_confidence_study(policy, self.split, context.source, context.graphs, episodes=self.episodes,
+                                      max_steps=self.max_steps, progress=context.progress)
+        learned = load_learned_switch(self.agents.checkpoint)
+        if learned is not None:  # what the learned switch reads, at the threshold it was chosen with
+            threshold = context.factory.recovery_config("neural").gain_threshold
+            episodes = split_sample(context.source, context.graphs, self.split, self.episodes)
+            result["learned_switch"] = {"gain_threshold": threshold, **judge_detector(
+                policy, policy.observations, learned, threshold, episodes, context.graphs, self.max_steps,
+                context.progress)}
+        return result
 
     def render(self, result: dict) -> str:
         from .confidence_study import confidence_summary
+        from .switch_study import detector_markdown
 
-        return confidence_summary(result, self.title)
+        table = confidence_summary(result, self.title)
+        if "learned_switch" in result:
+            table += "\n\n" + detector_markdown({self.split: result["learned_switch"]})
+        return table
 
     def write(self, out, result: dict, table: str) -> None:
         from .confidence_study import reliability_png
 
         super().write(out, result, table)
         reliability_png(result, out / "reliability.png", self.title)
+
+
+@register
+@dataclass(frozen=True)
+class SwitchStudy(Study):
+    """The learned switch of a planner (``experiments.switch_study``), saved beside its checkpoint."""
+
+    name = "switch"
+    help = "fit the learned switch on forks of train episodes (explore now, or go on), choose its kind, gain " \
+           "threshold and cap on val_seen, judge it as a detector; saved beside the checkpoint"
+    uses = ("planner",)
+    default_out = "results/learned_switch"
+
+    dataset: Dataset = option("r2r", "the task")
+    train_episodes: int = option(4000, "fork a fixed random sample of N train instructions", metavar="N")
+    perturb: float = option(0.5, "the share of train episodes given one random move before their forks, so that "
+                                 "their states look like unseen houses'")
+    forks: str | None = option(None, "read the forks from this file (forks.npz of an earlier run) instead of "
+                                     "collecting them", metavar="FILE")
+    kinds: tuple[Literal["trees", "linear"], ...] = option(("trees", "linear"), "the kinds of model compared",
+                                                           distinct=True)
+    thresholds: tuple[float, ...] = option((0.0, 0.03, 0.06, 0.09, 0.12, 0.15), "the gain thresholds tried")
+    caps: tuple[int, ...] = option((1, 2), "the exploration caps tried (the forks explore once)")
+    spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
+                                              "planner alone's (none: by SR alone)", metavar="X|none")
+    selection_episodes: int | None = option(None, "choose on a fixed random sample of N selection episodes "
+                                                  "(default: all; nothing is saved)", metavar="N")
+    unseen_episodes: int | None = option(None, "judge the detector on a fixed random sample of N val_unseen "
+                                               "episodes (default: all)", metavar="N")
+    save: bool = option(True, "save the chosen switch beside the checkpoint")
+    seed: int = option(0, "of the perturbations and the model")
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("train_episodes", "selection_episodes", "unseen_episodes", "max_steps"),
+                 at_least_0=("spl_tolerance", "seed"), fractions=("perturb",))
+        if self.agents.checkpoint is None:
+            raise ValueError("study switch needs --checkpoint (the planner whose switch it fits)")
+        if any(c < 1 for c in self.caps):
+            raise ValueError(f"caps must each be >= 1, got {min(self.caps)!r}")
+
+    def run(self, context: Context) -> dict:
+        import numpy as np
+
+        from ..agents.recovery_agent import (
+            load_recovery_settings,
+            recovery_settings_path,
+            save_recovery_settings,
+            split_settings,
+        )
+        from ..data.io import read_provenance
+        from ..recovery import RecoveryConfig
+        from ..recovery.learned_switch import save_learned_switch
+        from .forks import ForkConfig, Forks, collect_forks, perturbation
+        from .switch_study import choose_switch, judge_detector
+
+        graphs, steps = context.graphs, _steps(self)
+        policy = context.factory.neural_policy()
+        train = fixed_sample(load_task(self.dataset, "train", context.source, graphs), self.train_episodes)
+        config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps)
+        if self.forks is not None:
+            forks = Forks.load(self.forks)
+        else:
+            forks = collect_forks(policy, policy.observations, train, graphs, config, progress=context.progress)
+            if context.out is not None:
+                context.out.mkdir(parents=True, exist_ok=True)
+                forks.save(context.out / "forks.npz")
+        scan = {ep.instr_id: ep.scan for ep in load_task(self.dataset, "train", context.source, graphs)}
+        scans = np.array([scan[i] for i in forks.instr_id])
+        selection = fixed_sample(load_task(self.dataset, "val_seen", context.source, graphs), self.selection_episodes)
+        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs), self.unseen_episodes)
+        chosen = choose_switch(policy, policy.observations, forks, scans, selection, graphs, self.kinds,
+                               self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress)
+        model, switch = chosen.pop("model"), chosen.pop("config")
+        detector = {split: judge_detector(policy, policy.observations, model, switch.gain_threshold, eps, graphs,
+                                          steps, context.progress)
+                    for split, eps in (("val_seen", selection), ("val_unseen", unseen))}
+        explored = forks.explored & (forks.rank == 0)
+        by_id = {ep.instr_id: ep for ep in train}
+        perturbed = np.array([perturbation(by_id[i], config) is not None for i in forks.instr_id])
+        shift = {name: {"off_course": float(forks.off_course[rows].mean()), "rows": int(rows.sum()),
+                        "success": float(np.mean([forks.continue_success[rows][forks.instr_id[rows] == i][0]
+                                                  for i in np.unique(forks.instr_id[rows])]))}
+                 for name, rows in (("perturbed", perturbed), ("as walked", ~perturbed)) if rows.any()}
+        result = {**chosen, "checkpoint": str(self.agents.checkpoint), "chosen_on": "val_seen",
+                  "selection_episodes": len(selection), "by": chosen["grids"][chosen["kind"]]["by"],
+                  "detector": detector, "forks": {
+                      "file": self.forks, "episodes": len(set(forks.instr_id.tolist())), "rows": len(forks),
+                      "perturb": self.perturb,
+                      "wins": int((forks.gain[explored] > 0).sum()), "loses": int((forks.gain[explored] < 0).sum()),
+                      "same": int((forks.gain[explored] == 0).sum()), "shift": shift},
+                  "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
+                             "max_explorations": switch.max_explorations}}
+        if self.save and self.selection_episodes is None and not chosen["off"]:
+            saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on="val_seen",
+                                        fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
+            own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
+            settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
+                               max_explorations=switch.max_explorations)
+            # The settings after a relocation stay as they were chosen, and the file keeps saying how.
+            kept = {k: v for k, v in read_provenance(recovery_settings_path(self.agents.checkpoint)).items()
+                    if k == "relocated_chosen_on"}
+            save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on="val_seen",
+                                   by=result["by"], learned_switch=str(saved.name), **kept)
+            print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
+        return result
+
+    def render(self, result: dict) -> str:
+        from .switch_study import switch_markdown
+
+        return switch_markdown(result)

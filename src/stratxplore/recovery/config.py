@@ -16,6 +16,10 @@ LEARNED_FEATURES = ("S_act", "S_recency", "log S_novel", "S_align", "S normalise
 @dataclass(frozen=True)
 class RecoveryConfig:
     confidence_threshold: float = 0.5  # c_thresh: explore when every candidate's S_conf is below it
+    # Not the paper's: "learned" fires where a model of outcomes (``learned_switch``) predicts that exploring
+    # now raises the chance of success over going on by more than ``gain_threshold``; c_thresh is then not read.
+    switch: Literal["threshold", "learned"] = "threshold"
+    gain_threshold: float = 0.0
     gamma: float = 0.1  # recency decay: S_recency = exp(gamma * (t_obs - t))
     novelty_gate: float = 2.0  # a knowledge vector enters the scene-object memory when S_novel > this
     novelty_cap: float = 10.0  # S_novel when the cosine is <= 1 / cap, or the memory is empty

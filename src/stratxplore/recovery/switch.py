@@ -17,7 +17,9 @@ from .action_memory import ActionMemory
 from .config import RecoveryConfig
 from .frontier import FrontierSelection, select_frontier
 from .frontier_scorer import learned_choice
+from .learned_switch import LearnedSwitch
 from .scene_memory import SceneObjectMemory
+from .switch_features import SwitchHistory, switch_features
 
 Point = tuple[float, float, float]
 
@@ -62,20 +64,29 @@ class Decision:
 
 
 class RecoveryModule:
-    """One episode's memories and switch. ``entities``: (m, D) landmark embeddings of the instruction.
+    """One episode's memories and switch. ``entities``: (m, D) landmark embeddings of the instruction; ``words``:
+    its length in words (read by the learned switch); ``learned``: the model of ``switch="learned"``.
 
     ``oracle``, for upper bounds in studies: given the candidate frontiers (best first), it names the target instead
-    of the scores (e.g. the one closest to the goal)."""
+    of the scores (e.g. the one closest to the goal). ``record``: keep the learned switch's features of every step
+    decided (``features``, step -> vector), to fit one."""
 
     def __init__(self, entities: np.ndarray, dim: int, config: RecoveryConfig = RecoveryConfig(),
-                 oracle: Callable[[list[str]], str] | None = None):
+                 oracle: Callable[[list[str]], str] | None = None, words: int = 0,
+                 learned: LearnedSwitch | None = None, record: bool = False):
+        if config.switch == "learned" and learned is None:
+            raise ValueError("switch='learned' needs the learned switch (`stratxplore study switch` fits it and "
+                             "saves it beside the checkpoint as .switch.json)")
         self.config, self.entities = config, np.asarray(entities, dtype=float).reshape(-1, dim)
-        self.oracle = oracle
+        self.oracle, self.learned = oracle, learned
         self.memory = ActionMemory(dim)
         self.scene = SceneObjectMemory(dim, config.novelty_gate, config.novelty_cap)
+        self.history = SwitchHistory(words=words, landmarks=len(self.entities))
+        self.features: dict[int, np.ndarray] | None = {} if record else None
         self.t, self.start = 0, None
         self.explorations = 0
         self.last_exploration: int | None = None  # the step of the latest exploration
+        self.forced: int | None = None  # explore at the next decision, to the frontier of this rank (forks)
 
     def step(self, inp: StepInput) -> Decision:
         self.observe(inp)
@@ -89,17 +100,24 @@ class RecoveryModule:
                             inp.candidate_knowledge, inp.confidences)
         if inp.knowledge is not None:
             self.scene.update(inp.knowledge)
+        self.history.update(self.memory, inp.node, inp.confidences, inp.stop_probability)
+
+    def force_exploration(self, rank: int = 0) -> None:
+        """The next decision explores, whatever the switch says, to the frontier ranked ``rank`` by the scores
+        (0: the best), where there is one: a fork of the episode (``experiments.forks``)."""
+        self.forced = rank
 
     def decide(self, inp: StepInput, explore: bool = True) -> Decision:
         """The switch at the step just observed. ``explore`` False: where it fires and does not stop, the planner
         acts (``relocation.RelocationConfig.explores``)."""
         decision = Decision(False)
-        fires = self._may_explore() and should_explore(self.tested(inp), self.config.confidence_threshold)
-        if fires and self._stops(inp):
+        forced, self.forced = self.forced, None
+        fires = forced is not None or (self._may_explore() and self._fires(inp))
+        if fires and forced is None and self._stops(inp):
             decision = Decision(False, stop=True)
         elif fires and explore:
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
-                                                     inp.node, self.config, inp.frontier_scores), inp)
+                                                     inp.node, self.config, inp.frontier_scores), inp, forced)
             # No frontier left: nothing to explore, the planner acts.
             decision = Decision(selection.target is not None, selection.path[1:], selection)
             if decision.explore:
@@ -112,9 +130,24 @@ class RecoveryModule:
         """The step just observed passes without the switch (a wrapper acted on it)."""
         self.t += 1
 
-    def _choose(self, selection: FrontierSelection, inp: StepInput) -> FrontierSelection:
-        """The scores' target, or another choice among the same frontiers (ablations and bounds)."""
+    def _fires(self, inp: StepInput) -> bool:
+        """The switch: the paper's threshold on the confidences, or the learned gain of exploring now."""
+        if self.config.switch == "threshold" and self.features is None:
+            return should_explore(self.tested(inp), self.config.confidence_threshold)
+        x = switch_features(self.history, self.memory, inp, self.explorations, self.last_exploration)
+        if self.features is not None:
+            self.features[self.t] = x
+        if self.config.switch == "threshold":
+            return should_explore(self.tested(inp), self.config.confidence_threshold)
+        return bool(self.learned.gain(x) > self.config.gain_threshold)
+
+    def _choose(self, selection: FrontierSelection, inp: StepInput, rank: int | None = None) -> FrontierSelection:
+        """The scores' target, or another choice among the same frontiers (ablations, bounds, forks)."""
         nodes, here = [f.node for f in selection.ranked], inp.node
+        if rank is not None and self.oracle is None:
+            if rank >= len(nodes):  # fewer frontiers than the fork asks for: nothing to explore
+                return replace(selection, target=None, path=[])
+            return replace(selection, target=nodes[rank], path=self.memory.path(here, nodes[rank]))
         if not nodes or (self.oracle is None and self.config.frontier_choice == "score"):
             return selection
         if self.oracle is not None:

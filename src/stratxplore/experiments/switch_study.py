@@ -1,0 +1,115 @@
+"""The learned switch of a planner, end to end: forks of train episodes, the kinds of model compared by a
+cross-validation over houses, the kind and the gain threshold chosen on the selection split by full runs (as the
+paper's threshold is calibrated), and the detector judged on the selection split and reported on val_unseen."""
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from ..agents.policy import Policy
+from ..data.r2r import Episode
+from ..env.graph import NavGraph
+from ..features.provider import ObjectObservations
+from ..recovery import RecoveryConfig
+from ..recovery.learned_switch import LearnedSwitch
+from .confidence_study import roc_auc
+from .forks import ForkConfig, Forks, step_records
+from .recovery_study import calibrate_switch
+from .switch_fit import cross_validate, detector, feature_table, fit
+
+
+def choose_switch(policy: Policy, observations: ObjectObservations, forks: Forks, scans: np.ndarray,
+                  selection: Sequence[Episode], graphs: Mapping[str, NavGraph], kinds: Sequence[str],
+                  thresholds: Sequence[float], caps: Sequence[int | None], max_steps: int = 15,
+                  spl_tolerance: float | None = 1.0, seed: int = 0, progress: bool = True) -> dict:
+    """Each kind fit on every fork, run on ``selection`` at each (gain threshold, exploration cap); the best run
+    by ``calibrate_switch``'s rule (SR, then SPL, within ``spl_tolerance`` of the planner alone's SPL)."""
+    base = RecoveryConfig(switch="learned")
+    models = {kind: fit(kind, forks, seed) for kind in kinds}
+    results = {}
+    for kind, model in models.items():
+        rows = [({"kind": kind, "gain_threshold": g, "max_explorations": cap},
+                 replace(base, gain_threshold=g, max_explorations=cap)) for cap in caps for g in sorted(thresholds)]
+        results[kind] = calibrate_switch(policy, observations, rows, selection, graphs, max_steps, progress,
+                                         spl_tolerance, ties="the lower threshold", learned=model)
+    best = max(kinds, key=lambda k: _rank(results[k]))
+    chosen = results[best]["grid"][results[best]["chosen"]]
+    config = replace(base, gain_threshold=chosen["gain_threshold"], max_explorations=chosen["max_explorations"])
+    return {"cross_validation": cross_validate(forks, scans, kinds, seed=seed), "features": feature_table(forks),
+            "grids": results, "kind": best, "off": results[best]["off"], "model": models[best],
+            "config": config, "chosen": chosen, "alone": results[best]["alone"]}
+
+
+def _rank(result: Mapping) -> tuple:
+    row = result["grid"][result["chosen"]]
+    return (not result["off"], round(row["sr"], 2), round(row["spl"], 2))
+
+
+def judge_detector(policy: Policy, observations: ObjectObservations, model: LearnedSwitch, threshold: float,
+                   episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
+                   progress: bool = True) -> dict:
+    """The learned gain, and the planner's largest confidence beside it, as detectors of "off course" at every
+    step of the planner's greedy rollouts on ``episodes``."""
+    steps = step_records(policy, observations, episodes, graphs, ForkConfig(perturb=0.0, max_steps=max_steps),
+                         progress=progress)
+    off, x = steps["off_course"], steps["features"]
+    gain = model.gain(x)
+    learned = detector(gain, off, threshold, steps["instr_id"], steps["step"])
+    confidence = 1 - x[:, 0]  # high where the planner is unsure of every candidate
+    auc = roc_auc(confidence, off)
+    return {"learned": learned, "confidence_auc": None if np.isnan(auc) else auc, "off_course_share": float(off.mean()),
+            "steps": int(len(off))}
+
+
+def switch_markdown(result: Mapping) -> str:
+    cv = result["cross_validation"]
+    lines = [f"## The learned switch of {result['checkpoint']}", "",
+             f"{result['forks']['rows']} forks, one at every step where the planner moved, of "
+             f"{result['forks']['episodes']} train episodes (a share {result['forks']['perturb']:g} of them with one "
+             f"random move first); exploring won in {result['forks']['wins']}, lost in {result['forks']['loses']} "
+             f"and changed nothing in {result['forks']['same']} of those that could explore.",
+             "", "The states forked, beside the planner's own on the val splits (off course: > 3 m from the "
+             "reference not yet passed; success: of the episode as walked on from there):", "",
+             "| states | steps | off course | success |", "|---|---:|---:|---:|"]
+    for name, shift in result["forks"]["shift"].items():
+        lines.append(f"| train, {name} | {shift['rows']} | {100 * shift['off_course']:.1f}% | "
+                     f"{100 * shift['success']:.1f}% |")
+    for split, d in result["detector"].items():
+        lines.append(f"| {split}, the planner's own | {d['steps']} | {100 * d['off_course_share']:.1f}% | - |")
+    lines += ["", "### The kinds, cross-validated over train's houses (5 folds)", "",
+             "| kind | AUC of exploring wins | AUC of exploring loses | gain at top 5% | 10% | 20% | 30% |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for kind, s in cv.items():
+        lines.append(f"| {kind} | {s['auc_wins']:.3f} | {s['auc_loses']:.3f} | {s['gain_at_0.05']:+.3f} | "
+                     f"{s['gain_at_0.1']:+.3f} | {s['gain_at_0.2']:+.3f} | {s['gain_at_0.3']:+.3f} |")
+    alone = result["alone"]
+    lines += ["", f"### Chosen on {result['chosen_on']} ({result['selection_episodes']} episodes): "
+                  f"{result['kind']}, gain above {result['chosen']['gain_threshold']:g}, cap "
+                  f"{result['chosen']['max_explorations']}" + (" (off: the planner alone is better)"
+                                                                if result["off"] else ""), "",
+              f"The planner alone: SR {alone['sr']:.2f}, SPL {alone['spl']:.2f}. {result['by']}.", "",
+              "| kind | gain above | cap | SR | SPL | TL | fired (episodes) | explorations / episode |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for kind, grid in result["grids"].items():
+        for r in grid["grid"]:
+            lines.append(f"| {kind} | {r['gain_threshold']:g} | {r['max_explorations']} | {r['sr']:.2f} | "
+                         f"{r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+    return "\n".join(lines) + "\n\n" + detector_markdown(result["detector"])
+
+
+def detector_markdown(detectors: Mapping[str, Mapping]) -> str:
+    """The learned switch's gain, and the planner's confidence, as detectors of "off course", per split."""
+    lines = ["### The learned switch as a detector (off course, every step of the planner's greedy rollouts)", "",
+             "| split | steps | off course | AUC, learned gain | AUC, 1 - max S_conf | fired (steps) | precision | "
+             "recall | steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for split, d in detectors.items():
+        m = d["learned"]
+        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(m['auc'], 3)} | "
+                     f"{_f(d['confidence_auc'], 3)} | {m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | "
+                     f"{_f(m['recall'], 3)} | {_f(m.get('steps_late'), 2)} |")
+    return "\n".join(lines)
+
+
+def _f(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"

@@ -1,0 +1,256 @@
+"""The learned switch: fork labels on a hand-made graph, the model's file (round trip, every field checked), and
+a switch that never fires leaving the planner's trajectories as they are."""
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from conftest import make_graph
+from stratxplore.agents.policy import PolicyAgent, PolicyOutput
+from stratxplore.agents.recovery_agent import RecoveryAgent
+from stratxplore.data.errors import DataError
+from stratxplore.data.r2r import Episode
+from stratxplore.eval.runner import run_agent
+from stratxplore.experiments.forks import ForkConfig, collect_forks, perturbation
+from stratxplore.recovery import RecoveryConfig, RecoveryModule
+from stratxplore.recovery.learned_switch import (
+    LearnedSwitch,
+    Tree,
+    load_learned_switch,
+    save_learned_switch,
+    switch_path,
+)
+from stratxplore.recovery.switch_features import FEATURES
+
+
+class _NoObjects:
+    """Observations without objects, for the recovery module's memories (dimension 4)."""
+
+    dim = 4
+
+    def entities(self, instruction):
+        return [], np.zeros((0, 4))
+
+    def knowledge(self, scan, viewpoint):
+        return np.zeros((36, 4))
+
+
+class WrongBranch:
+    """On the line v4 - v3 - v0 - v1 - v2 (2 m apart), starting at v0 with the goal v2: it turns toward v3 at the
+    start, walks on to v4 unsure of everything, and stops there; from v1 it walks to v2 and stops."""
+
+    name = "scripted"
+    episode_fields = ()  # it keeps nothing per episode
+    plan = {"v0": ("v3", 0.9), "v3": ("v4", 0.2), "v1": ("v2", 0.9)}
+
+    def reset(self, observations):
+        pass
+
+    def evaluate(self, observations):
+        out = []
+        for o in observations:
+            ids = [c.viewpoint_id for c in o.candidates]
+            if o.viewpoint not in self.plan:
+                out.append(PolicyOutput(np.full(len(ids), 1 / len(ids)), np.ones(len(ids)), True))
+                continue
+            to, confidence = self.plan[o.viewpoint]
+            scores = np.where(np.array(ids) == to, 0.6, 0.4 / max(len(ids) - 1, 1))
+            out.append(PolicyOutput(scores / scores.sum(), np.full(len(ids), confidence), False))
+        return out
+
+
+@pytest.fixture
+def branch():
+    graph = make_graph([(0, 0, 0), (2, 0, 0), (4, 0, 0), (-2, 0, 0), (-4, 0, 0)], [(0, 1), (1, 2), (0, 3), (3, 4)])
+    return {"toy": graph}, Episode("toy_0", "toy", 0, ("v0", "v1", "v2"), 0.0, "walk to the end")
+
+
+def test_a_fork_that_reaches_the_goal_is_labelled_so_exactly(branch):
+    graphs, ep = branch
+    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
+    # Two decisions where the planner moved (v0, v3); at v4 it stopped: nothing to fork there.
+    assert forks.step.tolist() == [0, 1]
+    # At the start no frontier is older than the step: the fork cannot explore and is the episode itself.
+    assert forks.explored.tolist() == [False, True]
+    assert forks.continue_success.tolist() == [0.0, 0.0] and forks.continue_distance.tolist() == [8.0, 8.0]
+    assert forks.explore_success.tolist() == [0.0, 1.0] and forks.explore_distance.tolist() == [8.0, 0.0]
+    assert forks.gain.tolist() == [0.0, 1.0]
+    # At v3 the nearest reference node not yet passed (v1) is 4 m away: off course; at the start it is not.
+    assert forks.off_course.tolist() == [False, True]
+    assert forks.features[1, FEATURES.index("metres walked")] == pytest.approx(2.0)
+    assert forks.features[1, FEATURES.index("max S_conf")] == pytest.approx(0.2)
+
+
+def test_forks_come_after_the_random_move_of_a_perturbed_episode(branch):
+    graphs, ep = branch
+    config = ForkConfig(perturb=1.0, seed=3)
+    p = perturbation(ep, config)
+    assert p is not None and p < len(ep.path) - 1
+    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, config, progress=False)
+    assert (forks.step > p).all()
+    assert perturbation(ep, ForkConfig(perturb=0.0)) is None
+
+
+def test_the_forks_round_trip_through_their_file(branch, tmp_path):
+    graphs, ep = branch
+    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
+    forks.save(tmp_path / "forks.npz")
+    back = type(forks).load(tmp_path / "forks.npz")
+    assert all(np.array_equal(getattr(back, k), getattr(forks, k)) for k in forks.__dataclass_fields__)
+
+
+def _data(rng, n=2000):
+    x = rng.normal(size=(n, len(FEATURES)))
+    return x, np.sign(x[:, 0]) * (x[:, 1] > 0) + 0.1 * rng.normal(size=n)
+
+
+def _model(rng, n=2000):
+    from stratxplore.experiments.switch_fit import fit_trees
+
+    return fit_trees(*_data(rng, n))
+
+
+def test_the_exported_trees_predict_what_scikit_learn_predicts():
+    from sklearn.ensemble import HistGradientBoostingRegressor
+
+    from stratxplore.experiments.switch_fit import TREES, fit_trees
+
+    x, y = _data(np.random.default_rng(0))
+    reference = HistGradientBoostingRegressor(**TREES, random_state=0, early_stopping=False).fit(x, y)
+    model = fit_trees(x, y)
+    probe = np.random.default_rng(1).normal(size=(200, len(FEATURES)))
+    assert np.abs(model.gain(probe)).max() > 0.1  # the trees say something
+    assert np.allclose(model.gain(probe), reference.predict(probe), atol=1e-9)
+    assert np.allclose(model.gain(probe[0]), reference.predict(probe[:1])[0], atol=1e-9)
+
+
+def test_the_learned_switch_round_trips_beside_its_checkpoint(tmp_path):
+    model = _model(np.random.default_rng(1))
+    checkpoint = tmp_path / "default.weights.pt"
+    path = save_learned_switch(checkpoint, model, fit_on="test")
+    assert path == switch_path(checkpoint) == tmp_path / "default.switch.json"
+    back = load_learned_switch(checkpoint)
+    probe = np.random.default_rng(2).normal(size=(30, len(FEATURES)))
+    assert np.array_equal(back.gain(probe), model.gain(probe))
+    assert load_learned_switch(tmp_path / "other.weights.pt") is None
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda p: p["switch"].update(features=["max S_conf"]), "features must be exactly"),
+    (lambda p: p["switch"].update(kind="forest"), "kind must be 'trees' or 'linear'"),
+    (lambda p: p["switch"].update(base=float("nan")), "base must be finite"),
+    (lambda p: p["switch"]["trees"][0]["value"].__setitem__(0, "x"), "value must be numbers"),
+    (lambda p: p["switch"]["trees"][0]["left"].__setitem__(0, 0), "left must name a later node"),
+    (lambda p: p["switch"]["trees"][0]["feature"].__setitem__(0, len(FEATURES)), "feature must be -1"),
+    (lambda p: p["switch"]["trees"][0].pop("right"), "right is missing"),
+    (lambda p: p["switch"].update(trees=[]), "trees must be a non-empty list"),
+])
+def test_a_bad_learned_switch_file_is_one_error_naming_the_file(tmp_path, change, words):
+    model = _model(np.random.default_rng(1))
+    checkpoint = tmp_path / "default.weights.pt"
+    path = save_learned_switch(checkpoint, model)
+    payload = json.loads(path.read_text())
+    change(payload)
+    path.write_text(json.dumps(payload))
+    with pytest.raises(DataError) as err:
+        load_learned_switch(checkpoint)
+    assert str(path) in str(err.value) and words in str(err.value)
+
+
+def _recursive(tree: Tree, x: np.ndarray, at: int = 0) -> float:
+    if tree.feature[at] < 0:
+        return float(tree.value[at])
+    nxt = tree.left[at] if x[tree.feature[at]] <= tree.threshold[at] else tree.right[at]
+    return _recursive(tree, x, int(nxt))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=len(FEATURES), max_size=len(FEATURES)))
+def test_a_tree_is_walked_as_a_tree_is_read(row):
+    model = _model(np.random.default_rng(4))
+    x = np.array(row)
+    assert model.gain(x) == pytest.approx(model.base + sum(_recursive(t, x) for t in model.trees))
+
+
+def test_a_switch_that_always_says_continue_gives_the_planners_trajectories(source, graphs, val_seen):
+    from stratxplore.agents.factory import AgentFactory, AgentOptions
+
+    factory = AgentFactory(source, graphs, AgentOptions(checkpoint="results/checkpoints/default.weights.pt"))
+    policy = factory.neural_policy()
+    never = LearnedSwitch("linear", -1.0, mean=np.zeros(len(FEATURES)), scale=np.ones(len(FEATURES)),
+                          weights=np.zeros(len(FEATURES)))
+    episodes = val_seen[:24]
+    agent = RecoveryAgent(policy, policy.observations, RecoveryConfig(switch="learned"), learned=never)
+    wrapped = run_agent(agent, episodes, graphs, max_steps=15, progress=False)
+    alone = run_agent(PolicyAgent(policy), episodes, graphs, max_steps=15, progress=False)
+    assert [t["trajectory"] for t in wrapped] == [t["trajectory"] for t in alone]
+    assert all(t["recovery"] == [] for t in wrapped)
+    # ... and one that always says explore does explore.
+    always = LearnedSwitch("linear", 1.0, mean=never.mean, scale=never.scale, weights=never.weights)
+    agent = RecoveryAgent(policy, policy.observations, RecoveryConfig(switch="learned"), learned=always)
+    assert any(t["recovery"] for t in run_agent(agent, episodes, graphs, max_steps=15, progress=False))
+
+
+def test_the_learned_switch_needs_its_model():
+    with pytest.raises(ValueError, match="switch='learned' needs the learned switch"):
+        RecoveryModule(np.zeros((0, 4)), 4, RecoveryConfig(switch="learned"))
+
+
+@pytest.mark.slow
+def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
+    """Forks of a few train episodes, both kinds fit, the choice on a val_seen sample (so nothing is saved), the
+    detector on both splits; then the forks read back instead of collected give the same choice."""
+    import shutil
+
+    from stratxplore.agents.factory import AgentOptions
+    from stratxplore.experiments.studies import SwitchStudy
+    from stratxplore.experiments.study import run_study
+
+    for name in ("default.weights.pt", "default.recovery.json", "default.policy.json"):
+        shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
+    checkpoint = tmp_path / "default.weights.pt"
+    study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), train_episodes=10, selection_episodes=8,
+                        unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,))
+    result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
+    assert 0 < result["forks"]["episodes"] <= 10 and result["forks"]["rows"] > 10  # some stop at once
+    assert set(result["grids"]) == {"trees", "linear"} and result["kind"] in ("trees", "linear")
+    assert len(result["grids"]["trees"]["grid"]) == 2
+    # A threshold of -1 fires at every decision the cap allows: it explores in some episode.
+    assert max(r["fired_pct"] for r in result["grids"]["linear"]["grid"]) > 0
+    assert set(result["detector"]) == {"val_seen", "val_unseen"}
+    assert 0 <= result["detector"]["val_unseen"]["learned"]["auc"] <= 1
+    assert "### The learned switch as a detector" in table
+    assert (tmp_path / "out" / "forks.npz").is_file() and (tmp_path / "out" / "table.md").is_file()
+    assert not (tmp_path / "default.switch.json").exists()  # chosen on a sample: nothing saved
+    again, _ = run_study(SwitchStudy(agents=study.agents, forks=str(tmp_path / "out" / "forks.npz"),
+                                     selection_episodes=8, unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,)),
+                         source, graphs, tmp_path / "again", progress=False)
+    assert again["chosen"] == result["chosen"] and again["kind"] == result["kind"]
+
+
+@pytest.mark.slow
+def test_study_confidence_judges_a_saved_learned_switch_as_a_detector(source, graphs, tmp_path):
+    import shutil
+
+    from stratxplore.agents.factory import AgentOptions
+    from stratxplore.experiments.studies import ConfidenceStudy
+    from stratxplore.experiments.study import run_study
+
+    for name in ("default.weights.pt", "default.recovery.json", "default.policy.json"):
+        shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
+    checkpoint = tmp_path / "default.weights.pt"
+    study = ConfidenceStudy(agents=AgentOptions(checkpoint=checkpoint), split="val_seen", episodes=12)
+    result, table = run_study(study, source, graphs, None, progress=False)
+    assert "learned_switch" not in result and "learned switch" not in table
+    # A switch whose gain is 1 - max S_conf: as a detector it is the confidence itself.
+    weights = np.zeros(len(FEATURES))
+    weights[FEATURES.index("max S_conf")] = -1.0
+    save_learned_switch(checkpoint, LearnedSwitch("linear", 1.0, mean=np.zeros(len(FEATURES)),
+                                                  scale=np.ones(len(FEATURES)), weights=weights))
+    result, table = run_study(study, source, graphs, None, progress=False)
+    judged = result["learned_switch"]
+    assert judged["learned"]["auc"] == pytest.approx(judged["confidence_auc"])
+    assert "### The learned switch as a detector" in table
