@@ -10,6 +10,10 @@ r4r: {title: "R4R, every agent on 1,000-episode samples of both val splits (Tabl
       command: "stratxplore study r4r --checkpoint results/checkpoints/r4r.weights.pt"}
 kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status: current,
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
+learned_switch: {title: "The learned switch: forks of train episodes, its kind and threshold chosen on val_seen, the detector",
+                 status: current,
+                 command: "stratxplore study switch --checkpoint results/checkpoints/default.weights.pt",
+                 note: "this run read the forks from a collection made by the same code and options (--forks); without it the study collects them (18 min)"}
 default: {title: "The committed planner, alone and wrapped, on both whole val splits (predictions and metrics)",
           status: current, script: evaluate_default.sh}
 planner_val_unseen: {title: "What the committed planner learned, on val_unseen", status: current,
