@@ -48,6 +48,18 @@ def make_graph(points, edges, scan="toy") -> NavGraph:
     return NavGraph.from_connectivity(conn)
 
 
+class NoObjects:
+    """Observations without objects, for the recovery module's memories (dimension 4) on hand-made graphs."""
+
+    dim = 4
+
+    def entities(self, instruction):
+        return [], np.zeros((0, 4))
+
+    def knowledge(self, scan, viewpoint):
+        return np.zeros((36, 4))
+
+
 @pytest.fixture
 def line_graph():
     """v0 - v1 - v2 - v3 one metre apart on the x axis, and v4 seven metres past v3."""

@@ -3,10 +3,9 @@ a kidnapped episode has exactly one jump, at step k, after which every agent goe
 
 import json
 
-import numpy as np
 import pytest
 
-from conftest import make_graph
+from conftest import NoObjects, make_graph
 from stratxplore.agents.factory import AgentFactory, AgentOptions
 from stratxplore.data.r2r import Episode
 from stratxplore.eval.evaluate import evaluate
@@ -149,7 +148,7 @@ def test_every_agent_goes_on_after_a_kidnap_on_a_disconnected_map(val_seen, grap
     episodes = val_seen[:12]
     policy = tiny_policy(glove_obs.views, graphs)
     torch.manual_seed(0)
-    for agent in (PolicyAgent(policy), RecoveryAgent(policy, _NoObjects(), RecoveryConfig(confidence_threshold=1.0))):
+    for agent in (PolicyAgent(policy), RecoveryAgent(policy, NoObjects(), RecoveryConfig(confidence_threshold=1.0))):
         trajectories = run_kidnapped(agent, episodes, graphs, "3-hop", seed=0, max_steps=8, progress=False)
         assert any("kidnap" in t for t in trajectories)
         longer = [t for t in trajectories if "kidnap" in t and len(t["trajectory"]) > t["kidnap"]["step"] + 2]
@@ -172,10 +171,10 @@ def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidn
     stops = RelocationConfig(threshold=1.0, stop_threshold=0.0)
     for scenario in ("visited", "3-hop"):
         torch.manual_seed(0)
-        plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs, scenario, seed=0,
+        plain = run_kidnapped(RecoveryAgent(policy, NoObjects(), never), episodes, graphs, scenario, seed=0,
                               max_steps=8, progress=False)
         torch.manual_seed(0)
-        moved = run_kidnapped(RecoveryAgent(policy, _NoObjects(), never, relocation=stops), episodes, graphs,
+        moved = run_kidnapped(RecoveryAgent(policy, NoObjects(), never, relocation=stops), episodes, graphs,
                               scenario, seed=0, max_steps=8, progress=False)
         kidnapped = [t for t in moved if "kidnap" in t]
         assert kidnapped and len(kidnapped) < len(moved)
@@ -186,8 +185,8 @@ def test_the_wrapped_agent_reports_a_relocation_at_its_first_step_after_the_kidn
             else:
                 assert after == before
         assert any(len(a["trajectory"]) < len(b["trajectory"]) for a, b in zip(moved, plain)), "none went on"
-        assert run_agent(RecoveryAgent(policy, _NoObjects(), never, relocation=stops), episodes, graphs, max_steps=8,
-                         progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), never), episodes, graphs,
+        assert run_agent(RecoveryAgent(policy, NoObjects(), never, relocation=stops), episodes, graphs, max_steps=8,
+                         progress=False) == run_agent(RecoveryAgent(policy, NoObjects(), never), episodes, graphs,
                                                       max_steps=8, progress=False)
 
 
@@ -205,10 +204,10 @@ def test_with_return_steps_a_kidnapped_agent_walks_back_to_where_it_was_and_othe
     episodes, policy = val_seen[:12], tiny_policy(glove_obs.views, graphs)
     plain_config, back = RecoveryConfig(confidence_threshold=0.0), RelocationConfig(return_steps=2)
     torch.manual_seed(0)
-    plain = run_kidnapped(RecoveryAgent(policy, _NoObjects(), plain_config), episodes, graphs, "visited", seed=0,
+    plain = run_kidnapped(RecoveryAgent(policy, NoObjects(), plain_config), episodes, graphs, "visited", seed=0,
                           max_steps=8, progress=False)
     torch.manual_seed(0)
-    walked_back = run_kidnapped(RecoveryAgent(policy, _NoObjects(), plain_config, relocation=back), episodes, graphs,
+    walked_back = run_kidnapped(RecoveryAgent(policy, NoObjects(), plain_config, relocation=back), episodes, graphs,
                                 "visited", seed=0, max_steps=8, progress=False)
     returned = 0
     for before, after in zip(plain, walked_back):
@@ -225,21 +224,9 @@ def test_with_return_steps_a_kidnapped_agent_walks_back_to_where_it_was_and_othe
             assert set(rest[1:home]) <= set(walked[:leg + 1])  # through nodes it had stood on
             returned += 1
     assert returned, "no kidnapped episode walked back"
-    assert run_agent(RecoveryAgent(policy, _NoObjects(), plain_config, relocation=back), episodes, graphs, max_steps=8,
-                     progress=False) == run_agent(RecoveryAgent(policy, _NoObjects(), plain_config), episodes,
+    assert run_agent(RecoveryAgent(policy, NoObjects(), plain_config, relocation=back), episodes, graphs, max_steps=8,
+                     progress=False) == run_agent(RecoveryAgent(policy, NoObjects(), plain_config), episodes,
                                                   graphs, max_steps=8, progress=False)
-
-
-class _NoObjects:
-    """Observations without objects, for the recovery module's memories (dimension 4)."""
-
-    dim = 4
-
-    def entities(self, instruction):
-        return [], np.zeros((0, 4))
-
-    def knowledge(self, scan, viewpoint):
-        return np.zeros((36, 4))
 
 
 @pytest.mark.slow

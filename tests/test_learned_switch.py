@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conftest import make_graph
+from conftest import NoObjects, make_graph
 from stratxplore.agents.policy import PolicyAgent, PolicyOutput
 from stratxplore.agents.recovery_agent import RecoveryAgent
 from stratxplore.data.errors import DataError
@@ -24,18 +24,6 @@ from stratxplore.recovery.learned_switch import (
     switch_path,
 )
 from stratxplore.recovery.switch_features import FEATURES
-
-
-class _NoObjects:
-    """Observations without objects, for the recovery module's memories (dimension 4)."""
-
-    dim = 4
-
-    def entities(self, instruction):
-        return [], np.zeros((0, 4))
-
-    def knowledge(self, scan, viewpoint):
-        return np.zeros((36, 4))
 
 
 class WrongBranch:
@@ -70,7 +58,7 @@ def branch():
 
 def test_a_fork_that_reaches_the_goal_is_labelled_so_exactly(branch):
     graphs, ep = branch
-    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
+    forks = collect_forks(WrongBranch(), NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
     # Two decisions where the planner moved (v0, v3); at v4 it stopped: nothing to fork there.
     assert forks.step.tolist() == [0, 1]
     # At the start no frontier is older than the step: the fork cannot explore and is the episode itself.
@@ -89,14 +77,14 @@ def test_forks_come_after_the_random_move_of_a_perturbed_episode(branch):
     config = ForkConfig(perturb=1.0, seed=3)
     p = perturbation(ep, config)
     assert p is not None and p < len(ep.path) - 1
-    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, config, progress=False)
+    forks = collect_forks(WrongBranch(), NoObjects(), [ep], graphs, config, progress=False)
     assert (forks.step > p).all()
     assert perturbation(ep, ForkConfig(perturb=0.0)) is None
 
 
 def test_the_forks_round_trip_through_their_file(branch, tmp_path):
     graphs, ep = branch
-    forks = collect_forks(WrongBranch(), _NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
+    forks = collect_forks(WrongBranch(), NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
     forks.save(tmp_path / "forks.npz")
     back = type(forks).load(tmp_path / "forks.npz")
     assert all(np.array_equal(getattr(back, k), getattr(forks, k)) for k in forks.__dataclass_fields__)
