@@ -68,10 +68,6 @@ class Forks:
     def __len__(self) -> int:
         return len(self.step)
 
-    @classmethod
-    def concat(cls, parts: Sequence["Forks"]) -> "Forks":
-        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)})
-
     def select(self, mask: np.ndarray) -> "Forks":
         return Forks(**{f.name: getattr(self, f.name)[mask] for f in fields(self)})
 
