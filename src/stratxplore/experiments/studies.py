@@ -508,7 +508,8 @@ class SwitchStudy(Study):
 
         graphs, steps = context.graphs, _steps(self)
         policy = context.factory.neural_policy()
-        train = fixed_sample(load_task(self.dataset, "train", context.source, graphs), self.train_episodes)
+        every = load_task(self.dataset, "train", context.source, graphs)
+        train = fixed_sample(every, self.train_episodes)
         config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps)
         if self.forks is not None:
             forks = Forks.load(self.forks)
@@ -517,7 +518,7 @@ class SwitchStudy(Study):
             if context.out is not None:
                 context.out.mkdir(parents=True, exist_ok=True)
                 forks.save(context.out / "forks.npz")
-        scan = {ep.instr_id: ep.scan for ep in load_task(self.dataset, "train", context.source, graphs)}
+        scan = {ep.instr_id: ep.scan for ep in every}
         scans = np.array([scan[i] for i in forks.instr_id])
         selection = fixed_sample(load_task(self.dataset, "val_seen", context.source, graphs), self.selection_episodes)
         unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs), self.unseen_episodes)
