@@ -14,7 +14,8 @@ from stratxplore.data.source import BUNDLED, DataSource
 
 def test_bundled_counts(source):
     assert len(source.scans()) == 90
-    assert [len(load_r2r(source, s)) for s in ("train", "val_seen", "val_unseen", "test")] == [4675, 340, 783, 1391]
+    splits = ("train", "heldout", "val_seen", "val_unseen", "test")
+    assert [len(load_r2r(source, s)) for s in splits] == [4205, 470, 340, 783, 1391]  # train + heldout: 4675
     eps = load_episodes(source, "val_unseen")
     assert len(eps) == 2349 and eps[0].instr_id == f"{eps[0].path_id}_0" and eps[2].instr_id.endswith("_2")
     conn = load_connectivity(source, "17DRP5sb8fy")

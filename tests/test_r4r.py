@@ -1,6 +1,6 @@
 import pytest
 
-from stratxplore.data.r2r import load_r2r
+from stratxplore.data.r2r import load_r2r, load_released, r2r_file
 from stratxplore.data.r4r import generate_r4r, r4r_stats
 
 PUBLISHED = {"val_seen": (115, 1035), "val_unseen": (5018, 45162), "train": (25930, 233613)}
@@ -8,7 +8,13 @@ PUBLISHED = {"val_seen": (115, 1035), "val_unseen": (5018, 45162), "train": (259
 
 @pytest.fixture(scope="module")
 def r4r(source, graphs):
-    return {split: generate_r4r(load_r2r(source, split), graphs) for split in PUBLISHED}
+    # the published train is the released one, the selection split's houses included
+    return {split: generate_r4r(load_released(source, r2r_file(split)), graphs) for split in PUBLISHED}
+
+
+def test_r4r_train_and_heldout_are_the_published_train_split_by_house(r4r, source, graphs):
+    parts = [generate_r4r(load_r2r(source, split), graphs) for split in ("train", "heldout")]
+    assert sum(map(len, parts)) == len(r4r["train"])
 
 
 def test_val_seen_matches_the_published_counts_exactly(r4r):

@@ -1,6 +1,8 @@
 """Room-to-Room paths and episodes (``r2r/R2R_<split>.json``), validated on load.
 
-An R2R path carries three instructions; an *episode* is one of them, named ``f"{path_id}_{k}"``.
+An R2R path carries three instructions; an *episode* is one of them, named ``f"{path_id}_{k}"``. The ``train``
+split is the released train less the selection split's houses (``heldout``, data/heldout.py), which are read from
+the same file; REVERIE's train leaves them out too.
 """
 
 import math
@@ -8,9 +10,11 @@ from collections.abc import Callable, Container, Sequence
 from dataclasses import dataclass
 
 from .errors import DataError
+from .heldout import HELDOUT_SCANS
 from .source import DataSource
 
-R2R_SPLITS = ("train", "val_seen", "val_unseen", "test")
+R2R_SPLITS = ("train", "heldout", "val_seen", "val_unseen", "test")
+TRAINING_SPLITS = ("train",)  # the splits a run may learn from: never the selection split
 
 
 @dataclass(frozen=True)
@@ -45,13 +49,23 @@ class Episode:
 
 
 def r2r_file(split: str) -> str:
-    return f"r2r/R2R_{split}.json"
+    """The released file a split is read from (``heldout``: train's)."""
+    return f"r2r/R2R_{'train' if split == 'heldout' else split}.json"
 
 
 def load_r2r(source: DataSource, split: str) -> list[NavPath]:
     if split not in R2R_SPLITS:
         raise DataError(str(source.root / "r2r"), None, f"unknown R2R split {split!r} (known: {', '.join(R2R_SPLITS)})")
-    rel = r2r_file(split)
+    paths = load_released(source, r2r_file(split))
+    if split == "heldout":
+        return [p for p in paths if p.scan in HELDOUT_SCANS]
+    if split == "train":
+        return [p for p in paths if p.scan not in HELDOUT_SCANS]
+    return paths
+
+
+def load_released(source: DataSource, rel: str) -> list[NavPath]:
+    """Every path of a released R2R file, as published (train with its held-out houses)."""
     return parse_paths(source.read_json(rel), str(source.path(rel)))
 
 
@@ -155,6 +169,8 @@ def load_reverie(source: DataSource, split: str) -> list[ReverieEpisode]:
         if not isinstance(rec, dict) or "id" not in rec or ("objId" not in rec and split != "test"):
             raise DataError(where, f"record {i}", "missing field 'objId' or 'id'")
         path = _parse_path(dict(rec, path_id=rec["id"]), i, where)
+        if split == "train" and path.scan in HELDOUT_SCANS:
+            continue
         out.extend(ReverieEpisode(Episode(f"{rec['id']}_{k}", path.scan, rec["id"], path.path, path.heading, text),
                                   None if rec.get("objId") is None else str(rec["objId"]))
                    for k, text in enumerate(path.instructions))

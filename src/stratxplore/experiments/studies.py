@@ -13,8 +13,8 @@ from ..data.fields import check_fields, check_ranges
 from ..env.tasks import STEP_LIMIT, fixed_sample, load_task
 from .study import Context, Study, option, register
 
-ValSplit = Literal["val_seen", "val_unseen"]
-Split = Literal["train", "val_seen", "val_unseen"]
+ValSplit = Literal["heldout", "val_seen", "val_unseen"]
+Split = Literal["train", "heldout", "val_seen", "val_unseen"]
 Dataset = Literal["r2r", "r4r"]
 Compared = Literal["random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore"]
 Kidnapped = Literal["heuristic", "heuristic+recovery", "neural", "stratxplore"]

@@ -10,7 +10,7 @@ import yaml
 
 from ..data.errors import DataError
 from ..data.fields import check_fields, check_ranges
-from ..data.r2r import R2R_SPLITS
+from ..data.r2r import R2R_SPLITS, TRAINING_SPLITS
 from ..model.config import ModelConfig
 
 DEVICE = re.compile(r"cpu|cuda(:\d+)?")  # the devices a run may name (torch.device's spelling)
@@ -37,6 +37,9 @@ class TrainConfig:
     # greedy rollout (the deployed planner's states) and a sampled one.
     recipe: Literal["duet", "teacher_forced", "on_policy"] = "teacher_forced"
     sample_weight: float = 1.0  # weight of the sampled rollout's agent-steps
+    # Who labels every state (train/teacher.py): "shortest" sends the agent to the goal by the best route; "ndtw"
+    # follows the reference path (DUET's R4R expert), the one R4R's CLS and nDTW score.
+    teacher: Literal["shortest", "ndtw"] = "shortest"
     # Weight of the action loss at each episode's first decision, made with no history and where the planner is
     # least accurate (0.56 on val_unseen, 0.66 over all steps); measured at 3 and 10, no gain (first_step/table.md).
     first_step_weight: float = 1.0
@@ -62,12 +65,14 @@ class TrainConfig:
     text_cache: bool = True  # keep a frozen text encoder's outputs on disk ($STRATXPLORE_CACHE/text/)
     seed: int = 0
     dataset: Literal["r2r", "r4r"] = "r2r"  # the task of training and validation (R4R: generated from R2R)
-    train_split: str = "train"
+    train_split: str = "train"  # train less the selection split's houses (data/heldout.py)
     train_episodes: int | None = None  # a prefix of the shuffled split (tests, quick runs)
-    val_splits: tuple[str, ...] = ("val_seen", "val_unseen")
+    val_splits: tuple[str, ...] = ("heldout", "val_seen", "val_unseen")
     val_episodes: int | None = None  # a fixed random subset of each split validated after an epoch (None: all)
     val_full_at_end: bool = True  # ... and the whole splits after the last epoch
-    select_on: str = "val_seen"  # the split whose SR + SPL picks best.pt
+    # The split whose SR + SPL picks best.pt; None: the first of val_splits, by default the selection split, whose
+    # houses no training set holds (val_seen's are train's, val_unseen is the reported split).
+    select_on: str | None = None
     checkpoint_every: int = 200  # batches
     log_every: int = 20
     # Train under bfloat16 autocast (the attention itself stays in float32). None: where the device has fast
@@ -92,10 +97,13 @@ class TrainConfig:
                                  "branch_weight", "teacher_cache_mb"),
                      fractions=("lr_min", "loss_lambda", "mirror_prob", "first_view_dropout"),
                      positive=("lr", "d_max"))
-        if self.train_split not in R2R_SPLITS[:-1] or not set(self.val_splits) <= set(R2R_SPLITS[:-1]):
-            raise ValueError(f"train_split and val_splits must be among {', '.join(R2R_SPLITS[:-1])} (the test "
-                             f"split has no goals), got {self.train_split!r} and {list(self.val_splits)}")
-        if self.val_splits and self.select_on not in self.val_splits:  # it would score 0 at every epoch
+        if self.train_split not in TRAINING_SPLITS:
+            raise ValueError(f"train_split must be one of {', '.join(TRAINING_SPLITS)} (heldout is the selection "
+                             f"split, never trained on; the val splits are reported), got {self.train_split!r}")
+        if not set(self.val_splits) <= set(R2R_SPLITS[:-1]):
+            raise ValueError(f"val_splits must be among {', '.join(R2R_SPLITS[:-1])} (the test split has no goals), "
+                             f"got {list(self.val_splits)}")
+        if self.val_splits and self.select_on is not None and self.select_on not in self.val_splits:  # scores 0
             raise ValueError(f"select_on must be one of the val_splits {list(self.val_splits)}, got "
                              f"{self.select_on!r}")
         if not DEVICE.fullmatch(self.device):
@@ -113,6 +121,11 @@ class TrainConfig:
         if self.features is None and self.model.feature_dim != dim:
             raise ValueError(f"embedding {self.embedding!r} gives {dim}-d view features, but model.feature_dim is "
                              f"{self.model.feature_dim}")
+
+
+def selection_split(config: TrainConfig) -> str | None:
+    """The split whose SR + SPL picks a run's best checkpoint."""
+    return config.select_on or (config.val_splits[0] if config.val_splits else None)
 
 
 def to_dict(config) -> dict:

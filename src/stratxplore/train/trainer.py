@@ -33,7 +33,7 @@ from .checkpoint import (
     save_weights,
     set_rng_state,
 )
-from .config import TrainConfig, dump_config
+from .config import TrainConfig, dump_config, selection_split
 from .imitation import TeacherCache, imitation_loss
 
 # What a run folder holds: a new run refuses to start over these unless told to (``force``).
@@ -288,8 +288,8 @@ class Trainer:
             self.state["epoch"] += 1
             self.state["batch"] = 0
             self.state["history"].append({"epoch": epoch, **metrics})
-            # The best checkpoint is chosen on val_seen (SR + SPL): val_unseen is what it is reported on.
-            score = selection_score(metrics, cfg.select_on)
+            # The best checkpoint is chosen on the selection split (SR + SPL): val_unseen is what it is reported on.
+            score = selection_score(metrics, selection_split(cfg))
             improved = score > self.state["best"] or cfg.trainable == "confidence"
             if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
