@@ -84,8 +84,8 @@ def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(gl
     labels, moves = [], []
     real_targets, real_step = teacher.teacher_targets, BatchEnv.step
 
-    def spy_targets(policy, observations, batch, graphs_):
-        targets = real_targets(policy, observations, batch, graphs_)
+    def spy_targets(policy, observations, batch, graphs_, *walks):
+        targets = real_targets(policy, observations, batch, graphs_, *walks)
         labels.extend((o.viewpoint == o.episode.goal, int(t)) for o, t in zip(observations, targets))
         return targets
 

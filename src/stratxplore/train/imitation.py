@@ -130,8 +130,8 @@ class TeacherCache:
 
 
 def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *,
-                   max_steps: int, variant: str, d_max: float, batched: bool = True, buckets: int = 1,
-                   cache: TeacherCache | None = None, action: ActionLoss = ActionLoss(),
+                   max_steps: int, variant: str, d_max: float, teacher: str = "shortest", batched: bool = True,
+                   buckets: int = 1, cache: TeacherCache | None = None, action: ActionLoss = ActionLoss(),
                    mirror: frozenset[str] = frozenset(), blind: frozenset[str] = frozenset()) -> Supervision:
     """Follow the teacher; with ``batched`` the planner runs once over every step of every episode (``buckets``
     times: once per group of rows of similar graph size), with the rows of paths in ``cache`` taken from it. The
@@ -142,14 +142,15 @@ def teacher_forced(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
             raise ValueError("the mirror augmentation and first-view dropout need the batched teacher-forced "
                              "forward")
         total = None
-        for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max):
+        for batch, target, conf, _ in teacher_rollout(policy, episodes, graphs, max_steps, variant, d_max, teacher):
             part = Supervision.of(policy.model(batch), batch, target, conf, variant, action)
             total = part if total is None else total + part
         return total
     known = {ep.instr_id: cache.get(ep) for ep in episodes} if cache is not None else {}
     missing = [ep for ep in episodes if known.get(ep.instr_id) is None]
     if missing:
-        fresh = episode_rows(teacher_rollout(policy, missing, graphs, max_steps, variant, d_max), missing)
+        fresh = episode_rows(teacher_rollout(policy, missing, graphs, max_steps, variant, d_max, teacher),
+                             missing)
         for ep in missing:
             known[ep.instr_id] = fresh[ep.instr_id]
             if cache is not None:
@@ -183,10 +184,10 @@ def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: tor
 
 
 def teacher_rollout(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
-                    max_steps: int, variant: str, d_max: float):
+                    max_steps: int, variant: str, d_max: float, teacher: str = "shortest"):
     """Yield (inputs, teacher's actions, confidence targets) of each step of the teacher-forced rollout of
-    ``episodes``, the agent following the teacher."""
-    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
+    ``episodes``, the agent following the ``teacher``."""
+    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max, teacher)
     obs = env.reset(episodes)
     policy.reset(obs)
     for _ in range(max_steps):
@@ -267,7 +268,7 @@ def trim(batch: dict) -> dict:
 
 
 def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], *, max_steps: int,
-            variant: str, d_max: float, seed: int, buckets: int = 1, greedy: bool = False,
+            variant: str, d_max: float, seed: int, teacher: str = "shortest", buckets: int = 1, greedy: bool = False,
             head_only: bool = False, action: ActionLoss = ActionLoss()) -> Supervision:
     """Act by samples over stop and the current candidates (``greedy``: act as the deployed planner does, its best
     node anywhere on the map); the teacher labels every state reached. Each episode draws from its own generator,
@@ -277,7 +278,7 @@ def sampled(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[s
     confidence head is trained, on the inputs it read during the rollout, with no second forward."""
     generators = {ep.instr_id: torch.Generator().manual_seed(zlib.crc32(f"{seed}:{ep.instr_id}".encode()))
                   for ep in episodes}
-    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max)
+    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max, teacher)
     obs = env.reset(episodes)
     policy.reset(obs)
     steps, head_inputs, correct = [], [], 0
@@ -340,8 +341,8 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     The averages over agent-steps divide by the steps of every process, and gradients are averaged over the
     processes afterwards, so the update is the one of the whole batch in one process."""
     kind, head_only = config.confidence_target, config.trainable == "confidence"
-    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, buckets=config.forward_buckets,
-                   action=ActionLoss(config.first_step_weight, config.branch_weight))
+    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, teacher=config.teacher,
+                   buckets=config.forward_buckets, action=ActionLoss(config.first_step_weight, config.branch_weight))
     parts = []
     if config.recipe in ("teacher_forced", "duet"):
         parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
