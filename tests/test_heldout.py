@@ -3,6 +3,7 @@
 from dataclasses import replace
 
 import pytest
+import torch
 
 from conftest import TINY
 from stratxplore.data.errors import DataError
@@ -58,3 +59,36 @@ def test_the_selection_split_is_chosen_on_and_never_trained_on():
 def test_an_unknown_split_names_the_known_ones(source):
     with pytest.raises(DataError, match="heldout"):
         load_r2r(source, "held_out")
+
+
+def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
+    """A run from scratch holds the selection split's houses out, and its weights say so; a run started from
+    weights that saw them (the committed checkpoint predates the split) does not, so choosing on them is refused."""
+    from stratxplore.cli.main import main
+    from stratxplore.model.weights import read_state, trained_without_heldout
+
+    committed = "results/checkpoints/default.weights.pt"
+    assert not trained_without_heldout(read_state(committed))
+    tiny = "configs/tiny.yaml"
+    fresh, started = tmp_path / "fresh", tmp_path / "started"
+    assert main(["train", "--config", tiny, "--out", str(fresh), "--set", "train_episodes=4", "val_episodes=2",
+                 "--quiet"]) == 0
+    assert trained_without_heldout(read_state(fresh / "best.weights.pt"))
+    assert main(["train", "--config", tiny, "--out", str(started), "--init", str(fresh / "best.weights.pt"),
+                 "--set", "train_episodes=4", "val_episodes=2", "--quiet"]) == 0
+    assert trained_without_heldout(read_state(started / "best.weights.pt"))
+    exposed = read_state(fresh / "best.weights.pt")
+    exposed["held_out"] = []  # as weights trained before the split
+    torch.save(exposed, tmp_path / "exposed.pt")
+    assert main(["train", "--config", tiny, "--out", str(tmp_path / "late"), "--init", str(tmp_path / "exposed.pt"),
+                 "--set", "train_episodes=4", "val_episodes=2", "--quiet"]) == 0
+    assert not trained_without_heldout(read_state(tmp_path / "late" / "best.weights.pt"))
+
+
+def test_choosing_on_heldout_for_weights_that_saw_its_houses_is_a_one_line_error(capsys):
+    from stratxplore.cli.main import main
+
+    assert main(["study", "calibrate", "--checkpoint", "results/checkpoints/default.weights.pt", "--first", "2",
+                 "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "trained on the held-out houses" in err and "--selection val_seen" in err and "Traceback" not in err

@@ -200,8 +200,8 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     for name in ("default.weights.pt", "default.recovery.json", "default.policy.json"):
         shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
     checkpoint = tmp_path / "default.weights.pt"
-    study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), train_episodes=10, selection_episodes=8,
-                        unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,))
+    study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=10,
+                        selection_episodes=8, unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,))
     result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
     assert 0 < result["forks"]["episodes"] <= 10 and result["forks"]["rows"] > 10  # some stop at once
     assert set(result["grids"]) == {"trees", "linear"} and result["kind"] in ("trees", "linear")
@@ -213,8 +213,9 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert "### The learned switch as a detector" in table
     assert (tmp_path / "out" / "forks.npz").is_file() and (tmp_path / "out" / "table.md").is_file()
     assert not (tmp_path / "default.switch.json").exists()  # chosen on a sample: nothing saved
-    again, _ = run_study(SwitchStudy(agents=study.agents, forks=str(tmp_path / "out" / "forks.npz"),
-                                     selection_episodes=8, unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,)),
+    again, _ = run_study(SwitchStudy(agents=study.agents, selection="val_seen",
+                                     forks=str(tmp_path / "out" / "forks.npz"), selection_episodes=8,
+                                     unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,)),
                          source, graphs, tmp_path / "again", progress=False)
     assert again["chosen"] == result["chosen"] and again["kind"] == result["kind"]
 

@@ -239,7 +239,7 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--first", "6",
+    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--selection", "val_seen", "--first", "6",
                  "--thresholds", "0", "0.99", "--switch", "max_explorations=1", "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())
     never, always = result["grid"]
@@ -298,7 +298,7 @@ def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_
 
 
 @pytest.mark.slow
-def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_path, capsys):
+def test_the_heuristics_switch_is_chosen_on_the_selection_split_without_a_checkpoint(tmp_path, capsys):
     from stratxplore.cli.main import main
 
     out = tmp_path / "heuristic"
@@ -306,7 +306,7 @@ def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_pa
                  "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())
     # 2 candidate sets x 3 choices x 2 budgets x 2 thresholds, less the 6 that never fire (every candidate, 0)
-    assert len(result["grid"]) == 18 and result["policy"] == "heuristic"
+    assert len(result["grid"]) == 18 and result["policy"] == "heuristic" and result["chosen_on"] == "heldout"
     assert {r["frontier_choice"] for r in result["grid"]} == {"score", "nearest", "confidence"}
     assert set(result["switch"]) == {"switch_candidates", "frontier_choice", "free_routes", "confidence_threshold"}
     assert [r["row"] for r in result["report"]] == ["the policy alone", "chosen"]
@@ -325,7 +325,7 @@ def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--first", "6",
+    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--selection", "val_seen", "--first", "6",
                  "--thresholds", "0.5", "--switch", "frontier_choice=learned", "--frontier-train-episodes", "24",
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())
@@ -348,7 +348,7 @@ def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
 
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
-    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", str(checkpoint),
+    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", str(checkpoint), "--selection", "val_seen",
                  "--first", "3", "--unseen-episodes", "2", "--thresholds", "0", "--max-steps", "6",
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())

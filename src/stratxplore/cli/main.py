@@ -163,6 +163,17 @@ def build_parser() -> argparse.ArgumentParser:
                             "swapped deviation labels (docs/recovery.md)")
         p.set_defaults(func=_train if name == "train" else _pretrain, outputs=("out",))
 
+    p = sub.add_parser("pipeline", parents=[common], help="build a checkpoint from a pipeline file's stages "
+                                                          "(training runs and the studies that choose its settings; "
+                                                          "resumable stage by stage)")
+    p.add_argument("file", type=readable_file, help="a pipeline file, e.g. pipelines/default.yaml")
+    p.add_argument("--out", type=output_folder, help="where the stages write (default: runs/pipeline/<file name>)")
+    p.add_argument("--until", metavar="STAGE", help="stop after this stage (nothing is published)")
+    p.add_argument("--no-publish", dest="publish", action="store_false",
+                   help="run the stages, leave the checkpoint the file names as it is")
+    p.add_argument("--check", action="store_true", help="check the file and print its stages; run nothing")
+    p.set_defaults(func=_pipeline, outputs=("out",))
+
     p = sub.add_parser("average", parents=[common], help="the mean of several weights files of one planner (weight "
                                                          "averaging over a run's epochs, or a soup of fine-tunes)")
     p.add_argument("weights", type=readable_file, nargs="+", help="weights or checkpoint files with one configuration")
@@ -374,6 +385,22 @@ def _train(args) -> int:
     state = trainer.train()
     if trainer.rank == 0:
         print(json.dumps({"epochs": state["epoch"], "steps": state["step"], "history": state["history"]}))
+    return 0
+
+
+def _pipeline(args) -> int:
+    from ..experiments.pipeline import describe, load_pipeline, run_pipeline
+
+    out = args.out or Path("runs/pipeline") / args.file.stem
+    pipeline = load_pipeline(args.file, out)
+    if args.until is not None and args.until not in {s.name for s in pipeline.stages}:
+        raise DataError(str(args.file), None, f"--until names no stage: {args.until!r}")
+    print(describe(pipeline))
+    if args.check:
+        return 0
+    record = run_pipeline(pipeline, out, DataSource.resolve(args.data_root), progress=not args.quiet,
+                          until=args.until, publish=args.publish and args.until is None)
+    print(json.dumps(record))
     return 0
 
 

@@ -162,7 +162,7 @@ def calibrate_heuristic_switch(policy: Policy, observations: ObjectObservations,
     never = replace(chosen, confidence_threshold=0.0, switch_candidates="all")
     report = [{"row": row, **wrapped_run(policy, observations, config, unseen, graphs, max_steps, progress)}
               for row, config in (("the policy alone", never), ("chosen", chosen))]
-    return {**result, "policy": "heuristic", "switch": label, "chosen_on": "val_seen", "reported_on": "val_unseen",
+    return {**result, "policy": "heuristic", "switch": label, "reported_on": "val_unseen",
             "unseen_episodes": len(unseen), "report": report}
 
 

@@ -16,6 +16,9 @@ from .study import Context, Study, option, register
 ValSplit = Literal["heldout", "val_seen", "val_unseen"]
 Split = Literal["train", "heldout", "val_seen", "val_unseen"]
 Dataset = Literal["r2r", "r4r"]
+Selection = Literal["heldout", "val_seen"]
+SELECTION_HELP = ("the split every choice is made on: heldout (train's held-out houses, in no training set) or "
+                  "val_seen (train's houses; it stands in for a checkpoint trained on the held-out ones)")
 Compared = Literal["random", "shortest", "heuristic", "heuristic+recovery", "neural", "stratxplore"]
 Kidnapped = Literal["heuristic", "heuristic+recovery", "neural", "stratxplore"]
 AblationGroup = Literal["switch", "scores", "choice", "gamma", "novelty gate", "S_act gate", "cap", "switch options",
@@ -70,32 +73,37 @@ class RecoveryStudy(Study):
 @register
 @dataclass(frozen=True)
 class CalibrationStudy(Study):
-    """The switch of a planner (``--checkpoint``) or of the heuristic, chosen on val_seen and reported on
-    val_unseen; a planner's choice is saved beside its checkpoint."""
+    """The switch of a planner (``--checkpoint``) or of the heuristic, chosen on the selection split and reported
+    on val_unseen; a planner's choice is saved beside its checkpoint."""
 
     name = "calibrate"
-    help = "choose the recovery switch on val_seen (c_thresh on a grid; by SR, then SPL), report val_unseen at it; " \
+    help = "choose the recovery switch on the selection split (c_thresh on a grid; by SR, then SPL), report " \
+           "val_unseen at it; " \
            "a planner's (--checkpoint) is saved beside its checkpoint for `run`, the heuristic's is checked " \
            "against HEURISTIC_SWITCH"
 
     dataset: Dataset = option("r2r", "the task")
+    selection: Selection = option("heldout", SELECTION_HELP)
     thresholds: tuple[float, ...] | None = option(None, "the calibration grid (default: 0, 0.1, ..., 0.9)")
-    spl_tolerance: float | None = option(2.0, "choose only among thresholds whose val_seen SPL is at most X below "
+    spl_tolerance: float | None = option(2.0, "choose only among thresholds whose selection SPL is at most X below "
                                               "the planner alone's (none: by SR alone)", metavar="X|none")
-    first: int | None = option(None, "calibrate on the first N val_seen episodes only, and report the first N of "
+    first: int | None = option(None, "calibrate on the first N selection episodes only, and report the first N of "
                                      "val_unseen (a quick look; nothing is saved)", metavar="N")
-    save: bool = option(True, "save a planner's switch chosen on the whole of val_seen beside its checkpoint "
+    selection_episodes: int | None = option(None, "calibrate on a fixed random sample of N selection episodes "
+                                                  "(R4R heldout has 25,278; default: all)", metavar="N")
+    save: bool = option(True, "save a planner's switch chosen on the whole selection split beside its checkpoint "
                               "(--no-save: write the report only, a look at another frontier choice)")
     unseen_episodes: int | None = option(None, "report val_unseen on a fixed random sample of N episodes "
                                                "(default: all of it; R4R val_unseen has 45,234)", metavar="N")
     frontier_train_episodes: int = option(3000, "with --switch frontier_choice=learned: fit the frontier scorer on "
                                                 "the explorations of a fixed sample of N train instructions "
-                                                "(checked on 300 val_seen ones), then calibrate with it",
+                                                "(checked on 300 selection ones), then calibrate with it",
                                           metavar="N")
     max_steps: int | None = option(None, STEP_HELP)
 
     def __post_init__(self):
-        _checked(self, at_least_1=("first", "unseen_episodes", "frontier_train_episodes", "max_steps"),
+        _checked(self, at_least_1=("first", "selection_episodes", "unseen_episodes", "frontier_train_episodes",
+                                   "max_steps"),
                  at_least_0=("spl_tolerance",))
         bad = [t for t in self.thresholds or () if not 0 <= t <= 1]
         if bad:
@@ -113,11 +121,11 @@ class CalibrationStudy(Study):
     @property
     def saves(self) -> bool:
         """Whether a planner's calibration saves its choice beside the checkpoint: only when it was chosen on the
-        whole of val_seen (not a quick look on ``first``), and not told ``save=False``."""
+        whole selection split (not a quick look on ``first``), and not told ``save=False``."""
         return self.first is None and self.save
 
     def _episodes(self, context: Context):
-        seen = load_task(self.dataset, "val_seen", context.source, context.graphs)[:self.first]
+        seen = fixed_sample(_selection(self, context), self.selection_episodes)[:self.first]
         unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, context.graphs)[:self.first],
                               self.unseen_episodes)
         return seen, unseen
@@ -157,12 +165,12 @@ class CalibrationStudy(Study):
                    **wrapped_run(policy, policy.observations, config, unseen, graphs, steps,
                                  progress=context.progress)}
                   for label, config in (("the planner alone", alone), ("chosen", chosen))]
-        result.update(dataset=self.dataset, chosen_on="val_seen", reported_on="val_unseen", report=report,
+        result.update(dataset=self.dataset, chosen_on=self.selection, reported_on="val_unseen", report=report,
                       switch=switch_settings(chosen, relocation), checkpoint=str(self.agents.checkpoint),
                       episodes=self.first, unseen_episodes=len(unseen), max_steps=steps,
                       **({"frontier_scorer": scorer} if scorer else {}))
         if self.saves:
-            saved = save_recovery_settings(self.agents.checkpoint, chosen, relocation, chosen_on="val_seen",
+            saved = save_recovery_settings(self.agents.checkpoint, chosen, relocation, chosen_on=self.selection,
                                            by=result["by"], grid=result["grid"],
                                            **({"frontier_scorer": scorer} if scorer else {}))
             print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
@@ -177,7 +185,7 @@ class CalibrationStudy(Study):
                                            context.graphs, _steps(self), progress=context.progress)
         held = scorer["held_out"]
         print(f"frontier scorer: picks the frontier closest to the goal in {held['learned']['picks_closest']:.1%} "
-              f"of {held['decisions']} held-out val_seen explorations (the paper's S "
+              f"of {held['decisions']} held-out {self.selection} explorations (the paper's S "
               f"{held['score']['picks_closest']:.1%}, the nearest {held['nearest']['picks_closest']:.1%}, the "
               f"planner {held['planner']['picks_closest']:.1%})")
         return base, scorer
@@ -193,7 +201,7 @@ class CalibrationStudy(Study):
             factory.make("heuristic").policy, factory.observations(), factory.recovery_config(None), seen, unseen,
             context.graphs, self.thresholds or CALIBRATION_GRID, _steps(self), progress=context.progress,
             spl_tolerance=self.spl_tolerance)
-        result.update(dataset=self.dataset, episodes=self.first, max_steps=_steps(self))
+        result.update(dataset=self.dataset, chosen_on=self.selection, episodes=self.first, max_steps=_steps(self))
         default = HEURISTIC_SWITCH[self.dataset]
         same = RecoveryConfig(**default) == RecoveryConfig(**result["switch"])
         print(f"HEURISTIC_SWITCH[{self.dataset!r}] (agents/heuristic.py), which heuristic+recovery runs, "
@@ -459,11 +467,12 @@ class SwitchStudy(Study):
 
     name = "switch"
     help = "fit the learned switch on forks of train episodes (explore now, or go on), choose its kind, gain " \
-           "threshold and cap on val_seen, judge it as a detector; saved beside the checkpoint"
+           "threshold and cap on the selection split, judge it as a detector; saved beside the checkpoint"
     uses = ("planner",)
     default_out = "results/learned_switch"
 
     dataset: Dataset = option("r2r", "the task")
+    selection: Selection = option("heldout", SELECTION_HELP)
     train_episodes: int = option(4000, "fork a fixed random sample of N train instructions", metavar="N")
     perturb: float = option(0.5, "the share of train episodes given one random move before their forks, so that "
                                  "their states look like unseen houses'")
@@ -519,15 +528,21 @@ class SwitchStudy(Study):
                 context.out.mkdir(parents=True, exist_ok=True)
                 forks.save(context.out / "forks.npz")
         scan = {ep.instr_id: ep.scan for ep in every}
+        strangers = sorted(set(forks.instr_id.tolist()) - set(scan))
+        if strangers:
+            from ..data.errors import DataError
+
+            raise DataError(str(self.forks), f"episode {strangers[0]}", f"{len(strangers)} forked episodes are not "
+                            f"in {self.dataset} train (forks of the held-out houses, from before the split?)")
         scans = np.array([scan[i] for i in forks.instr_id])
-        selection = fixed_sample(load_task(self.dataset, "val_seen", context.source, graphs), self.selection_episodes)
+        selection = fixed_sample(_selection(self, context), self.selection_episodes)
         unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs), self.unseen_episodes)
         chosen = choose_switch(policy, policy.observations, forks, scans, selection, graphs, self.kinds,
                                self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress)
         model, switch = chosen.pop("model"), chosen.pop("config")
         detector = {split: judge_detector(policy, policy.observations, model, switch.gain_threshold, eps, graphs,
                                           steps, context.progress)
-                    for split, eps in (("val_seen", selection), ("val_unseen", unseen))}
+                    for split, eps in ((self.selection, selection), ("val_unseen", unseen))}
         explored = forks.explored & (forks.rank == 0)
         by_id = {ep.instr_id: ep for ep in train}
         perturbed = np.array([perturbation(by_id[i], config) is not None for i in forks.instr_id])
@@ -535,7 +550,7 @@ class SwitchStudy(Study):
                         "success": float(np.mean([forks.continue_success[rows][forks.instr_id[rows] == i][0]
                                                   for i in np.unique(forks.instr_id[rows])]))}
                  for name, rows in (("perturbed", perturbed), ("as walked", ~perturbed)) if rows.any()}
-        result = {**chosen, "checkpoint": str(self.agents.checkpoint), "chosen_on": "val_seen",
+        result = {**chosen, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection,
                   "selection_episodes": len(selection), "by": chosen["grids"][chosen["kind"]]["by"],
                   "detector": detector, "forks": {
                       "file": self.forks, "episodes": len(set(forks.instr_id.tolist())), "rows": len(forks),
@@ -545,7 +560,7 @@ class SwitchStudy(Study):
                   "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
                              "max_explorations": switch.max_explorations}}
         if self.save and self.selection_episodes is None and not chosen["off"]:
-            saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on="val_seen",
+            saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on=self.selection,
                                         fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
             own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
             settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
@@ -553,7 +568,7 @@ class SwitchStudy(Study):
             # The settings after a relocation stay as they were chosen, and the file keeps saying how.
             kept = {k: v for k, v in read_provenance(recovery_settings_path(self.agents.checkpoint)).items()
                     if k == "relocated_chosen_on"}
-            save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on="val_seen",
+            save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on=self.selection,
                                    by=result["by"], learned_switch=str(saved.name), **kept)
             print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
         return result
@@ -562,3 +577,63 @@ class SwitchStudy(Study):
         from .switch_study import switch_markdown
 
         return switch_markdown(result)
+
+
+@register
+@dataclass(frozen=True)
+class OpeningPriorStudy(Study):
+    """The opening prior of a planner (``experiments.opening_prior_study``), saved beside its checkpoint."""
+
+    name = "prior"
+    help = "choose the opening prior's BETA on the selection split by first-step accuracy, report val_unseen; " \
+           "saved beside the checkpoint"
+    uses = ("planner",)
+
+    dataset: Literal["r2r"] = option("r2r", "the task")
+    selection: Selection = option("heldout", SELECTION_HELP)
+    betas: tuple[float, ...] = option((0.0, 0.5, 1.0, 1.5, 2.0, 3.0), "the BETAs tried", distinct=True)
+    episodes: int | None = option(None, "a fixed random sample of N episodes of each split (default: all; nothing "
+                                        "is saved)", metavar="N")
+    save: bool = option(True, "save the BETA chosen on the whole selection split beside the checkpoint")
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes",))
+        if self.agents.checkpoint is None:
+            raise ValueError("study prior needs --checkpoint (the planner whose prior it chooses)")
+        if any(b < 0 for b in self.betas):
+            raise ValueError(f"betas must each be >= 0, got {min(self.betas)!r}")
+
+    def run(self, context: Context) -> dict:
+        from ..agents.neural import save_policy_settings
+        from .opening_prior_study import choose_opening_prior
+
+        selection = fixed_sample(_selection(self, context), self.episodes)
+        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, context.graphs), self.episodes)
+        policy = context.factory.neural_policy()
+        result = choose_opening_prior(policy, selection, unseen, context.graphs, self.betas, self.selection,
+                                      context.progress)
+        result["checkpoint"] = str(self.agents.checkpoint)
+        if self.save and self.episodes is None:
+            saved = save_policy_settings(self.agents.checkpoint, result["chosen"], chosen_on=self.selection,
+                                         by=result["by"])
+            print(f"saved opening_prior={result['chosen']} to {saved}")
+        return result
+
+    def render(self, result: dict) -> str:
+        from .opening_prior_study import opening_prior_markdown
+
+        return opening_prior_markdown(result)
+
+
+def _selection(study, context: Context) -> list:
+    """The episodes a study chooses on (``study.selection``). Choosing on the held-out houses is fair only for
+    weights that never trained on them: a checkpoint from before the split must choose on val_seen."""
+    from ..data.errors import DataError
+    from ..model.weights import read_state, trained_without_heldout
+
+    checkpoint = study.agents.checkpoint
+    if study.selection == "heldout" and checkpoint is not None and not trained_without_heldout(read_state(checkpoint)):
+        raise DataError(str(checkpoint), None, "trained on the held-out houses (it predates the selection split or "
+                        "starts from weights that do): choose on them and you reward memorised houses; pass "
+                        "--selection val_seen")
+    return load_task(study.dataset, study.selection, context.source, context.graphs)

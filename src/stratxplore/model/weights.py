@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 
 from ..data.errors import DataError
+from ..data.heldout import HELDOUT_SCANS
 from .config import ModelConfig
 
 
@@ -58,6 +59,17 @@ def _check_weights(path: Path, weights: dict) -> None:
         if tensor.is_floating_point() and not torch.isfinite(tensor).all():
             raise DataError(str(path), f"weight {name}", "non-finite values (NaN or infinity): the planner would "
                             "give NaN scores")
+
+
+def held_out(state: dict) -> frozenset[str]:
+    """The houses the weights never trained on: recorded by the trainer (``held_out``) when neither the run nor any
+    run it started from trained on them; empty for a checkpoint from before the selection split."""
+    return frozenset(state.get("held_out") or ())
+
+
+def trained_without_heldout(state: dict) -> bool:
+    """Whether the selection split's houses are new to these weights, so that choosing on it is fair."""
+    return HELDOUT_SCANS <= held_out(state)
 
 
 def model_config(state: dict, where: str = "checkpoint") -> ModelConfig:

@@ -13,7 +13,7 @@ import torch
 from ..data.errors import DataError
 from ..data.io import atomic_write
 from ..model.layers import CrossModalLayer
-from ..model.weights import load_weights, read_state, trainable_state
+from ..model.weights import held_out, load_weights, read_state, trainable_state
 from .config import TrainConfig, config_differences, dump_config, from_dict, to_dict
 
 __all__ = ["average_weights", "load_checkpoint", "load_matching_weights", "load_weights", "rng_state",
@@ -71,9 +71,12 @@ def save_checkpoint(path: str | Path, config: TrainConfig, model, optimizer, sch
     return path
 
 
-def save_weights(path: str | Path, config: TrainConfig, model, metrics: dict | None = None) -> Path:
-    """The trainable weights and the configuration only (no optimizer): for running and sharing."""
-    state = {"config": to_dict(config), "model": trainable_state(model), "metrics": plain(metrics or {})}
+def save_weights(path: str | Path, config: TrainConfig, model, metrics: dict | None = None,
+                 held_out: frozenset[str] = frozenset()) -> Path:
+    """The trainable weights and the configuration only (no optimizer): for running and sharing; ``held_out``: the
+    houses they never trained on (``model.weights.held_out``)."""
+    state = {"config": to_dict(config), "model": trainable_state(model), "metrics": plain(metrics or {}),
+             "held_out": sorted(held_out)}
     atomic_write(Path(path), lambda f: torch.save(state, f), binary=True)
     return Path(path)
 
@@ -104,7 +107,8 @@ def average_weights(paths: list[str | Path], out: str | Path) -> Path:
     model = {name: (torch.stack([s["model"][name].double() for s in states]).mean(0).to(tensor.dtype)
                     if tensor.is_floating_point() else tensor)
              for name, tensor in first["model"].items()}
-    state = {"config": first["config"], "model": model, "metrics": {"averaged": [str(p) for p in paths]}}
+    state = {"config": first["config"], "model": model, "metrics": {"averaged": [str(p) for p in paths]},
+             "held_out": sorted(frozenset.intersection(*map(held_out, states)))}
     atomic_write(Path(out), lambda f: torch.save(state, f), binary=True)
     return Path(out)
 

@@ -16,6 +16,7 @@ from tqdm import tqdm
 from ..agents.neural import NeuralPolicy, local_context, object_views, store_views
 from ..agents.policy import PolicyAgent
 from ..data.errors import DataError
+from ..data.heldout import HELDOUT_SCANS
 from ..data.io import atomic_write, remove_stale_temp_files, write_json_atomic
 from ..data.source import DataSource
 from ..env.graph import GraphStore
@@ -24,6 +25,7 @@ from ..eval.evaluate import evaluate
 from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
 from ..model import StratXplorePlanner
+from ..model.weights import held_out
 from .checkpoint import (
     load_checkpoint,
     load_matching_weights,
@@ -196,11 +198,15 @@ class Trainer:
 
             self.text_cache = cache_root() / "text" / f"{config.model.text}_frozen.npz"
             self.model.text.load_cache(self.text_cache)
+        # The houses these weights never see: the selection split's, unless the weights it starts from saw them.
+        self.state["held_out"] = sorted(HELDOUT_SCANS)
         if resuming:
             self._resume(self.out / "last.pt")
         else:
             if init is not None:
-                load_matching_weights(self.model, load_checkpoint(init), str(init))
+                start = load_checkpoint(init)
+                load_matching_weights(self.model, start, str(init))
+                self.state["held_out"] = sorted(HELDOUT_SCANS & held_out(start))
             if self.rank == 0:
                 atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(config)))
         self._writer = None
@@ -297,7 +303,8 @@ class Trainer:
             if improved:
                 self.save("best.pt")
                 if self.rank == 0:  # weights only, small enough to share: what `stratxplore run` needs
-                    save_weights(self.out / "best.weights.pt", self.config, self.model, metrics)
+                    save_weights(self.out / "best.weights.pt", self.config, self.model, metrics,
+                                 frozenset(self.state.get("held_out", ())))
         return self.state
 
     def train_step(self, episodes) -> dict:

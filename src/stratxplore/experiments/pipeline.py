@@ -1,0 +1,283 @@
+"""The pipeline that builds a checkpoint: its stages in one versioned YAML file, run by ``stratxplore pipeline``.
+
+A stage is a training run (a config, the ``--set`` changes to it, and the earlier stage whose best weights it starts
+from, or a weights file) or a study of an earlier stage's planner (its options, and ``--switch`` settings), which
+saves what it chooses beside the weights (the opening prior, the recovery switch). ``publish`` names the stage whose weights, configuration and saved settings become the checkpoint.
+Every stage writes its own folder under the pipeline's; a stage that finished is not run again, one that stopped
+half-way resumes, so the pipeline continues across sessions. The file is checked whole before any stage runs:
+unknown keys, a config that does not load, an ``init`` that names no earlier training stage, a study's options.
+
+    version: 1
+    checkpoint: results/checkpoints/default.weights.pt
+    stages:
+      - name: imitation
+        train: configs/default.yaml
+        set: {epochs: 4}
+      - name: duet
+        train: configs/default.yaml
+        init: imitation
+        set: {recipe: duet, epochs: 2, lr: 0.0001}
+      - name: prior
+        study: prior
+        planner: duet
+    publish: duet
+"""
+
+import dataclasses
+import json
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from ..agents.factory import AgentOptions
+from ..agents.recovery_agent import SWITCH_FIELDS, switch_value
+from ..data.errors import DataError
+from ..data.fields import check_fields
+from ..data.io import atomic_write, write_json_atomic
+from ..data.source import DataSource
+from ..env.graph import GraphStore
+from ..train.config import TrainConfig, config_differences, from_dict, load_config, to_dict, with_overrides
+from .study import STUDIES, Study, run_study
+
+VERSION = 1
+TOP_KEYS = {"version", "checkpoint", "stages", "publish", "description"}
+TRAIN_KEYS = {"name", "train", "set", "init", "init_weights", "description"}
+STUDY_KEYS = {"name", "study", "planner", "options", "switch", "description"}
+WEIGHTS = "best.weights.pt"
+SETTINGS = ("policy", "recovery", "switch")  # the files studies save beside a checkpoint: NAME.<kind>.json
+DONE = "done.json"
+
+
+@dataclass(frozen=True)
+class TrainStage:
+    name: str
+    config: TrainConfig  # the file's config with the stage's changes
+    init: str | None = None  # the earlier training stage whose best weights it starts from
+    init_weights: str | None = None  # ... or a weights file (another pipeline's checkpoint)
+
+
+@dataclass(frozen=True)
+class StudyStage:
+    name: str
+    study: Study  # its checkpoint is the ``planner`` stage's best weights
+    planner: str
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    path: Path
+    checkpoint: Path  # where ``publish`` writes: NAME.weights.pt, NAME.yaml and the saved settings
+    stages: tuple[TrainStage | StudyStage, ...]
+    publish: str
+
+
+def load_pipeline(path: str | Path, out: str | Path) -> Pipeline:
+    """Read and check a pipeline file whole; ``out`` is where its stages will write (the studies' checkpoints)."""
+    path, out = Path(path), Path(out)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise DataError(str(path), None, f"cannot read the pipeline ({err})") from None
+    where = str(path)
+    if not isinstance(raw, dict):
+        raise DataError(where, None, "a pipeline is a mapping with version, checkpoint, stages and publish")
+    _no_unknown(raw, TOP_KEYS, where, None)
+    if raw.get("version") != VERSION:
+        raise DataError(where, "version", f"this stratxplore reads pipeline version {VERSION}, the file says "
+                        f"{raw.get('version')!r}")
+    for key in ("checkpoint", "stages", "publish"):
+        if key not in raw:
+            raise DataError(where, None, f"missing {key!r}")
+    if not isinstance(raw["stages"], list) or not raw["stages"]:
+        raise DataError(where, "stages", "must be a non-empty list of stages")
+    stages: list[TrainStage | StudyStage] = []
+    for i, entry in enumerate(raw["stages"]):
+        stages.append(_stage(entry, i, stages, path, out))
+    trained = {s.name for s in stages if isinstance(s, TrainStage)}
+    if raw["publish"] not in trained:
+        raise DataError(where, "publish", f"names no training stage: {raw['publish']!r} (the training stages: "
+                        f"{', '.join(sorted(trained))})")
+    checkpoint = Path(raw["checkpoint"])
+    if not checkpoint.name.endswith(".weights.pt"):
+        raise DataError(where, "checkpoint", f"must end in .weights.pt (its settings are named after it), got "
+                        f"{raw['checkpoint']!r}")
+    return Pipeline(path, checkpoint, tuple(stages), raw["publish"])
+
+
+def _no_unknown(raw: dict, known: set[str], where: str, record: str | None) -> None:
+    unknown = sorted(set(raw) - known)
+    if unknown:
+        raise DataError(where, record, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(known))})")
+
+
+def _stage(entry, i: int, before: list, path: Path, out: Path) -> TrainStage | StudyStage:
+    where = str(path)
+    name = entry.get("name") if isinstance(entry, dict) else None
+    record = f"stage {name!r}" if isinstance(name, str) else f"stage {i + 1}"
+    if not isinstance(entry, dict) or not isinstance(name, str) or not name.isidentifier():
+        raise DataError(where, record, "each stage is a mapping with a name (letters, digits and _)")
+    if any(s.name == name for s in before):
+        raise DataError(where, record, "two stages have this name")
+    if ("train" in entry) == ("study" in entry):
+        raise DataError(where, record, "a stage either trains (train: CONFIG) or runs a study (study: NAME)")
+    trained = sorted(s.name for s in before if isinstance(s, TrainStage))
+    if "train" in entry:
+        return _train_stage(entry, trained, where, record)
+    return _study_stage(entry, trained, where, record, out)
+
+
+def _train_stage(entry: dict, trained: list[str], where: str, record: str) -> TrainStage:
+    _no_unknown(entry, TRAIN_KEYS, where, record)
+    init, weights = entry.get("init"), entry.get("init_weights")
+    if init is not None and init not in trained:
+        raise DataError(where, record, f"init names no earlier training stage: {init!r}"
+                        + (f" (earlier: {', '.join(trained)})" if trained else ""))
+    if init is not None and weights is not None:
+        raise DataError(where, record, "init (a stage) and init_weights (a file) are two starts: give one")
+    changes = entry.get("set") or {}
+    if not isinstance(entry["train"], str) or not isinstance(changes, dict):
+        raise DataError(where, record, "train is a config file, set a mapping of its fields (model.hidden: 128)")
+    try:  # paths are read from the current folder, as on the command line
+        config = with_overrides(load_config(entry["train"]), [f"{k}={json.dumps(v)}" for k, v in changes.items()])
+    except DataError as err:
+        raise DataError(where, record, str(err)) from None
+    return TrainStage(entry["name"], config, init, weights)
+
+
+def _study_stage(entry: dict, trained: list[str], where: str, record: str, out: Path) -> StudyStage:
+    _no_unknown(entry, STUDY_KEYS, where, record)
+    if entry["study"] not in STUDIES:
+        raise DataError(where, record, f"unknown study {entry['study']!r} (known: {', '.join(sorted(STUDIES))})")
+    if entry.get("planner") not in trained:
+        raise DataError(where, record, f"planner names no earlier training stage: {entry.get('planner')!r}")
+    options = entry.get("options") or {}
+    if not isinstance(options, dict):
+        raise DataError(where, record, "options must be a mapping of the study's options")
+    cls = STUDIES[entry["study"]]
+    _no_unknown(options, {f.name for f in dataclasses.fields(cls)} - {"agents"}, where, f"{record} options")
+    switch = entry.get("switch") or {}
+    if not isinstance(switch, dict) or set(switch) - set(SWITCH_FIELDS):
+        raise DataError(where, f"{record} switch", f"a mapping of switch settings ({', '.join(SWITCH_FIELDS)})")
+    try:
+        switch = {k: switch_value(k, v) for k, v in switch.items()}
+    except ValueError as err:
+        raise DataError(where, f"{record} switch", str(err)) from None
+    try:
+        study = cls(agents=AgentOptions(checkpoint=str(out / entry["planner"] / WEIGHTS), switch=switch),
+                    **{k: tuple(v) if isinstance(v, list) else v for k, v in options.items()})
+        check_fields(study)
+    except (TypeError, ValueError) as err:
+        raise DataError(where, f"{record} options", str(err)) from None
+    return StudyStage(entry["name"], study, entry["planner"])
+
+
+def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, progress: bool = True,
+                 until: str | None = None, publish: bool = True, say: Callable[[str], None] = print) -> dict:
+    """Run every stage not yet done (up to ``until``), then publish the checkpoint; what each stage took."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    graphs = GraphStore(source)
+    record = {}
+    for stage in pipeline.stages:
+        folder = out / stage.name
+        done = _done(stage, folder)
+        if done is not None:
+            say(f"stage {stage.name}: done ({done['seconds']} s), kept")
+        else:
+            say(f"stage {stage.name}: " + ("resuming" if (folder / "last.pt").exists() else "running"))
+            start = time.time()
+            if isinstance(stage, TrainStage):
+                _train(stage, folder, out, source, progress)
+            else:
+                run_study(stage.study, source, graphs, folder, progress)
+            done = {"stage": stage.name, "seconds": round(time.time() - start), "ran": _what(stage)}
+            write_json_atomic(folder / DONE, done, indent=2)
+        record[stage.name] = done
+        if stage.name == until:
+            return record
+    if publish:
+        published = publish_checkpoint(out / pipeline.publish, pipeline.checkpoint)
+        say(f"published {pipeline.publish} to {', '.join(map(str, published))}")
+    return record
+
+
+def _what(stage) -> dict:
+    """What a stage runs, as plain data: a finished stage must have run it."""
+    if isinstance(stage, TrainStage):
+        return {"config": to_dict(stage.config), "init": stage.init or stage.init_weights}
+    options = {f.name: getattr(stage.study, f.name) for f in dataclasses.fields(stage.study) if f.name != "agents"}
+    return json.loads(json.dumps({"study": stage.study.name, "planner": stage.planner, "options": options,
+                                  "switch": dict(stage.study.agents.switch)}))
+
+
+def _done(stage, folder: Path) -> dict | None:
+    """A finished stage's record; it must have run what the file says now."""
+    if not (folder / DONE).is_file():
+        return None
+    done = json.loads((folder / DONE).read_text())
+    if isinstance(stage, TrainStage):
+        ran = from_dict(done["ran"]["config"], str(folder / DONE), saved=True)
+        differences = config_differences(ran, stage.config) + (
+            [f"it started from {done['ran']['init']!r}"] if done["ran"]["init"] != _what(stage)["init"] else [])
+    else:
+        differences = [] if done["ran"] == _what(stage) else ["the study's options differ"]
+    if differences:
+        raise DataError(str(folder), f"stage {stage.name!r}", f"finished with other settings than the file's "
+                        f"({differences[0]}); remove the folder to run it again")
+    return done
+
+
+def _train(stage: TrainStage, folder: Path, out: Path, source: DataSource, progress: bool) -> None:
+    from ..train.trainer import Trainer
+
+    init = out / stage.init / WEIGHTS if stage.init else stage.init_weights
+    if init is not None and not Path(init).is_file():
+        raise DataError(str(init), f"stage {stage.name!r}", "the weights it starts from are missing")
+    resume = (folder / "last.pt").exists()
+    Trainer(stage.config, folder, source, resume=resume, force=not resume, progress=progress, init=init).train()
+
+
+def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
+    """A stage's best weights as ``checkpoint``, its configuration beside it as NAME.yaml and every setting a study
+    saved beside the weights as NAME.<kind>.json; a setting of the checkpoint that the stage has none of is removed,
+    so no old choice is read with new weights. Each file is written whole (a temporary file, then renamed)."""
+    name = checkpoint.name.removesuffix(".weights.pt")
+    checkpoint.parent.mkdir(parents=True, exist_ok=True)
+    pairs = [(stage / WEIGHTS, checkpoint), (stage / "config.yaml", checkpoint.parent / f"{name}.yaml")]
+    pairs += [(stage / f"best.{kind}.json", checkpoint.parent / f"{name}.{kind}.json") for kind in SETTINGS]
+    renamed = {src.name: dst.name for src, dst in pairs}
+    written = []
+    for src, dst in pairs:
+        if not src.exists():
+            dst.unlink(missing_ok=True)
+            continue
+        if src.suffix == ".json":  # the settings name one another (the recovery settings name the switch file)
+            text = src.read_text()
+            for old, new in renamed.items():
+                text = text.replace(f'"{old}"', f'"{new}"')
+            atomic_write(dst, lambda f, text=text: f.write(text))
+        else:
+            atomic_write(dst, lambda f, src=src: shutil.copyfileobj(open(src, "rb"), f), binary=True)
+        written.append(dst)
+    return written
+
+
+def describe(pipeline: Pipeline) -> str:
+    """One line per stage: what it runs and what it starts from."""
+    lines = [f"{pipeline.path} -> {pipeline.checkpoint} (from stage {pipeline.publish})"]
+    for s in pipeline.stages:
+        if isinstance(s, TrainStage):
+            c = s.config
+            start = s.init or s.init_weights
+            lines.append(f"  {s.name}: train {c.dataset} {c.recipe} ({c.teacher} teacher), {c.epochs} epoch(s), "
+                         f"lr {c.lr}" + (f", from {start}" if start else ", from scratch"))
+        else:
+            lines.append(f"  {s.name}: study {s.study.name} of {s.planner}'s planner")
+    return "\n".join(lines)
+
+
+__all__ = ["Pipeline", "StudyStage", "TrainStage", "describe", "load_pipeline", "publish_checkpoint", "run_pipeline"]

@@ -1,0 +1,142 @@
+"""The pipeline file: checked whole before any stage runs, run stage by stage, resumed, published."""
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from stratxplore.cli.main import main
+from stratxplore.data.errors import DataError
+from stratxplore.experiments.pipeline import StudyStage, TrainStage, load_pipeline, publish_checkpoint, run_pipeline
+from stratxplore.model.weights import read_state, trained_without_heldout
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_RUN = {"train_episodes": 8, "val_episodes": 2}
+
+
+def _write(tmp_path, pipeline: dict) -> Path:
+    path = tmp_path / "pipeline.yaml"
+    path.write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    return path
+
+
+def _tiny(tmp_path, **changes) -> dict:
+    pipeline = {"version": 1, "checkpoint": str(tmp_path / "ckpt" / "tiny.weights.pt"), "stages": [
+        {"name": "first", "train": "configs/tiny.yaml", "set": TINY_RUN},
+        {"name": "second", "train": "configs/tiny.yaml", "init": "first", "set": {**TINY_RUN, "lr": 0.0005}},
+        {"name": "prior", "study": "prior", "planner": "second", "options": {"betas": [0, 1], "episodes": 2}},
+    ], "publish": "second"}
+    return {**pipeline, **changes}
+
+
+@pytest.fixture(autouse=True)
+def _in_repo(monkeypatch):
+    monkeypatch.chdir(ROOT)  # the config paths of a pipeline are read from the current folder
+
+
+def test_the_committed_pipelines_are_valid(tmp_path):
+    files = sorted((ROOT / "pipelines").glob("*.yaml"))
+    assert files
+    for path in files:
+        pipeline = load_pipeline(path, tmp_path)
+        assert any(isinstance(s, TrainStage) for s in pipeline.stages)
+        assert all(s.config.train_split == "train" for s in pipeline.stages if isinstance(s, TrainStage))
+        assert pipeline.checkpoint.name.endswith(".weights.pt")
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"version": 2}, "version: this stratxplore reads pipeline version 1"),
+    ({"stagez": []}, "unknown key 'stagez'"),
+    ({"publish": "prior"}, "publish: names no training stage: 'prior'"),
+    ({"checkpoint": "x.pt"}, "checkpoint: must end in .weights.pt"),
+])
+def test_a_wrong_top_level_is_an_error_naming_the_key(tmp_path, change, words):
+    with pytest.raises(DataError, match=words):
+        load_pipeline(_write(tmp_path, _tiny(tmp_path, **change)), tmp_path / "out")
+
+
+BAD_STAGES = [
+    (1, {"init": "third"}, "stage 'second': init names no earlier training stage: 'third' (earlier: first)"),
+    (0, {"init": "second"}, "stage 'first': init names no earlier training stage: 'second'"),
+    (0, {"colour": "blue"}, "stage 'first': unknown key 'colour'"),
+    (0, {"set": {"epochz": 2}}, "stage 'first': --set: epochz=2: unknown config field 'epochz'"),
+    (0, {"train": "configs/missing.yaml"}, "stage 'first': configs/missing.yaml: cannot read the configuration"),
+    (2, {"planner": "nowhere"}, "stage 'prior': planner names no earlier training stage: 'nowhere'"),
+    (2, {"options": {"betaz": [1]}}, "stage 'prior' options: unknown key 'betaz'"),
+    (2, {"options": {"betas": [-1]}}, "stage 'prior' options: betas must each be >= 0"),
+    (2, {"options": {"selection": "val_unseen"}}, "stage 'prior' options: selection must be one of"),
+    (2, {"study": "nothing"}, "stage 'prior': unknown study 'nothing'"),
+    (1, {"name": "first"}, "stage 'first': two stages have this name"),
+]
+
+
+@pytest.mark.parametrize("index, change, words", BAD_STAGES)
+def test_a_wrong_stage_is_an_error_naming_the_stage(tmp_path, index, change, words):
+    pipeline = _tiny(tmp_path)
+    pipeline["stages"][index] = {**pipeline["stages"][index], **change}
+    with pytest.raises(DataError) as err:
+        load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
+    assert words in str(err.value) and str(tmp_path / "pipeline.yaml") in str(err.value)
+
+
+def test_the_cli_checks_the_file_before_any_stage_runs(tmp_path, capsys):
+    pipeline = _tiny(tmp_path)
+    pipeline["stages"][2]["options"] = {"betas": [-1]}
+    out = tmp_path / "out"
+    assert main(["pipeline", str(_write(tmp_path, pipeline)), "--out", str(out), "--quiet"]) == 1
+    assert "betas must each be >= 0" in capsys.readouterr().err and not (out / "first").exists()
+
+
+@pytest.mark.slow
+def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
+    path, out = _write(tmp_path, _tiny(tmp_path)), tmp_path / "out"
+    said = []
+    pipeline = load_pipeline(path, out)
+    assert isinstance(pipeline.stages[2], StudyStage)
+    first = run_pipeline(pipeline, out, source, progress=False, until="first", say=said.append)
+    assert list(first) == ["first"] and not (tmp_path / "ckpt").exists()  # stopped there: nothing published
+    record = run_pipeline(pipeline, out, source, progress=False, say=said.append)
+    assert said[:2] == ["stage first: running", "stage first: done (%d s), kept" % first["first"]["seconds"]]
+    assert "stage second: running" in said and "stage prior: running" in said
+    assert list(record) == ["first", "second", "prior"]
+    published = tmp_path / "ckpt" / "tiny.weights.pt"
+    state = read_state(published)
+    assert trained_without_heldout(state) and state["metrics"]
+    assert yaml.safe_load((tmp_path / "ckpt" / "tiny.yaml").read_text())["lr"] == 0.0005
+    assert json.loads((out / "prior" / "result.json").read_text())["chosen_on"] == "heldout"
+    # A second run keeps every finished stage; a changed stage is refused, not silently kept.
+    said.clear()
+    run_pipeline(pipeline, out, source, progress=False, say=said.append)
+    assert all(line.endswith("kept") for line in said[:3])
+    changed = _tiny(tmp_path)
+    changed["stages"][1]["set"] = {**TINY_RUN, "lr": 0.0009}
+    with pytest.raises(DataError, match="stage 'second': finished with other settings than the file's \\(lr"):
+        run_pipeline(load_pipeline(_write(tmp_path, changed), out), out, source, progress=False, say=said.append)
+
+
+def test_publishing_copies_the_settings_and_drops_stale_ones(tmp_path):
+    stage, ckpt = tmp_path / "stage", tmp_path / "ckpt" / "default.weights.pt"
+    stage.mkdir()
+    (stage / "best.weights.pt").write_bytes(b"PK weights")
+    (stage / "config.yaml").write_text("lr: 0.1\n")
+    (stage / "best.recovery.json").write_text(json.dumps({"switch": "learned", "learned_switch": "best.switch.json"}))
+    (stage / "best.switch.json").write_text("{}")
+    ckpt.parent.mkdir()
+    (ckpt.parent / "default.policy.json").write_text('{"opening_prior": 2.0}')  # an old choice
+    written = publish_checkpoint(stage, ckpt)
+    assert sorted(p.name for p in written) == ["default.recovery.json", "default.switch.json", "default.weights.pt",
+                                               "default.yaml"]
+    assert ckpt.read_bytes() == b"PK weights" and not (ckpt.parent / "default.policy.json").exists()
+    assert json.loads((ckpt.parent / "default.recovery.json").read_text())["learned_switch"] == "default.switch.json"
+
+
+def test_a_study_stage_takes_switch_settings_checked_as_the_command_line_does(tmp_path):
+    pipeline = _tiny(tmp_path)
+    pipeline["stages"][2] = {"name": "calibrate", "study": "calibrate", "planner": "second",
+                             "switch": {"switch_candidates": "unvisited", "confidence_threshold": 0}}
+    stage = load_pipeline(_write(tmp_path, pipeline), tmp_path / "out").stages[2]
+    assert dict(stage.study.agents.switch) == {"switch_candidates": "unvisited", "confidence_threshold": 0.0}
+    pipeline["stages"][2]["switch"] = {"confidence_threshold": 2}
+    with pytest.raises(DataError, match="stage 'calibrate' switch: confidence_threshold must be in"):
+        load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
