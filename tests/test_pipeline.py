@@ -97,7 +97,7 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     first = run_pipeline(pipeline, out, source, progress=False, until="first", say=said.append)
     assert list(first) == ["first"] and not (tmp_path / "ckpt").exists()  # stopped there: nothing published
     record = run_pipeline(pipeline, out, source, progress=False, say=said.append)
-    assert said[:2] == ["stage first: running", "stage first: done (%d s), kept" % first["first"]["seconds"]]
+    assert said[:2] == ["stage first: running", f"stage first: done ({first['first']['seconds']} s), kept"]
     assert "stage second: running" in said and "stage prior: running" in said
     assert list(record) == ["first", "second", "prior"]
     published = tmp_path / "ckpt" / "tiny.weights.pt"

@@ -2,9 +2,10 @@
 
 A stage is a training run (a config, the ``--set`` changes to it, and the earlier stage whose best weights it starts
 from, or a weights file) or a study of an earlier stage's planner (its options, and ``--switch`` settings), which
-saves what it chooses beside the weights (the opening prior, the recovery switch). ``publish`` names the stage whose weights, configuration and saved settings become the checkpoint.
-Every stage writes its own folder under the pipeline's; a stage that finished is not run again, one that stopped
-half-way resumes, so the pipeline continues across sessions. The file is checked whole before any stage runs:
+saves what it chooses beside the weights (the opening prior, the recovery switch). ``publish`` names the stage
+whose weights, configuration and saved settings become the checkpoint. Every stage writes its own folder under the
+pipeline's; a stage that finished is not run again, one that stopped half-way resumes, so the pipeline continues
+across sessions. The file is checked whole before any stage runs:
 unknown keys, a config that does not load, an ``init`` that names no earlier training stage, a study's options.
 
     version: 1
