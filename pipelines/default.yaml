@@ -29,6 +29,11 @@ stages:
     description: the opening prior's BETA, by first-step accuracy on the held-out split
     study: prior
     planner: head
+  - name: calibrate
+    description: the paper's switch, its threshold chosen on the held-out split (kept if the learned one loses)
+    study: calibrate
+    planner: head
+    switch: {switch_candidates: unvisited}
   - name: switch
     description: the learned recovery switch, fit on forks of train episodes, chosen on the held-out split
     study: switch

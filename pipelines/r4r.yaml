@@ -10,6 +10,6 @@ stages:
   - name: switch
     study: calibrate
     planner: r4r
-    options: {dataset: r4r, max_steps: 30, selection_episodes: 1000, unseen_episodes: 1000}
+    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000}
     switch: {switch_candidates: unvisited}
 publish: r4r

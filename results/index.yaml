@@ -12,7 +12,7 @@ kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
 learned_switch: {title: "The learned switch: forks of train episodes, its kind and threshold chosen on val_seen, the detector",
                  status: current,
-                 command: "stratxplore study switch --checkpoint results/checkpoints/default.weights.pt",
+                 command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
                  note: "this run read the forks from a collection made by the same code and options (--forks); without it the study collects them (18 min)"}
 default: {title: "The committed planner, alone and wrapped, on both whole val splits (predictions and metrics)",
           status: current, script: evaluate_default.sh}
@@ -26,13 +26,13 @@ confidence_val_unseen: {title: "The recovery confidence as a detector, val_unsee
                         command: "stratxplore study confidence --checkpoint results/checkpoints/default.weights.pt --split val_unseen --out results/confidence_val_unseen"}
 recovery_calibration_unvisited: {title: "The committed planner's switch, chosen on val_seen (unvisited candidates)",
                                  status: current,
-                                 command: "stratxplore study calibrate --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --out results/recovery_calibration_unvisited"}
+                                 command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --out results/recovery_calibration_unvisited"}
 recovery_calibration_r4r: {title: "The R4R planner's switch, chosen on R4R val_seen", status: current,
-                           command: "stratxplore study calibrate --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --out results/recovery_calibration_r4r"}
+                           command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --out results/recovery_calibration_r4r"}
 recovery_calibration_heuristic: {title: "The heuristic's switch on R2R (114 switches; HEURISTIC_SWITCH)", status: current,
-                                 command: "stratxplore study calibrate --out results/recovery_calibration_heuristic"}
+                                 command: "stratxplore study calibrate --selection val_seen --out results/recovery_calibration_heuristic"}
 recovery_calibration_heuristic_r4r: {title: "The heuristic's switch on R4R", status: current,
-                                     command: "stratxplore study calibrate --dataset r4r --out results/recovery_calibration_heuristic_r4r"}
+                                     command: "stratxplore study calibrate --selection val_seen --dataset r4r --out results/recovery_calibration_heuristic_r4r"}
 recovery_study: {title: "Recovery around the heuristic, the paper's switch", status: current,
                  command: "stratxplore study recovery --paper-switch --out results/recovery_study"}
 recovery_study_unvisited: {title: "Recovery around the heuristic, its chosen switch", status: current,
@@ -71,22 +71,22 @@ ablations: {title: "Bounds and ablations of recovery (the previous checkpoint)",
             command: "stratxplore study ablations --checkpoint runs/text_adapter_head/best.weights.pt --episodes 400 --out results/ablations",
             note: "run on stage 6's checkpoint (results/README.md says how to get it)"}
 recovery_calibration: {title: "The switch over every candidate (stage 6's checkpoint)", status: superseded,
-                       command: "stratxplore study calibrate --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=all --spl-tolerance none --no-save --out results/recovery_calibration"}
+                       command: "stratxplore study calibrate --selection val_seen --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=all --spl-tolerance none --no-save --out results/recovery_calibration"}
 epoch1_b8: {title: "An earlier planner (one epoch at batch 8)", status: superseded, script: evaluate_default.sh}
 epoch2_b8: {title: "An earlier planner (two epochs at batch 8)", status: superseded, script: evaluate_default.sh}
 recovery_calibration_frontier_confidence: {title: "Frontier choice: the confidence's favourite", status: not adopted,
-                                           command: "stratxplore study calibrate --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=confidence --thresholds 0.1 0.2 0.3 0.4 0.5 --no-save --out results/recovery_calibration_frontier_confidence"}
+                                           command: "stratxplore study calibrate --selection val_seen --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=confidence --thresholds 0.1 0.2 0.3 0.4 0.5 --no-save --out results/recovery_calibration_frontier_confidence"}
 recovery_calibration_frontier_planner: {title: "Frontier choice: the planner's own scores over its map", status: not adopted,
-                                        command: "stratxplore study calibrate --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=planner --first 1021 --no-save --out results/recovery_calibration_frontier_planner"}
+                                        command: "stratxplore study calibrate --selection val_seen --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=planner --first 1021 --no-save --out results/recovery_calibration_frontier_planner"}
 recovery_calibration_frontier_learned: {title: "Frontier choice: a learned score", status: not adopted,
-                                        command: "stratxplore study calibrate --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=learned --thresholds 0.1 0.2 0.3 0.5 --first 1021 --out results/recovery_calibration_frontier_learned"}
+                                        command: "stratxplore study calibrate --selection val_seen --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=unvisited frontier_choice=learned --thresholds 0.1 0.2 0.3 0.5 --first 1021 --out results/recovery_calibration_frontier_learned"}
 recovery_calibration_stop: {title: "The switch that stops where the planner would", status: not adopted,
-                            command: "stratxplore study calibrate --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited stop_threshold=0.05 --planner opening_prior=0 --no-save --out results/recovery_calibration_stop"}
+                            command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited stop_threshold=0.05 --planner opening_prior=0 --no-save --out results/recovery_calibration_stop"}
 recovery_calibration_r4r_nearest: {title: "R4R: the nearest frontier instead of S", status: not adopted,
-                                   command: "stratxplore study calibrate --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited frontier_choice=nearest --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_nearest"}
+                                   command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited frontier_choice=nearest --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_nearest"}
 recovery_calibration_r4r_remaining_head: {title: "R4R: a head retrained on the remaining-path target", status: not adopted,
                                           note: "needs the retrained head of results/README.md's R4R section",
-                                          command: "stratxplore study calibrate --dataset r4r --checkpoint runs/r4r_remaining_head/best.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_remaining_head"}
+                                          command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint runs/r4r_remaining_head/best.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_remaining_head"}
 kidnap_close_sweep: {title: "The switch's threshold and frontier choice against Close kidnaps", status: not adopted,
                      script: kidnap_close_sweep.sh}
 kidnap_stop_sweep: {title: "Stopping where the switch fires, against Close kidnaps", status: not adopted,

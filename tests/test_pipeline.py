@@ -140,3 +140,23 @@ def test_a_study_stage_takes_switch_settings_checked_as_the_command_line_does(tm
     pipeline["stages"][2]["switch"] = {"confidence_threshold": 2}
     with pytest.raises(DataError, match="stage 'calibrate' switch: confidence_threshold must be in"):
         load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
+
+
+@pytest.mark.slow
+def test_the_opening_prior_is_chosen_on_the_selection_split_by_first_step_accuracy(source, graphs):
+    import random
+
+    from stratxplore.agents.neural import NeuralPolicy
+    from stratxplore.env.tasks import load_task
+    from stratxplore.experiments.opening_prior_study import choose_opening_prior, first_step_accuracy
+
+    policy = NeuralPolicy.from_checkpoint(ROOT / "results/checkpoints/default.weights.pt", source, graphs)
+    before = policy.opening_prior
+    seen = random.Random(0).sample(load_task("r2r", "val_seen", source, graphs), 60)
+    unseen = random.Random(0).sample(load_task("r2r", "val_unseen", source, graphs), 60)
+    result = choose_opening_prior(policy, seen, unseen, graphs, (0.0, 1.5, 6.0), "val_seen", progress=False)
+    by_beta = {row["beta"]: row["val_seen"] for row in result["grid"]}
+    assert result["chosen"] == min(b for b, a in by_beta.items() if a == max(by_beta.values()))
+    assert len(set(by_beta.values())) > 1  # the prior changes first decisions
+    assert policy.opening_prior == before  # each BETA is tried on a policy left as it was
+    assert by_beta[1.5] == first_step_accuracy(policy, seen, graphs, 1.5, progress=False)

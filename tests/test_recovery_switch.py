@@ -317,16 +317,18 @@ def test_the_heuristics_switch_is_chosen_on_the_selection_split_without_a_checkp
 
 
 @pytest.mark.slow
-def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_path, capsys):
+def test_calibration_fits_the_learned_frontier_choice_on_train_explorations(tmp_path, capsys, monkeypatch):
     from pathlib import Path
 
     from stratxplore.cli.main import main
+    from stratxplore.experiments import studies
     from stratxplore.recovery.config import LEARNED_FEATURES
 
+    monkeypatch.setattr(studies, "FRONTIER_TRAIN_EPISODES", 24)  # the fit on 3,000 takes minutes
     checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
     out = tmp_path / "calibration"
     assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--selection", "val_seen", "--first", "6",
-                 "--thresholds", "0.5", "--switch", "frontier_choice=learned", "--frontier-train-episodes", "24",
+                 "--thresholds", "0.5", "--switch", "frontier_choice=learned",
                  "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())
     scorer = result["frontier_scorer"]

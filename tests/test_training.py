@@ -238,7 +238,7 @@ def test_last_checkpoint_knows_the_best_score(tmp_path, glove_obs, source):
     trainer = small_trainer(tmp_path / "run", glove_obs, source)
     trainer.train()
     history = trainer.state["history"][-1]
-    best = history["val_seen_sr"] + history["val_seen_spl"]
+    best = history["heldout_sr"] + history["heldout_spl"]  # chosen on the selection split
     assert load_checkpoint(tmp_path / "run" / "last.pt")["progress"]["best"] == best
     assert load_checkpoint(tmp_path / "run" / "best.pt")["progress"]["best"] == best
 

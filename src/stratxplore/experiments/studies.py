@@ -25,6 +25,10 @@ AblationGroup = Literal["switch", "scores", "choice", "gamma", "novelty gate", "
                         "score options", "variant"]  # ablations.GROUPS
 STEP_HELP = "actions before an episode is stopped (default: the task's, 15 on R2R and 30 on R4R)"
 SAMPLE_HELP = "a fixed random sample of each split (default: all of it)"
+# ``--switch frontier_choice=learned`` (not adopted): the frontier scorer is fit on the explorations of a fixed sample
+# of this many train instructions (checked on 300 selection ones), then the threshold is calibrated with it.
+FRONTIER_TRAIN_EPISODES = 3000
+R4R_SELECTION = 1000  # R4R heldout's episodes a choice is made on: a fixed sample, as R4R val_unseen's reported one
 
 
 def _checked(study, at_least_1=(), at_least_0=(), fractions=()):
@@ -89,21 +93,14 @@ class CalibrationStudy(Study):
                                               "the planner alone's (none: by SR alone)", metavar="X|none")
     first: int | None = option(None, "calibrate on the first N selection episodes only, and report the first N of "
                                      "val_unseen (a quick look; nothing is saved)", metavar="N")
-    selection_episodes: int | None = option(None, "calibrate on a fixed random sample of N selection episodes "
-                                                  "(R4R heldout has 25,278; default: all)", metavar="N")
     save: bool = option(True, "save a planner's switch chosen on the whole selection split beside its checkpoint "
                               "(--no-save: write the report only, a look at another frontier choice)")
     unseen_episodes: int | None = option(None, "report val_unseen on a fixed random sample of N episodes "
                                                "(default: all of it; R4R val_unseen has 45,234)", metavar="N")
-    frontier_train_episodes: int = option(3000, "with --switch frontier_choice=learned: fit the frontier scorer on "
-                                                "the explorations of a fixed sample of N train instructions "
-                                                "(checked on 300 selection ones), then calibrate with it",
-                                          metavar="N")
     max_steps: int | None = option(None, STEP_HELP)
 
     def __post_init__(self):
-        _checked(self, at_least_1=("first", "selection_episodes", "unseen_episodes", "frontier_train_episodes",
-                                   "max_steps"),
+        _checked(self, at_least_1=("first", "unseen_episodes", "max_steps"),
                  at_least_0=("spl_tolerance",))
         bad = [t for t in self.thresholds or () if not 0 <= t <= 1]
         if bad:
@@ -125,7 +122,7 @@ class CalibrationStudy(Study):
         return self.first is None and self.save
 
     def _episodes(self, context: Context):
-        seen = fixed_sample(_selection(self, context), self.selection_episodes)[:self.first]
+        seen = _selection(self, context)[:self.first]
         unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, context.graphs)[:self.first],
                               self.unseen_episodes)
         return seen, unseen
@@ -180,7 +177,7 @@ class CalibrationStudy(Study):
         from .frontier_learning import fit_frontier_scorer
 
         train = fixed_sample(load_task(self.dataset, "train", context.source, context.graphs),
-                             self.frontier_train_episodes)
+                             FRONTIER_TRAIN_EPISODES)
         base, scorer = fit_frontier_scorer(policy, policy.observations, base, train, fixed_sample(seen, 300),
                                            context.graphs, _steps(self), progress=context.progress)
         held = scorer["held_out"]
@@ -488,7 +485,6 @@ class SwitchStudy(Study):
                                                   "(default: all; nothing is saved)", metavar="N")
     unseen_episodes: int | None = option(None, "judge the detector on a fixed random sample of N val_unseen "
                                                "episodes (default: all)", metavar="N")
-    save: bool = option(True, "save the chosen switch beside the checkpoint")
     seed: int = option(0, "of the perturbations and the model")
     max_steps: int | None = option(None, STEP_HELP)
 
@@ -559,7 +555,7 @@ class SwitchStudy(Study):
                       "same": int((forks.gain[explored] == 0).sum()), "shift": shift},
                   "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
                              "max_explorations": switch.max_explorations}}
-        if self.save and self.selection_episodes is None and not chosen["off"]:
+        if self.selection_episodes is None and not chosen["off"]:
             saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on=self.selection,
                                         fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
             own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
@@ -625,9 +621,49 @@ class OpeningPriorStudy(Study):
         return opening_prior_markdown(result)
 
 
+@register
+@dataclass(frozen=True)
+class StoppingStudy(Study):
+    """Where an agent stops, by reference length (``experiments.stopping``)."""
+
+    name = "stopping"
+    help = "where the agent stops by reference length: short of the goal, past it, or astray"
+    uses = ("planner", "switch")
+
+    dataset: Dataset = option("r2r", "the task")
+    split: ValSplit = option("val_unseen", "the split")
+    agent: Literal["neural", "stratxplore"] = option("neural", "the agent")
+    episodes: int | None = option(None, "a fixed random sample of the split (default: all; R4R val_unseen has "
+                                        "45,234, its reported sample 1,000)", metavar="N")
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"))
+        if self.agents.checkpoint is None:
+            raise ValueError("study stopping needs --checkpoint")
+
+    def run(self, context: Context) -> dict:
+        from ..eval.runner import run_agent
+        from .stopping import stop_records, stopping_table
+
+        episodes = fixed_sample(load_task(self.dataset, self.split, context.source, context.graphs), self.episodes)
+        trajectories = run_agent(context.factory.make(self.agent), episodes, context.graphs, max_steps=_steps(self),
+                                 progress=context.progress)
+        records = stop_records(context.graphs, episodes, trajectories)
+        return {"dataset": self.dataset, "split": self.split, "agent": self.agent, "episodes": len(episodes),
+                "max_steps": _steps(self), "checkpoint": str(self.agents.checkpoint),
+                "table": stopping_table(records)}
+
+    def render(self, result: dict) -> str:
+        from .stopping import stopping_markdown
+
+        return stopping_markdown(result)
+
+
 def _selection(study, context: Context) -> list:
-    """The episodes a study chooses on (``study.selection``). Choosing on the held-out houses is fair only for
-    weights that never trained on them: a checkpoint from before the split must choose on val_seen."""
+    """The episodes a study chooses on (``study.selection``; on R4R heldout, whose 25,278 episodes would take hours
+    per choice, its fixed sample of ``R4R_SELECTION``). Choosing on the held-out houses is fair only for weights that
+    never trained on them: a checkpoint from before the split must choose on val_seen."""
     from ..data.errors import DataError
     from ..model.weights import read_state, trained_without_heldout
 
@@ -636,4 +672,6 @@ def _selection(study, context: Context) -> list:
         raise DataError(str(checkpoint), None, "trained on the held-out houses (it predates the selection split or "
                         "starts from weights that do): choose on them and you reward memorised houses; pass "
                         "--selection val_seen")
-    return load_task(study.dataset, study.selection, context.source, context.graphs)
+    episodes = load_task(study.dataset, study.selection, context.source, context.graphs)
+    return fixed_sample(episodes, R4R_SELECTION) if study.dataset == "r4r" and study.selection == "heldout" \
+        else episodes
