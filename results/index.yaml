@@ -71,7 +71,7 @@ kidnap_stratxplore_alone: {title: "Kidnapping, stratxplore alone (timed)", statu
                            command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2 --agents stratxplore --planner opening_prior=0 --switch relocated_threshold=none relocated_stop_threshold=none relocated_return_steps=0 --out results/kidnap_stratxplore_alone"}
 ablations: {title: "Bounds and ablations of recovery (the previous checkpoint)", status: superseded,
             command: "stratxplore study ablations --checkpoint runs/text_adapter_head/best.weights.pt --episodes 400 --out results/ablations",
-            note: "run on stage 6's checkpoint (results/README.md says how to get it)"}
+            note: "run on stage 6's checkpoint (results/default/README.md says how to get it)"}
 recovery_calibration: {title: "The switch over every candidate (stage 6's checkpoint)", status: superseded,
                        command: "stratxplore study calibrate --selection val_seen --checkpoint runs/text_adapter_head/best.weights.pt --switch switch_candidates=all --spl-tolerance none --no-save --out results/recovery_calibration"}
 epoch1_b8: {title: "An earlier planner (one epoch at batch 8)", status: superseded, script: evaluate_default.sh}
@@ -87,7 +87,7 @@ recovery_calibration_stop: {title: "The switch that stops where the planner woul
 recovery_calibration_r4r_nearest: {title: "R4R: the nearest frontier instead of S", status: not adopted,
                                    command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited frontier_choice=nearest --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_nearest"}
 recovery_calibration_r4r_remaining_head: {title: "R4R: a head retrained on the remaining-path target", status: not adopted,
-                                          note: "needs the retrained head of results/README.md's R4R section",
+                                          note: "needs the retrained head of results/r4r/README.md",
                                           command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint runs/r4r_remaining_head/best.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r_remaining_head"}
 kidnap_close_sweep: {title: "The switch's threshold and frontier choice against Close kidnaps", status: not adopted,
                      script: kidnap_close_sweep.sh}

@@ -4,7 +4,7 @@ toward it (``NeuralPolicy(opening_prior=beta)``; not the paper's).
 
 At the first decision the agent stands where the instruction starts, so an opening that names a turn names the
 heading of the first move relative to the agent. In houses it has not seen the planner takes that turn less often
-than a compass that reads nothing else (results/README.md, "What the planner learned"); the prior multiplies the
+than a compass that reads nothing else (results/planner_val_unseen/README.md); the prior multiplies the
 planner's probability of each first-step candidate by ``exp(beta * cos(h - h_named))``, a product of the two.
 """
 

@@ -60,7 +60,7 @@ def render_index(entries: list[Entry]) -> str:
              "Every study, one folder each (`table.md`, `result.json`, and what it drew or ran). Generated from "
              "`index.yaml` by `python tools/results_index.py`; do not edit by hand. **current**: the figures the "
              "README and the committed checkpoints stand on; **superseded**: replaced by a later run, kept for the "
-             "comparison; **not adopted**: an option measured and left off. `results/README.md` tells the story "
+             "comparison; **not adopted**: an option measured and left off. Each folder's `README.md` tells the story "
              f"of the runs; a script entry ran at tag `{TAG}` with that version's command line.", ""]
     for status in STATUSES:
         rows = [e for e in entries if e.status == status]
