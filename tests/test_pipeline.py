@@ -26,7 +26,7 @@ def _tiny(tmp_path, **changes) -> dict:
         {"name": "first", "train": "configs/tiny.yaml", "set": TINY_RUN},
         {"name": "second", "train": "configs/tiny.yaml", "init": "first", "set": {**TINY_RUN, "lr": 0.0005}},
         {"name": "prior", "study": "prior", "planner": "second", "options": {"betas": [0, 1], "episodes": 2}},
-    ], "publish": "second"}
+    ], "publish": "second", "table": str(tmp_path / "table")}
     return {**pipeline, **changes}
 
 
@@ -50,10 +50,12 @@ def test_the_committed_pipelines_are_valid(tmp_path):
     ({"stagez": []}, "unknown key 'stagez'"),
     ({"publish": "prior"}, "publish: names no training stage: 'prior'"),
     ({"checkpoint": "x.pt"}, "checkpoint: must end in .weights.pt"),
+    ({"checkpoint": None, "publish": None, "table": None}, "publishes a checkpoint .* writes a table"),
 ])
 def test_a_wrong_top_level_is_an_error_naming_the_key(tmp_path, change, words):
+    pipeline = {k: v for k, v in _tiny(tmp_path, **change).items() if v is not None}
     with pytest.raises(DataError, match=words):
-        load_pipeline(_write(tmp_path, _tiny(tmp_path, **change)), tmp_path / "out")
+        load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
 
 
 BAD_STAGES = [
@@ -105,6 +107,12 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     assert trained_without_heldout(state) and state["metrics"]
     assert yaml.safe_load((tmp_path / "ckpt" / "tiny.yaml").read_text())["lr"] == 0.0005
     assert json.loads((out / "prior" / "result.json").read_text())["chosen_on"] == "heldout"
+    # The table of the training stages: each at its kept epoch, and the one the selection split prefers.
+    table = json.loads((tmp_path / "table" / "result.json").read_text())
+    assert [r["stage"] for r in table["rows"]] == ["first", "second"] and table["rows"][1]["start"] == "first"
+    best = max(table["rows"], key=lambda r: r["heldout_sr"] + r["heldout_spl"])
+    assert table["chosen"] == {"heldout": best["stage"]} and all(r["minutes"] >= 0 for r in table["rows"])
+    assert f"Chosen on heldout: **{best['stage']}**" in (tmp_path / "table" / "table.md").read_text()
     # A second run keeps every finished stage; a changed stage is refused, not silently kept.
     said.clear()
     run_pipeline(pipeline, out, source, progress=False, say=said.append)

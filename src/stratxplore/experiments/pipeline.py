@@ -45,7 +45,7 @@ from ..train.config import TrainConfig, config_differences, from_dict, load_conf
 from .study import STUDIES, Study, run_study
 
 VERSION = 1
-TOP_KEYS = {"version", "checkpoint", "stages", "publish", "description"}
+TOP_KEYS = {"version", "checkpoint", "stages", "publish", "table", "description"}
 TRAIN_KEYS = {"name", "train", "set", "init", "init_weights", "description"}
 STUDY_KEYS = {"name", "study", "planner", "options", "switch", "description"}
 WEIGHTS = "best.weights.pt"
@@ -71,9 +71,10 @@ class StudyStage:
 @dataclass(frozen=True)
 class Pipeline:
     path: Path
-    checkpoint: Path  # where ``publish`` writes: NAME.weights.pt, NAME.yaml and the saved settings
+    checkpoint: Path | None  # where ``publish`` writes: NAME.weights.pt, NAME.yaml and the saved settings
     stages: tuple[TrainStage | StudyStage, ...]
-    publish: str
+    publish: str | None  # None: a comparison of its training stages (``table``), nothing published
+    table: Path | None = None  # where the table of the training stages' best epochs is written
 
 
 def load_pipeline(path: str | Path, out: str | Path) -> Pipeline:
@@ -90,23 +91,25 @@ def load_pipeline(path: str | Path, out: str | Path) -> Pipeline:
     if raw.get("version") != VERSION:
         raise DataError(where, "version", f"this stratxplore reads pipeline version {VERSION}, the file says "
                         f"{raw.get('version')!r}")
-    for key in ("checkpoint", "stages", "publish"):
-        if key not in raw:
-            raise DataError(where, None, f"missing {key!r}")
+    if "stages" not in raw or ("publish" in raw) != ("checkpoint" in raw) or not ("publish" in raw or "table" in raw):
+        raise DataError(where, None, "a pipeline has stages, and publishes a checkpoint (publish: STAGE, checkpoint: "
+                        "FILE), writes a table of its training stages (table: FOLDER), or both")
     if not isinstance(raw["stages"], list) or not raw["stages"]:
         raise DataError(where, "stages", "must be a non-empty list of stages")
     stages: list[TrainStage | StudyStage] = []
     for i, entry in enumerate(raw["stages"]):
         stages.append(_stage(entry, i, stages, path, out))
     trained = {s.name for s in stages if isinstance(s, TrainStage)}
-    if raw["publish"] not in trained:
-        raise DataError(where, "publish", f"names no training stage: {raw['publish']!r} (the training stages: "
+    publish, checkpoint = raw.get("publish"), raw.get("checkpoint")
+    if publish is not None and publish not in trained:
+        raise DataError(where, "publish", f"names no training stage: {publish!r} (the training stages: "
                         f"{', '.join(sorted(trained))})")
-    checkpoint = Path(raw["checkpoint"])
-    if not checkpoint.name.endswith(".weights.pt"):
+    if checkpoint is not None and not str(checkpoint).endswith(".weights.pt"):
         raise DataError(where, "checkpoint", f"must end in .weights.pt (its settings are named after it), got "
-                        f"{raw['checkpoint']!r}")
-    return Pipeline(path, checkpoint, tuple(stages), raw["publish"])
+                        f"{checkpoint!r}")
+    table = raw.get("table")
+    return Pipeline(path, None if checkpoint is None else Path(checkpoint), tuple(stages), publish,
+                    None if table is None else Path(table))
 
 
 def _no_unknown(raw: dict, known: set[str], where: str, record: str | None) -> None:
@@ -192,18 +195,61 @@ def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, pro
             say(f"stage {stage.name}: " + ("resuming" if (folder / "last.pt").exists() else "running"))
             start = time.time()
             if isinstance(stage, TrainStage):
-                _train(stage, folder, out, source, progress)
+                seconds = _train(stage, folder, out, source, progress)
             else:
                 run_study(stage.study, source, graphs, folder, progress)
-            done = {"stage": stage.name, "seconds": round(time.time() - start), "ran": _what(stage)}
+                seconds = time.time() - start
+            done = {"stage": stage.name, "seconds": round(seconds), "ran": _what(stage)}
             write_json_atomic(folder / DONE, done, indent=2)
         record[stage.name] = done
         if stage.name == until:
             return record
-    if publish:
+    if pipeline.table is not None:
+        result = stage_table(pipeline, out, record)
+        write_json_atomic(pipeline.table / "result.json", result, indent=2)
+        atomic_write(pipeline.table / "table.md", lambda f: f.write(stage_markdown(result) + "\n"))
+        say(f"wrote {pipeline.table / 'table.md'}")
+    if publish and pipeline.publish is not None:
         published = publish_checkpoint(out / pipeline.publish, pipeline.checkpoint)
         say(f"published {pipeline.publish} to {', '.join(map(str, published))}")
     return record
+
+
+def stage_table(pipeline: Pipeline, out: Path, record: dict) -> dict:
+    """Each training stage's best epoch (the one kept, chosen on its selection split): its figures on every split
+    it validated, the minutes it took, and which stage the selection split prefers (SR + SPL)."""
+    from ..model.weights import read_state
+    from ..train.config import selection_split
+
+    rows = []
+    for stage in pipeline.stages:
+        if not isinstance(stage, TrainStage):
+            continue
+        metrics = read_state(out / stage.name / WEIGHTS).get("metrics", {})
+        splits = [s for s in stage.config.val_splits if f"{s}_sr" in metrics]
+        figures = {f"{s}_{k}": round(metrics[f"{s}_{k}"], 2) for s in splits for k in ("sr", "spl", "ndtw")}
+        rows.append({"stage": stage.name, "start": stage.init or stage.init_weights,
+                     "selection": selection_split(stage.config),
+                     "minutes": round(record[stage.name]["seconds"] / 60, 1), **figures})
+    chosen = {}
+    for split in {r["selection"] for r in rows}:
+        scored = [r for r in rows if r["selection"] == split and f"{split}_sr" in r]
+        if scored:
+            chosen[split] = max(scored, key=lambda r: r[f"{split}_sr"] + r[f"{split}_spl"])["stage"]
+    return {"pipeline": str(pipeline.path), "rows": rows, "chosen": chosen}
+
+
+def stage_markdown(result: dict) -> str:
+    splits = [s for s in ("heldout", "val_seen", "val_unseen", "train") if any(f"{s}_sr" in r for r in result["rows"])]
+    lines = [f"The training stages of `{result['pipeline']}`, each at its kept epoch (chosen on its selection split "
+             "by SR + SPL; figures on the split's validation episodes as the run scored them)."
+             + "".join(f" Chosen on {split}: **{stage}**." for split, stage in sorted(result["chosen"].items())), "",
+             "| stage | from | " + " | ".join(f"{s} SR | {s} SPL" for s in splits) + " | minutes |",
+             "|---|---|" + "---:|---:|" * len(splits) + "---:|"]
+    for r in result["rows"]:
+        cells = " | ".join(f"{r.get(f'{s}_sr', '')} | {r.get(f'{s}_spl', '')}" for s in splits)
+        lines.append(f"| {r['stage']} | {r['start'] or 'scratch'} | {cells} | {r['minutes']} |")
+    return "\n".join(lines)
 
 
 def _what(stage) -> dict:
@@ -232,14 +278,16 @@ def _done(stage, folder: Path) -> dict | None:
     return done
 
 
-def _train(stage: TrainStage, folder: Path, out: Path, source: DataSource, progress: bool) -> None:
+def _train(stage: TrainStage, folder: Path, out: Path, source: DataSource, progress: bool) -> float:
     from ..train.trainer import Trainer
 
     init = out / stage.init / WEIGHTS if stage.init else stage.init_weights
     if init is not None and not Path(init).is_file():
         raise DataError(str(init), f"stage {stage.name!r}", "the weights it starts from are missing")
     resume = (folder / "last.pt").exists()
-    Trainer(stage.config, folder, source, resume=resume, force=not resume, progress=progress, init=init).train()
+    state = Trainer(stage.config, folder, source, resume=resume, force=not resume, progress=progress,
+                    init=init).train()
+    return state.get("seconds", 0.0)  # across every session it ran in
 
 
 def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
@@ -269,7 +317,9 @@ def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
 
 def describe(pipeline: Pipeline) -> str:
     """One line per stage: what it runs and what it starts from."""
-    lines = [f"{pipeline.path} -> {pipeline.checkpoint} (from stage {pipeline.publish})"]
+    ends = ([f"{pipeline.checkpoint} (from stage {pipeline.publish})"] if pipeline.publish else []) + (
+        [f"a table in {pipeline.table}"] if pipeline.table else [])
+    lines = [f"{pipeline.path} -> {' and '.join(ends)}"]
     for s in pipeline.stages:
         if isinstance(s, TrainStage):
             c = s.config

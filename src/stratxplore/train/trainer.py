@@ -210,6 +210,7 @@ class Trainer:
             if self.rank == 0:
                 atomic_write(self.out / "config.yaml", lambda f: f.write(dump_config(config)))
         self._writer = None
+        self._clock = time.time()
 
     def batches_per_epoch(self) -> int:
         n = min(len(self.episodes), self.config.train_episodes or len(self.episodes))
@@ -364,6 +365,10 @@ class Trainer:
         """Rank 0 writes the checkpoint with its own random states inside (one atomic file); other ranks write
         theirs beside it, named by the step (no collective, so a save on one rank only cannot hang)."""
         path = self.out / name
+        # Wall-clock seconds of the run so far, across resumes (the time since the last save is redone after a kill).
+        now = time.time()
+        self.state["seconds"] = self.state.get("seconds", 0.0) + now - self._clock
+        self._clock = now
         rng = {"rng": rng_state(), "own": self.own_rng()}
         if self.rank == 0 and self.text_cache is not None:
             self.model.text.save_cache(self.text_cache)
