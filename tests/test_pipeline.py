@@ -42,7 +42,7 @@ def test_the_committed_pipelines_are_valid(tmp_path):
         pipeline = load_pipeline(path, tmp_path)
         assert any(isinstance(s, TrainStage) for s in pipeline.stages)
         assert all(s.config.train_split == "train" for s in pipeline.stages if isinstance(s, TrainStage))
-        assert pipeline.checkpoint.name.endswith(".weights.pt")
+        assert pipeline.publish is not None or pipeline.table is not None
 
 
 @pytest.mark.parametrize("change, words", [
