@@ -1,6 +1,7 @@
 # The options of issue 45 that fine-tune the planner, each for one epoch of DUET's recipe from the default
 # pipeline's `duet` stage (the same start and budget), compared on the held-out split:
-# `stratxplore pipeline pipelines/choices.yaml` after `pipelines/default.yaml` has run its duet stage.
+# `stratxplore pipeline pipelines/choices.yaml` after `pipelines/default.yaml` has run its duet stage, and after
+# `stratxplore data augment --paths 10000 --out runs/augment/speaker_free.json` for the augmentation's stage.
 version: 1
 table: results/choices_finetune
 stages:
@@ -26,3 +27,9 @@ stages:
     init_weights: runs/pipeline/default/duet/best.weights.pt
     set: {model.text_adapter_layers: 1, recipe: duet, epochs: 1, lr: 0.0001, warmup_steps: 25, mirror_prob: 0.5,
           view_objects: sighted}
+  - name: speaker_free
+    description: train's instructions and as many generated ones (the same 12,623 episodes an epoch)
+    train: configs/default.yaml
+    init_weights: runs/pipeline/default/duet/best.weights.pt
+    set: {model.text_adapter_layers: 1, recipe: duet, epochs: 1, lr: 0.0001, warmup_steps: 25,
+          augment: runs/augment/speaker_free.json, train_episodes: 12623}

@@ -112,6 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=output_file, help="write the R4R records (JSON) here")
     p.add_argument("--stats", action="store_true", help='print one JSON line {"paths": N, "instructions": M, ...}')
     p.set_defaults(func=_data_r4r, outputs=("out",))
+    p = data_sub.add_parser("augment", parents=[common], help="speaker-free augmentation: paths sampled in the "
+                                                             "training houses, instructions from turns and objects")
+    p.add_argument("--paths", type=positive_int, required=True, help="how many paths (3 instructions each)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=output_file, required=True, help="the paths in R2R's format (TrainConfig.augment)")
+    p.set_defaults(func=_data_augment, outputs=("out",))
     p = data_sub.add_parser("encode", parents=[common], help="WordPiece-encode a split (DUET's R2R_<split>_enc.json)")
     p.add_argument("--split", required=True, choices=R2R_SPLITS)
     p.add_argument("--out", type=output_file, help="default: R2R_<split>_enc.json in the current folder")
@@ -314,14 +320,29 @@ def _data_r4r(args) -> int:
     return 0
 
 
+def _data_augment(args) -> int:
+    from ..data.io import write_json_atomic
+    from ..data.objects import load_objects
+    from ..data.r2r import load_r2r
+    from ..train.speaker_free import sample_paths
+
+    source, graphs = _context(args)
+    scans = sorted({p.scan for p in load_r2r(source, "train")})
+    records = sample_paths(graphs, scans, load_objects(source), args.paths, seed=args.seed)
+    write_json_atomic(args.out, records)
+    print(f"wrote {len(records)} paths, {3 * len(records)} instructions, on {len(scans)} train houses to {args.out}")
+    return 0
+
+
 def _data_encode(args) -> int:
     from ..data.io import write_json_atomic
     from ..data.r2r import load_r2r, r2r_file
     from ..data.tokenizer import WordPieceTokenizer, encode_split
 
     source = DataSource.resolve(args.data_root)
-    load_r2r(source, args.split)  # validates every record before any is written
-    records = source.read_json(r2r_file(args.split))
+    kept = {p.path_id for p in load_r2r(source, args.split)}  # validated before any is written
+    # train and heldout share the released file: each keeps its own houses' records
+    records = [r for r in source.read_json(r2r_file(args.split)) if r["path_id"] in kept]
     out = args.out or Path(f"R2R_{args.split}_enc.json")
     write_json_atomic(out, encode_split(records, WordPieceTokenizer(), args.max_length))
     print(f"wrote {sum(len(r['instructions']) for r in records)} encoded instructions to {out}")

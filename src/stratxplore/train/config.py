@@ -67,6 +67,8 @@ class TrainConfig:
     dataset: Literal["r2r", "r4r"] = "r2r"  # the task of training and validation (R4R: generated from R2R)
     train_split: str = "train"  # train less the selection split's houses (data/heldout.py)
     train_episodes: int | None = None  # a prefix of the shuffled split (tests, quick runs)
+    # R2R-format paths trained on beside train's (``stratxplore data augment``: the speaker-free augmentation)
+    augment: str | None = None
     val_splits: tuple[str, ...] = ("heldout", "val_seen", "val_unseen")
     val_episodes: int | None = None  # a fixed random subset of each split validated after an epoch (None: all)
     val_full_at_end: bool = True  # ... and the whole splits after the last epoch
@@ -106,6 +108,18 @@ class TrainConfig:
         if self.val_splits and self.select_on is not None and self.select_on not in self.val_splits:  # scores 0
             raise ValueError(f"select_on must be one of the val_splits {list(self.val_splits)}, got "
                              f"{self.select_on!r}")
+        self._check_combinations()
+        if self.embedding not in EMBEDDING_DIMS:
+            raise ValueError(f"unknown embedding {self.embedding!r} (known: {', '.join(EMBEDDING_DIMS)})")
+        dim = EMBEDDING_DIMS[self.embedding]
+        if self.features is None and self.model.feature_dim != dim:
+            raise ValueError(f"embedding {self.embedding!r} gives {dim}-d view features, but model.feature_dim is "
+                             f"{self.model.feature_dim}")
+
+    def _check_combinations(self) -> None:
+        """Options that are each valid but not together."""
+        if self.augment is not None and self.dataset != "r2r":
+            raise ValueError(f"augment adds R2R paths; the run's dataset is {self.dataset!r}")
         if not DEVICE.fullmatch(self.device):
             raise ValueError(f"device must be cpu, cuda or cuda:N, got {self.device!r}")
         if any(w < 0 for w in self.pretrain_tasks.values()) or not any(self.pretrain_tasks.values()):
@@ -115,12 +129,6 @@ class TrainConfig:
         if self.mirror_prob and (self.model.local_branch != "panorama" or not self.batched_forward):
             raise ValueError("mirror_prob reflects the batched teacher-forced rows of the panorama branch only "
                              f"(local_branch {self.model.local_branch!r}, batched_forward {self.batched_forward})")
-        if self.embedding not in EMBEDDING_DIMS:
-            raise ValueError(f"unknown embedding {self.embedding!r} (known: {', '.join(EMBEDDING_DIMS)})")
-        dim = EMBEDDING_DIMS[self.embedding]
-        if self.features is None and self.model.feature_dim != dim:
-            raise ValueError(f"embedding {self.embedding!r} gives {dim}-d view features, but model.feature_dim is "
-                             f"{self.model.feature_dim}")
 
 
 def selection_split(config: TrainConfig) -> str | None:

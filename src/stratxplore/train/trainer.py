@@ -2,6 +2,7 @@
 and several processes (``torchrun``) through the same code: each process rolls out its shard of every batch and
 the gradients are averaged with ``torch.distributed`` (gloo on CPU, nccl on GPU) before each update."""
 
+import json
 import math
 import os
 import random
@@ -78,6 +79,23 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:
         return max(1, os.cpu_count() or 1)
+
+
+def augmented_episodes(path: str | Path, graphs) -> list:
+    """The episodes of an augmentation file (R2R's format), checked as a split is, and in no held-out house."""
+    from ..data.r2r import check_references, episodes, parse_paths
+
+    try:
+        records = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise DataError(str(path), None, f"cannot read the augmentation ({err})") from None
+    paths = parse_paths(records, str(path))
+    check_references(paths, lambda scan: graphs[scan].index, str(path))
+    held = next((p for p in paths if p.scan in HELDOUT_SCANS), None)
+    if held is not None:
+        raise DataError(str(path), f"path_id {held.path_id}", f"scan {held.scan} is a held-out house: no training "
+                        "set holds one")
+    return episodes(paths)
 
 
 def selection_score(metrics: dict, split: str) -> float:
@@ -186,6 +204,8 @@ class Trainer:
         self.policy = NeuralPolicy(self.model, views, self.graphs, context=self.context,
                                    coverage=config.features is None)
         self.episodes = load_task(config.dataset, config.train_split, self.source, self.graphs)
+        if config.augment is not None:
+            self.episodes += augmented_episodes(config.augment, self.graphs)
         # The learning-rate schedule is fixed by the run's length when it starts (and saved with it).
         self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": [],
                       "total_steps": self.total_steps()}
