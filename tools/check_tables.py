@@ -1,0 +1,71 @@
+"""Rerun the commands of results/index.yaml and check that each writes its table again, byte for byte.
+
+usage: python tools/check_tables.py FOLDER [FOLDER ...]    (e.g. stopping_r4r r2r; --all: every current entry)
+
+Each command runs as listed with its --out moved to a scratch folder (a study without --out is given one), so the
+committed folder is never touched; the new table.md is compared with results/FOLDER/table.md. Exit status 1 when a
+table differs (its first differing line is printed) or a command fails. Some commands take minutes (INDEX.md).
+"""
+
+import argparse
+import difflib
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from stratxplore.experiments.index import load_index
+
+RESULTS = Path(__file__).resolve().parents[1] / "results"
+
+
+def rerun(command: str, out: Path) -> list[str]:
+    """The command's argv with its output folder moved to ``out``."""
+    argv = shlex.split(command)
+    if "--out" in argv:
+        argv[argv.index("--out") + 1] = str(out)
+    else:
+        argv += ["--out", str(out)]
+    return [sys.executable, "-m", "stratxplore.cli", *argv[1:], "--quiet"]
+
+
+def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
+    """(the table came out the same, what to print)."""
+    out = scratch / folder
+    start = time.time()
+    done = subprocess.run(rerun(command, out), cwd=RESULTS.parent, capture_output=True, text=True)
+    took = f"{time.time() - start:.0f} s"
+    if done.returncode != 0:
+        return False, f"{folder}: the command failed ({took}): {done.stderr.strip().splitlines()[-1:]}"
+    committed, written = (RESULTS / folder / "table.md").read_bytes(), (out / "table.md").read_bytes()
+    if committed == written:
+        return True, f"{folder}: the same, byte for byte ({took})"
+    first = next(line for line in difflib.unified_diff(committed.decode().splitlines(), written.decode().splitlines(),
+                                                       "committed", "written", lineterm="", n=0)
+                 if line[:1] in "+-" and not line.startswith(("+++", "---")))
+    return False, f"{folder}: differs ({took}); first change: {first[:200]}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="*", help="results/ folders whose index entry has a command")
+    parser.add_argument("--all", action="store_true", help="every current entry with a command")
+    args = parser.parse_args(argv)
+    entries = {e.folder: e for e in load_index(RESULTS / "index.yaml")}
+    folders = [f for f, e in entries.items() if e.command and e.status == "current"] if args.all else args.folders
+    unknown = [f for f in folders if f not in entries or not entries[f].command]
+    if not folders or unknown:
+        parser.error(f"name folders of results/index.yaml that have a command (not {unknown or 'none'})")
+    ok = True
+    with tempfile.TemporaryDirectory() as scratch:
+        for folder in folders:
+            same, line = check(folder, entries[folder].command, Path(scratch))
+            print(line, flush=True)
+            ok &= same
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
