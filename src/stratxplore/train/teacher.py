@@ -1,13 +1,15 @@
 """The teachers and the labels of imitation learning, at any state a rollout reaches.
 
-Both teachers stop at the goal and otherwise pick a node v among those the planner may choose (the frontiers, and
-the visited nodes when ``model.revisit``, so a goal already passed is walked back to, then stopped at):
+Both teachers pick a node v among those the planner may choose (the frontiers, and the visited nodes when
+``model.revisit``, so a goal already passed is walked back to, then stopped at):
 
-- ``shortest`` (R2R's, DESIGN section 8): the v on the best route to the goal, minimising (known-route length from
-  the agent to v) + (geodesic distance from v to the goal).
-- ``ndtw`` (DUET's ``--expert_policy ndtw``, for R4R, whose paths are not shortest paths and which is scored on
-  following them): the v maximising the nDTW against the reference of the path walked so far followed by the known
-  route to v; ties go to the shortest teacher's cost. The route cuts no corner the reference does not.
+- ``shortest`` (R2R's, DESIGN section 8): at the goal, stop; elsewhere the v on the best route to the goal,
+  minimising (known-route length from the agent to v) + (geodesic distance from v to the goal).
+- ``ndtw`` (for R4R, whose paths are not shortest paths and which is scored on following them): while the walk so
+  far is the reference's beginning, the reference's next node (the walk whose nDTW is 1: DUET's teacher-forced
+  walk); off it, at the goal, stop; elsewhere DUET's ``--expert_policy ndtw``, the v maximising the nDTW against the
+  reference of the walk so far followed by the known route to v (ties to the shortest teacher's cost). Greedy as
+  DUET's is, off the reference next to the goal it may take the goal over walking back to the path.
 
 Confidence labels, per candidate: the targets of ``recovery.targets`` for the variant the run trains
 (``TrainConfig.confidence_target``), measured against the reference path (or the part of it not yet passed).
