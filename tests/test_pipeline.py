@@ -168,3 +168,32 @@ def test_the_opening_prior_is_chosen_on_the_selection_split_by_first_step_accura
     assert len(set(by_beta.values())) > 1  # the prior changes first decisions
     assert policy.opening_prior == before  # each BETA is tried on a policy left as it was
     assert by_beta[1.5] == first_step_accuracy(policy, seen, graphs, 1.5, progress=False)
+
+
+def test_a_pretraining_stage_starts_the_next_and_is_neither_published_nor_studied(tmp_path):
+    pipeline = _tiny(tmp_path)
+    pipeline["stages"][0] = {"name": "first", "train": "configs/tiny.yaml", "pretrain": True,
+                             "set": {"pretrain_steps": 2, "train_episodes": 8}}
+    loaded = load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
+    assert loaded.stages[0].pretrain and loaded.stages[1].init == "first"
+    for change, words in (({"publish": "first"}, "publish: names no training stage: 'first'"),):
+        with pytest.raises(DataError, match=words):
+            load_pipeline(_write(tmp_path, {**pipeline, **change}), tmp_path / "out")
+    pipeline["stages"][2]["planner"] = "first"
+    with pytest.raises(DataError, match="planner names no earlier training stage: 'first'"):
+        load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
+
+
+@pytest.mark.slow
+def test_a_pretraining_stage_runs_and_its_last_weights_start_the_next(tmp_path, source):
+    pipeline = _tiny(tmp_path, publish=None, checkpoint=None)
+    pipeline = {k: v for k, v in pipeline.items() if v is not None}
+    pipeline["stages"] = [{"name": "pt", "train": "configs/tiny.yaml", "pretrain": True,
+                           "set": {"pretrain_steps": 2, "train_episodes": 8, "pretrain_tasks": {"mlm": 1.0}}},
+                          {"name": "ft", "train": "configs/tiny.yaml", "init": "pt", "set": TINY_RUN}]
+    out = tmp_path / "out"
+    record = run_pipeline(load_pipeline(_write(tmp_path, pipeline), out), out, source, progress=False,
+                          say=lambda line: None)
+    assert list(record) == ["pt", "ft"] and (out / "pt" / "last.pt").is_file()
+    rows = json.loads((tmp_path / "table" / "result.json").read_text())["rows"]
+    assert [r["stage"] for r in rows] == ["ft"] and rows[0]["start"] == "pt"

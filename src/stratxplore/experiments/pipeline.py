@@ -46,7 +46,7 @@ from .study import STUDIES, Study, run_study
 
 VERSION = 1
 TOP_KEYS = {"version", "checkpoint", "stages", "publish", "table", "description"}
-TRAIN_KEYS = {"name", "train", "set", "init", "init_weights", "description"}
+TRAIN_KEYS = {"name", "train", "pretrain", "set", "init", "init_weights", "description"}
 STUDY_KEYS = {"name", "study", "planner", "options", "switch", "description"}
 WEIGHTS = "best.weights.pt"
 SETTINGS = ("policy", "recovery", "switch")  # the files studies save beside a checkpoint: NAME.<kind>.json
@@ -59,6 +59,7 @@ class TrainStage:
     config: TrainConfig  # the file's config with the stage's changes
     init: str | None = None  # the earlier training stage whose best weights it starts from
     init_weights: str | None = None  # ... or a weights file (another pipeline's checkpoint)
+    pretrain: bool = False  # pre-training (MLM, SAP, MRC, DP, OG), not imitation: its weights are its last.pt
 
 
 @dataclass(frozen=True)
@@ -99,10 +100,10 @@ def load_pipeline(path: str | Path, out: str | Path) -> Pipeline:
     stages: list[TrainStage | StudyStage] = []
     for i, entry in enumerate(raw["stages"]):
         stages.append(_stage(entry, i, stages, path, out))
-    trained = {s.name for s in stages if isinstance(s, TrainStage)}
+    trained = {s.name for s in stages if isinstance(s, TrainStage) and not s.pretrain}
     publish, checkpoint = raw.get("publish"), raw.get("checkpoint")
     if publish is not None and publish not in trained:
-        raise DataError(where, "publish", f"names no training stage: {publish!r} (the training stages: "
+        raise DataError(where, "publish", f"names no training stage: {publish!r} (those that train the planner: "
                         f"{', '.join(sorted(trained))})")
     if checkpoint is not None and not str(checkpoint).endswith(".weights.pt"):
         raise DataError(where, "checkpoint", f"must end in .weights.pt (its settings are named after it), got "
@@ -131,7 +132,9 @@ def _stage(entry, i: int, before: list, path: Path, out: Path) -> TrainStage | S
     trained = sorted(s.name for s in before if isinstance(s, TrainStage))
     if "train" in entry:
         return _train_stage(entry, trained, where, record)
-    return _study_stage(entry, trained, where, record, out)
+    # a study reads a planner's best epoch: a pre-training stage has none
+    return _study_stage(entry, [n for n in trained if not next(s for s in before if s.name == n).pretrain], where,
+                        record, out)
 
 
 def _train_stage(entry: dict, trained: list[str], where: str, record: str) -> TrainStage:
@@ -149,7 +152,9 @@ def _train_stage(entry: dict, trained: list[str], where: str, record: str) -> Tr
         config = with_overrides(load_config(entry["train"]), [f"{k}={json.dumps(v)}" for k, v in changes.items()])
     except DataError as err:
         raise DataError(where, record, str(err)) from None
-    return TrainStage(entry["name"], config, init, weights)
+    if not isinstance(entry.get("pretrain", False), bool):
+        raise DataError(where, record, "pretrain is true or false")
+    return TrainStage(entry["name"], config, init, weights, entry.get("pretrain", False))
 
 
 def _study_stage(entry: dict, trained: list[str], where: str, record: str, out: Path) -> StudyStage:
@@ -223,7 +228,7 @@ def stage_table(pipeline: Pipeline, out: Path, record: dict) -> dict:
 
     rows = []
     for stage in pipeline.stages:
-        if not isinstance(stage, TrainStage):
+        if not isinstance(stage, TrainStage) or stage.pretrain:  # pre-training validates nothing
             continue
         metrics = read_state(out / stage.name / WEIGHTS).get("metrics", {})
         splits = [s for s in stage.config.val_splits if f"{s}_sr" in metrics]
@@ -255,7 +260,7 @@ def stage_markdown(result: dict) -> str:
 def _what(stage) -> dict:
     """What a stage runs, as plain data: a finished stage must have run it."""
     if isinstance(stage, TrainStage):
-        return {"config": to_dict(stage.config), "init": stage.init or stage.init_weights}
+        return {"config": to_dict(stage.config), "init": stage.init or stage.init_weights, "pretrain": stage.pretrain}
     options = {f.name: getattr(stage.study, f.name) for f in dataclasses.fields(stage.study) if f.name != "agents"}
     return json.loads(json.dumps({"study": stage.study.name, "planner": stage.planner, "options": options,
                                   "switch": dict(stage.study.agents.switch)}))
@@ -269,7 +274,8 @@ def _done(stage, folder: Path) -> dict | None:
     if isinstance(stage, TrainStage):
         ran = from_dict(done["ran"]["config"], str(folder / DONE), saved=True)
         differences = config_differences(ran, stage.config) + (
-            [f"it started from {done['ran']['init']!r}"] if done["ran"]["init"] != _what(stage)["init"] else [])
+            [f"it started from {done['ran']['init']!r}"] if done["ran"]["init"] != _what(stage)["init"] else []) + (
+            ["pretrain differs"] if done["ran"].get("pretrain", False) != stage.pretrain else [])
     else:
         differences = [] if done["ran"] == _what(stage) else ["the study's options differ"]
     if differences:
@@ -279,15 +285,22 @@ def _done(stage, folder: Path) -> dict | None:
 
 
 def _train(stage: TrainStage, folder: Path, out: Path, source: DataSource, progress: bool) -> float:
+    from ..train.pretrain import Pretrainer
     from ..train.trainer import Trainer
 
-    init = out / stage.init / WEIGHTS if stage.init else stage.init_weights
+    init = stage_weights(out / stage.init) if stage.init else stage.init_weights
     if init is not None and not Path(init).is_file():
         raise DataError(str(init), f"stage {stage.name!r}", "the weights it starts from are missing")
     resume = (folder / "last.pt").exists()
-    state = Trainer(stage.config, folder, source, resume=resume, force=not resume, progress=progress,
-                    init=init).train()
-    return state.get("seconds", 0.0)  # across every session it ran in
+    trainer = (Pretrainer if stage.pretrain else Trainer)(stage.config, folder, source, resume=resume,
+                                                          force=not resume, progress=progress, init=init)
+    trainer.train()
+    return trainer.state.get("seconds", 0.0)  # across every session it ran in
+
+
+def stage_weights(folder: Path) -> Path:
+    """The weights a training stage leaves: its best epoch's, or a pre-training's last step's."""
+    return folder / WEIGHTS if (folder / WEIGHTS).exists() else folder / "last.pt"
 
 
 def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
@@ -324,8 +337,9 @@ def describe(pipeline: Pipeline) -> str:
         if isinstance(s, TrainStage):
             c = s.config
             start = s.init or s.init_weights
-            lines.append(f"  {s.name}: train {c.dataset} {c.recipe} ({c.teacher} teacher), {c.epochs} epoch(s), "
-                         f"lr {c.lr}" + (f", from {start}" if start else ", from scratch"))
+            what = (f"pretrain {', '.join(t for t, w in c.pretrain_tasks.items() if w)}, {c.pretrain_steps} steps"
+                    if s.pretrain else f"train {c.dataset} {c.recipe} ({c.teacher} teacher), {c.epochs} epoch(s)")
+            lines.append(f"  {s.name}: {what}, lr {c.lr}" + (f", from {start}" if start else ", from scratch"))
         else:
             lines.append(f"  {s.name}: study {s.study.name} of {s.planner}'s planner")
     return "\n".join(lines)
