@@ -7,7 +7,7 @@ from tqdm import tqdm
 from .connectivity import connectivity_file, load_connectivity
 from .errors import DataError
 from .objects import OBJECTS_FILE, load_objects
-from .r2r import R2R_SPLITS, REVERIE_SPLITS, check_references, load_r2r, load_reverie, r2r_file
+from .r2r import R2R_SPLITS, REVERIE_SPLITS, check_references, load_released, load_reverie, r2r_file
 from .source import DataSource
 
 
@@ -23,10 +23,10 @@ def check_data(source: DataSource, progress: bool = True) -> list[str]:
             viewpoints[scan] = frozenset(load_connectivity(source, scan).ids)
         return viewpoints[scan]
 
-    def references(split: str) -> None:
-        check_references(load_r2r(source, split), included, str(source.path(r2r_file(split))))
+    def references(rel: str) -> None:  # every record of the released file (train holds heldout's too)
+        check_references(load_released(source, rel), included, str(source.path(rel)))
 
-    checks += [(r2r_file(split), lambda s=split: references(s)) for split in R2R_SPLITS]
+    checks += [(rel, lambda r=rel: references(r)) for rel in dict.fromkeys(map(r2r_file, R2R_SPLITS))]
     checks.append((OBJECTS_FILE, lambda: load_objects(source)))
     checks += [(f"reverie/REVERIE_{split}.json", lambda s=split: load_reverie(source, s)) for split in REVERIE_SPLITS]
 
