@@ -32,6 +32,7 @@ def test_the_split_is_about_a_tenth_of_train_and_partitions_it(source):
 
 
 def test_no_training_set_holds_a_heldout_house(source, graphs):
+    # (the heuristic's five calibration weights are the one fit that reads them: AgentFactory.heuristic_config)
     assert not {p.scan for p in load_r2r(source, "train")} & HELDOUT_SCANS
     assert not {ep.scan for ep in load_task("r4r", "train", source, graphs)} & HELDOUT_SCANS
     assert not {r.episode.scan for r in load_reverie(source, "train")} & HELDOUT_SCANS

@@ -298,15 +298,18 @@ def test_a_calibration_saves_its_switch_only_when_chosen_on_the_whole_split_and_
 
 
 @pytest.mark.slow
-def test_the_heuristics_switch_is_chosen_on_the_selection_split_without_a_checkpoint(tmp_path, capsys):
+def test_the_heuristics_switch_is_chosen_on_val_seen_without_a_checkpoint(tmp_path, capsys):
     from stratxplore.cli.main import main
 
     out = tmp_path / "heuristic"
-    assert main(["study", "calibrate", "--first", "8", "--thresholds", "0", "0.4", "--out", str(out),
-                 "--quiet"]) == 0
+    # its calibration read every train house, the held-out ones included: it cannot choose on them
+    assert main(["study", "calibrate", "--first", "8", "--out", str(out), "--quiet"]) == 1
+    assert "the heuristic is calibrated on train's released houses" in capsys.readouterr().err
+    assert main(["study", "calibrate", "--selection", "val_seen", "--first", "8", "--thresholds", "0", "0.4",
+                 "--out", str(out), "--quiet"]) == 0
     result = json.loads((out / "result.json").read_text())
     # 2 candidate sets x 3 choices x 2 budgets x 2 thresholds, less the 6 that never fire (every candidate, 0)
-    assert len(result["grid"]) == 18 and result["policy"] == "heuristic" and result["chosen_on"] == "heldout"
+    assert len(result["grid"]) == 18 and result["policy"] == "heuristic" and result["chosen_on"] == "val_seen"
     assert {r["frontier_choice"] for r in result["grid"]} == {"score", "nearest", "confidence"}
     assert set(result["switch"]) == {"switch_candidates", "frontier_choice", "free_routes", "confidence_threshold"}
     assert [r["row"] for r in result["report"]] == ["the policy alone", "chosen"]

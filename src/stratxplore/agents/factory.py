@@ -13,7 +13,6 @@ from ..data.errors import DataError
 from ..data.fields import check_fields, check_ranges
 from ..data.source import DataSource
 from ..env.graph import GraphStore
-from ..env.tasks import load_task
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig, RelocationConfig
 from .base import Agent
@@ -72,11 +71,15 @@ class AgentFactory:
         return self._observations[embedding]
 
     def heuristic_config(self):
-        """The landmark policy's confidence, calibrated on R2R train (once per factory)."""
+        """The landmark policy's confidence, calibrated on R2R's released train (once per factory): a training-free
+        baseline's five weights, fit before the selection split existed and kept as they were, held-out houses
+        included, so that its tables stay as committed; its choices are made on val_seen (``study calibrate``
+        refuses heldout for it)."""
+        from ..data.r2r import episodes, load_released, r2r_file
         from .heuristic import calibrate
 
         if self._calibration is None:
-            train = load_task("r2r", "train", self.source, self.graphs)
+            train = episodes(load_released(self.source, r2r_file("train")))
             self._calibration = calibrate(self.observations(), train, self.graphs, seed=self.options.seed)
         return self._calibration
 

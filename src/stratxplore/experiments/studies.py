@@ -668,6 +668,10 @@ def _selection(study, context: Context) -> list:
     from ..model.weights import read_state, trained_without_heldout
 
     checkpoint = study.agents.checkpoint
+    if study.selection == "heldout" and checkpoint is None:
+        raise DataError("--selection heldout", None, "the heuristic is calibrated on train's released houses, the "
+                        "held-out ones included (AgentFactory.heuristic_config): choose its switch with --selection "
+                        "val_seen")
     if study.selection == "heldout" and checkpoint is not None and not trained_without_heldout(read_state(checkpoint)):
         raise DataError(str(checkpoint), None, "trained on the held-out houses (it predates the selection split or "
                         "starts from weights that do): choose on them and you reward memorised houses; pass "
