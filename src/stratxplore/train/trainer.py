@@ -363,7 +363,7 @@ class Trainer:
                                              coverage=self.policy.coverage))
             trajectories = run_agent(agent, run, self.graphs, max_steps=cfg.max_steps, progress=self.progress)
             summary = evaluate(trajectories, run, self.graphs).summary
-            for k in ("sr", "spl", "ne", "tl", "ndtw"):
+            for k in ("sr", "spl", "ne", "tl", "ndtw", "cls"):
                 metrics[f"{split}_{k}"] = summary[k]
                 if self.writer:
                     self.writer.add_scalar(f"{split}/{k}", summary[k], self.state["step"])
