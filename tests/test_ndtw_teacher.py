@@ -30,17 +30,10 @@ def _views(scan, viewpoint):
 
 def _walk(teacher: str, graphs, episodes, max_steps=8) -> dict[str, list[str]]:
     """Where the teacher-forced rollout under ``teacher`` takes each episode."""
-    policy = tiny_policy(_views, graphs) if graphs is not None else None
-    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, "progress", 3.0, teacher)
-    obs = env.reset(episodes)
-    policy.reset(obs)
-    for _ in range(max_steps):
-        active = [o for o in obs if not o.done]
-        if not active:
-            break
-        _, target, _ = label(active)
-        actions = {o.instr_id: policy.maps[o.instr_id].action(o.viewpoint, int(k)) for o, k in zip(active, target)}
-        obs = env.step([actions.get(o.instr_id) for o in obs])
+    env = BatchEnv(graphs)
+    for _ in imitation.teacher_rollout(tiny_policy(_views, graphs), episodes, graphs, max_steps, "progress", 3.0,
+                                       teacher, env=env):
+        pass
     return {t["instr_id"]: [v for v, *_ in t["trajectory"]] for t in env.trajectories()}
 
 

@@ -184,10 +184,10 @@ def supervise(policy: NeuralPolicy, batch: dict, target: torch.Tensor, conf: tor
 
 
 def teacher_rollout(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
-                    max_steps: int, variant: str, d_max: float, teacher: str = "shortest"):
+                    max_steps: int, variant: str, d_max: float, teacher: str = "shortest", env: BatchEnv | None = None):
     """Yield (inputs, teacher's actions, confidence targets) of each step of the teacher-forced rollout of
-    ``episodes``, the agent following the ``teacher``."""
-    env, label = BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max, teacher)
+    ``episodes``, the agent following the ``teacher`` (in ``env`` when given: its trajectories are the walks)."""
+    env, label = env or BatchEnv(graphs), Labeller(policy, episodes, graphs, variant, d_max, teacher)
     obs = env.reset(episodes)
     policy.reset(obs)
     for _ in range(max_steps):
