@@ -14,6 +14,8 @@ learned_switch: {title: "The learned switch: forks of train episodes, its kind a
                  status: current,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
                  note: "this run read the forks from a collection made by the same code and options (--forks); without it the study collects them (18 min)"}
+stopping_r2r: {title: "Where the R2R planner stops, by reference length (val_unseen)", status: current,
+               command: "stratxplore study stopping --checkpoint results/checkpoints/default.weights.pt --out results/stopping_r2r"}
 stopping_r4r: {title: "Where the R4R planner stops, by reference length (1,000 val_unseen episodes)", status: current,
                command: "stratxplore study stopping --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --episodes 1000 --out results/stopping_r4r"}
 default: {title: "The committed planner, alone and wrapped, on both whole val splits (predictions and metrics)",
