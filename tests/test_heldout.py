@@ -24,7 +24,7 @@ def test_the_split_is_about_a_tenth_of_train_and_partitions_it(source):
     released = load_released(source, r2r_file("train"))
     train, heldout = load_r2r(source, "train"), load_r2r(source, "heldout")
     instructions = sum(len(p.instructions) for p in released)
-    assert 0.09 <= sum(len(p.instructions) for p in heldout) / instructions <= 0.12
+    assert sum(len(p.instructions) for p in heldout) == 1416 and instructions == 14039  # 10.1%, as documented
     assert {p.scan for p in heldout} == HELDOUT_SCANS
     assert sorted(p.path_id for p in train + heldout) == sorted(p.path_id for p in released)
     # the houses val_seen shares with it are few: 33 of its 1,021 episodes

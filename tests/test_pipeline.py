@@ -176,9 +176,8 @@ def test_a_pretraining_stage_starts_the_next_and_is_neither_published_nor_studie
                              "set": {"pretrain_steps": 2, "train_episodes": 8}}
     loaded = load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
     assert loaded.stages[0].pretrain and loaded.stages[1].init == "first"
-    for change, words in (({"publish": "first"}, "publish: names no training stage: 'first'"),):
-        with pytest.raises(DataError, match=words):
-            load_pipeline(_write(tmp_path, {**pipeline, **change}), tmp_path / "out")
+    with pytest.raises(DataError, match="publish: names no training stage: 'first'"):
+        load_pipeline(_write(tmp_path, {**pipeline, "publish": "first"}), tmp_path / "out")
     pipeline["stages"][2]["planner"] = "first"
     with pytest.raises(DataError, match="planner names no earlier training stage: 'first'"):
         load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")

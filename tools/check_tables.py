@@ -42,9 +42,10 @@ def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
     committed, written = (RESULTS / folder / "table.md").read_bytes(), (out / "table.md").read_bytes()
     if committed == written:
         return True, f"{folder}: the same, byte for byte ({took})"
-    first = next(line for line in difflib.unified_diff(committed.decode().splitlines(), written.decode().splitlines(),
-                                                       "committed", "written", lineterm="", n=0)
-                 if line[:1] in "+-" and not line.startswith(("+++", "---")))
+    first = next((line for line in difflib.unified_diff(committed.decode().splitlines(),
+                                                        written.decode().splitlines(), "committed", "written",
+                                                        lineterm="", n=0)
+                  if line[:1] in "+-" and not line.startswith(("+++", "---"))), "(line endings only)")
     return False, f"{folder}: differs ({took}); first change: {first[:200]}"
 
 

@@ -5,8 +5,8 @@ from, or a weights file) or a study of an earlier stage's planner (its options, 
 saves what it chooses beside the weights (the opening prior, the recovery switch). ``publish`` names the stage
 whose weights, configuration and saved settings become the checkpoint. Every stage writes its own folder under the
 pipeline's; a stage that finished is not run again, one that stopped half-way resumes, so the pipeline continues
-across sessions. The file is checked whole before any stage runs:
-unknown keys, a config that does not load, an ``init`` that names no earlier training stage, a study's options.
+across sessions. The file is checked whole before any stage runs: unknown keys, a config that does not load, an
+``init`` that names no earlier training stage, a study's options.
 
     version: 1
     checkpoint: results/checkpoints/default.weights.pt
@@ -100,17 +100,21 @@ def load_pipeline(path: str | Path, out: str | Path) -> Pipeline:
     stages: list[TrainStage | StudyStage] = []
     for i, entry in enumerate(raw["stages"]):
         stages.append(_stage(entry, i, stages, path, out))
-    trained = {s.name for s in stages if isinstance(s, TrainStage) and not s.pretrain}
     publish, checkpoint = raw.get("publish"), raw.get("checkpoint")
-    if publish is not None and publish not in trained:
+    if publish is not None and publish not in _planners(stages):
         raise DataError(where, "publish", f"names no training stage: {publish!r} (those that train the planner: "
-                        f"{', '.join(sorted(trained))})")
+                        f"{', '.join(_planners(stages))})")
     if checkpoint is not None and not str(checkpoint).endswith(".weights.pt"):
         raise DataError(where, "checkpoint", f"must end in .weights.pt (its settings are named after it), got "
                         f"{checkpoint!r}")
     table = raw.get("table")
     return Pipeline(path, None if checkpoint is None else Path(checkpoint), tuple(stages), publish,
                     None if table is None else Path(table))
+
+
+def _planners(stages: list) -> list[str]:
+    """The training stages that leave a planner's best epoch (not pre-training): what is published or studied."""
+    return sorted(s.name for s in stages if isinstance(s, TrainStage) and not s.pretrain)
 
 
 def _no_unknown(raw: dict, known: set[str], where: str, record: str | None) -> None:
@@ -129,12 +133,9 @@ def _stage(entry, i: int, before: list, path: Path, out: Path) -> TrainStage | S
         raise DataError(where, record, "two stages have this name")
     if ("train" in entry) == ("study" in entry):
         raise DataError(where, record, "a stage either trains (train: CONFIG) or runs a study (study: NAME)")
-    trained = sorted(s.name for s in before if isinstance(s, TrainStage))
     if "train" in entry:
-        return _train_stage(entry, trained, where, record)
-    # a study reads a planner's best epoch: a pre-training stage has none
-    return _study_stage(entry, [n for n in trained if not next(s for s in before if s.name == n).pretrain], where,
-                        record, out)
+        return _train_stage(entry, sorted(s.name for s in before if isinstance(s, TrainStage)), where, record)
+    return _study_stage(entry, _planners(before), where, record, out)
 
 
 def _train_stage(entry: dict, trained: list[str], where: str, record: str) -> TrainStage:
@@ -274,7 +275,8 @@ def _done(stage, folder: Path) -> dict | None:
     if isinstance(stage, TrainStage):
         ran = from_dict(done["ran"]["config"], str(folder / DONE), saved=True)
         differences = config_differences(ran, stage.config) + (
-            [f"it started from {done['ran']['init']!r}"] if done["ran"]["init"] != _what(stage)["init"] else []) + (
+            [f"it started from {done['ran']['init']!r}"] if done["ran"]["init"] != (stage.init or stage.init_weights)
+            else []) + (
             ["pretrain differs"] if done["ran"].get("pretrain", False) != stage.pretrain else [])
     else:
         differences = [] if done["ran"] == _what(stage) else ["the study's options differ"]
@@ -323,9 +325,14 @@ def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
                 text = text.replace(f'"{old}"', f'"{new}"')
             atomic_write(dst, lambda f, text=text: f.write(text))
         else:
-            atomic_write(dst, lambda f, src=src: shutil.copyfileobj(open(src, "rb"), f), binary=True)
+            atomic_write(dst, lambda f, src=src: _copy(src, f), binary=True)
         written.append(dst)
     return written
+
+
+def _copy(src: Path, f) -> None:
+    with open(src, "rb") as source:
+        shutil.copyfileobj(source, f)
 
 
 def describe(pipeline: Pipeline) -> str:

@@ -1,5 +1,5 @@
 """Where an agent stops, by the length of the reference path: does it stop short of the goal, walk past it, or
-stop at it? R4R's planner walks 35 m for 20 m paths; this says at which lengths and how.
+stop at it? It says at which lengths an agent that walks too far (results/stopping_r4r/) goes wrong, and how.
 
 Each episode that fails is put in one class by where it ended: *passed the goal* (it came within 3 m of the goal
 and stopped elsewhere), *short* (never near the goal, and its end lies nearest a reference node before the last

@@ -87,9 +87,8 @@ def describe_path(graph: NavGraph, path: Sequence[int], heading: float,
         seen = (landmark(objects.get((graph.scan, graph.ids[path[j - 1]]), ()), ahead(last.view))
                 or landmark(objects.get((graph.scan, graph.ids[path[j]]), ()), ahead(last.view)))
         words = rng.choice(TURNS[kinds[i]])
-        if seen and rng.random() < 0.8:
-            words += " and walk " + rng.choice(TOWARD).format(seen) if kinds[i] != "straight" else \
-                " " + rng.choice(TOWARD).format(seen)
+        if seen and rng.random() < 0.8:  # "walk straight past the X", "turn left and walk past the X"
+            words += (" " if kinds[i] == "straight" else " and walk ") + rng.choice(TOWARD).format(seen)
         clauses.append(words[0].upper() + words[1:] + ".")
         i = j
     goal = landmark(objects.get((graph.scan, graph.ids[path[-1]]), ()))

@@ -55,7 +55,7 @@ def teacher_targets(policy: NeuralPolicy, observations: Sequence[Observation], b
             targets[i] = int(np.argmin(cost)) + 1
             continue
         ref = walks.refs[o.instr_id]
-        dtw = route_dtw(walks.rows[o.instr_id], graph.distances[nodes][:, ref], here, dist_here, pred)
+        dtw = route_dtw(walks.rows[o.instr_id], graph.distances[np.ix_(nodes, ref)], here, dist_here, pred)
         dtw = np.where(np.isfinite(cost), np.round(dtw, 9), np.inf)  # rounded: equal alignments tie exactly
         targets[i] = int(np.lexsort((cost, dtw))[0]) + 1
     return targets
@@ -131,7 +131,7 @@ class Walks:
     def extend(self, instr_id: str, scan: str, nodes: Sequence[int]) -> None:
         distances, ref = self.graphs[scan].distances, self.refs[instr_id]
         walk = self.walks.setdefault(instr_id, [])
-        row = self.rows.get(instr_id, walk_dtw([], ref, distances))
+        row = self.rows[instr_id] if instr_id in self.rows else walk_dtw([], ref, distances)
         for node in nodes:
             walk.append(node)
             row = extend_dtw(row, distances[node, ref])
