@@ -100,7 +100,7 @@ class ImitationBench:
         from stratxplore.train.trainer import available_cores, fast_bfloat16, make_optimizer, make_views
 
         self.config = config
-        torch.set_num_threads(config.threads or available_cores())
+        torch.set_num_threads(config.runtime.threads or available_cores())
         source = DataSource.resolve()
         self.graphs = GraphStore(source)
         self.episodes = load_task("r2r", "train", source, self.graphs)
@@ -110,12 +110,12 @@ class ImitationBench:
         self.policy = NeuralPolicy(self.model, make_views(config, source).views, self.graphs)
         self.opt = make_optimizer([p for p in self.model.parameters() if p.requires_grad], config)
         self.model.train()
-        self.bf16 = fast_bfloat16(torch.device("cpu")) if config.bf16 is None else config.bf16
-        self.cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None
+        self.bf16 = fast_bfloat16(torch.device("cpu")) if config.runtime.bf16 is None else config.runtime.bf16
+        self.cache = TeacherCache(config.runtime.teacher_cache_mb) if config.runtime.teacher_cache_mb else None
 
     def shards(self, n: int) -> list:
         """(seed, batch) for the first ``n`` episodes, in batches of the config's size."""
-        b = self.config.batch_size
+        b = self.config.optim.batch_size
         return [(i, self.episodes[i * b:(i + 1) * b]) for i in range(n // b)]
 
     def train(self, shards) -> None:

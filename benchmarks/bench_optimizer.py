@@ -32,13 +32,13 @@ def main():
     parser.add_argument("--steps", type=int, default=20, help="optimizer steps timed per round and side")
     args = parser.parse_args()
     config = load_config(args.config)
-    torch.set_num_threads(config.threads or available_cores())
+    torch.set_num_threads(config.runtime.threads or available_cores())
     torch.manual_seed(0)
     params = [p for p in StratXplorePlanner(config.model).parameters() if p.requires_grad]
     for p in params:
         p.grad = torch.randn_like(p)
     fused = make_optimizer(params, config)
-    loop = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay, foreach=False)
+    loop = torch.optim.AdamW(params, lr=config.optim.lr, weight_decay=config.optim.weight_decay, foreach=False)
     ms_per_step(fused, 2), ms_per_step(loop, 2)  # the optimizers' state, allocated outside the timing
     rounds = [(ms_per_step(loop, args.steps), ms_per_step(fused, args.steps)) for _ in range(args.rounds)]
     theirs, ours = (statistics.median(r[i] for r in rounds) for i in (0, 1))

@@ -36,7 +36,7 @@ shards = bench.shards(n)
 bench.train(shards)  # the first pass fills the caches
 start = time.perf_counter()
 bench.train(shards)
-rate = len(shards) * config.batch_size / (time.perf_counter() - start)
+rate = len(shards) * config.optim.batch_size / (time.perf_counter() - start)
 counter = FlopCounterMode(display=False)  # after the timing: counting slows every operation
 with counter:
     bench.train(shards[:8])

@@ -48,7 +48,7 @@ def main():
     args = parser.parse_args()
     config = load_config(args.config)
     bench = ImitationBench(config)
-    shards = bench.shards(5 * args.batches * config.batch_size)
+    shards = bench.shards(5 * args.batches * config.optim.batch_size)
     bench.train(shards)  # text encodings and teacher-forced rows cached, as from a run's second epoch
     rates = {"previous": [], "current": []}
     for r in range(args.rounds):
@@ -58,12 +58,13 @@ def main():
             use(padding)
             t = time.perf_counter()
             bench.train(batch_shards)
-            rates[padding].append(len(batch_shards) * config.batch_size / (time.perf_counter() - t))
+            rates[padding].append(len(batch_shards) * config.optim.batch_size / (time.perf_counter() - t))
     use("current")
     faster = sum(c > p for c, p in zip(rates["current"], rates["previous"]))
     previous, current = statistics.median(rates["previous"]), statistics.median(rates["current"])
     print(f"previous padding: {previous:.1f} episodes/s, current: {current:.1f} episodes/s (medians of "
-          f"{args.rounds} rounds of {args.batches} batches of {config.batch_size}), {current / previous:.2f}x; the "
+          f"{args.rounds} rounds of {args.batches} batches of {config.optim.batch_size}), {current / previous:.2f}x; "
+          f"the "
           f"current faster in {faster} of {args.rounds} rounds")
 
 

@@ -13,7 +13,7 @@ import time
 import networkx as nx
 import numpy as np
 
-from stratxplore.recovery import ActionMemory, RecoveryConfig, SceneObjectMemory, select_frontier
+from stratxplore.recovery import ActionMemory, SceneObjectMemory, ScoreConfig, select_frontier
 
 DIM, N_VISITED, N_ENTITIES = 384, 20, 10
 
@@ -97,7 +97,7 @@ def straightforward_select(g, scene_sum, entities, t, start, cfg):
 def main():
     rng = np.random.default_rng(0)
     memory, nxg, scene, steps = build(rng)
-    cfg = RecoveryConfig()
+    cfg = ScoreConfig()
     t0 = time.perf_counter()
     for s in steps:
         memory.observe(*s)

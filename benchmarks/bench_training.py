@@ -57,22 +57,22 @@ random.Random(0).shuffle(episodes)
 torch.manual_seed(0)
 model = StratXplorePlanner(config.model)
 policy = NeuralPolicy(model, make_views(config, source).views, graphs)
-opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.lr)
+opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=config.optim.lr)
 rng = random.Random(0)
 model.train()
 rates = []
 for _ in range(2):
     start = time.perf_counter()
-    for b in range(n // config.batch_size):
-        shard = episodes[b * config.batch_size:(b + 1) * config.batch_size]
-        loss, _ = imitation_loss(policy, shard, graphs, max_steps=config.max_steps, teacher_prob=1.0,
-                                 loss_lambda=config.loss_lambda, d_max=config.d_max, rng=rng)
+    for b in range(n // config.optim.batch_size):
+        shard = episodes[b * config.optim.batch_size:(b + 1) * config.optim.batch_size]
+        loss, _ = imitation_loss(policy, shard, graphs, max_steps=config.rollout.max_steps, teacher_prob=1.0,
+                                 loss_lambda=config.loss.action_weight, d_max=config.loss.d_max, rng=rng)
         opt.zero_grad()
         loss.backward()
         opt.step()
-    rates.append(n // config.batch_size * config.batch_size / (time.perf_counter() - start))
+    rates.append(n // config.optim.batch_size * config.optim.batch_size / (time.perf_counter() - start))
 print(json.dumps({"episodes_per_s": rates[1], "first_pass": rates[0],
-                  "batch_size": config.batch_size, "threads": torch.get_num_threads(),
+                  "batch_size": config.optim.batch_size, "threads": torch.get_num_threads(),
                   "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "code": stratxplore.__file__}))
 """
 
@@ -80,7 +80,7 @@ print(json.dumps({"episodes_per_s": rates[1], "first_pass": rates[0],
 def timed_pass(bench: ImitationBench, shards) -> float:
     start = time.perf_counter()
     bench.train(shards)
-    return len(shards) * bench.config.batch_size / (time.perf_counter() - start)
+    return len(shards) * bench.config.optim.batch_size / (time.perf_counter() - start)
 
 
 def product_share(bench: ImitationBench, shards, episodes_per_s: float) -> str:
@@ -89,7 +89,7 @@ def product_share(bench: ImitationBench, shards, episodes_per_s: float) -> str:
     counter = FlopCounterMode(display=False)
     with counter:
         bench.train(shards)
-    per_episode = counter.get_total_flops() / (len(shards) * bench.config.batch_size)
+    per_episode = counter.get_total_flops() / (len(shards) * bench.config.optim.batch_size)
     a, b = torch.randn(4096, 256), torch.randn(256, 1024)
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bench.bf16):
         a @ b
@@ -124,8 +124,9 @@ def main():
     print(f"baseline {args.baseline_rev} default (batch {base['batch_size']}, {base['threads']} threads): "
           f"{base['episodes_per_s']:.1f} episodes/s (first pass {base['first_pass']:.1f}), peak memory "
           f"{base['peak_mb']:.0f} MB")
-    print(f"{args.config} (batch {config.batch_size}, recipe {config.recipe}, batched forward "
-          f"{config.batched_forward}, bfloat16 {bench.bf16}, {config.threads or available_cores()} threads): "
+    print(f"{args.config} (batch {config.optim.batch_size}, recipe {config.rollout.recipe}, batched forward "
+          f"{config.runtime.batched_forward}, bfloat16 {bench.bf16}, "
+          f"{config.runtime.threads or available_cores()} threads): "
           f"{new:.1f} episodes/s, {new / base['episodes_per_s']:.2f}x the baseline; first pass {first:.1f}, "
           f"{first / base['first_pass']:.2f}x; {trainable / 1e6:.2f} M trainable parameters; peak memory {peak:.0f} MB")
     if args.rounds > 1:

@@ -9,10 +9,13 @@ model:
   text: minilm
   freeze_text: false
 embedding: minilm
-batch_size: 16
-lr: 0.00005
-warmup_steps: 1000
-epochs: 10
-max_steps: 15
-bf16: true
-recipe: duet
+optim:
+  batch_size: 16
+  lr: 0.00005
+  warmup_steps: 1000
+  epochs: 10
+rollout:
+  max_steps: 15
+  recipe: duet
+runtime:
+  bf16: true

@@ -18,18 +18,23 @@ model:
   text_adapter_layers: 1
 embedding: minilm
 dataset: r4r
-batch_size: 32
-lr: 0.0001
-warmup_steps: 20
-lr_schedule: cosine
-epochs: 2
 train_episodes: 3200
-max_steps: 30
-loss_lambda: 0.4
-d_max: 3.0
-recipe: duet
-val_episodes: 200
-val_full_at_end: false
 seed: 0
-checkpoint_every: 25
-log_every: 10
+optim:
+  batch_size: 32
+  lr: 0.0001
+  warmup_steps: 20
+  lr_schedule: cosine
+  epochs: 2
+rollout:
+  max_steps: 30
+  recipe: duet
+loss:
+  action_weight: 0.4
+  d_max: 3.0
+validation:
+  episodes: 200
+  full_at_end: false
+runtime:
+  checkpoint_every: 25
+  log_every: 10

@@ -11,16 +11,21 @@ model:
   feature_dim: 51
   freeze_text: false
 embedding: glove
-batch_size: 4
-lr: 0.001
-warmup_steps: 1
-lr_schedule: constant
-recipe: duet
-epochs: 1
-max_steps: 8
 train_episodes: 16
-val_episodes: 8
-val_full_at_end: false
-checkpoint_every: 2
-log_every: 1
-pretrain_steps: 20
+optim:
+  batch_size: 4
+  lr: 0.001
+  warmup_steps: 1
+  lr_schedule: constant
+  epochs: 1
+rollout:
+  recipe: duet
+  max_steps: 8
+validation:
+  episodes: 8
+  full_at_end: false
+runtime:
+  checkpoint_every: 2
+  log_every: 1
+pretrain:
+  steps: 20

@@ -9,25 +9,50 @@ stages:
   - name: base
     train: configs/default.yaml
     init_weights: runs/pipeline/default/imitation/best.weights.pt
-    set: {model.text_adapter_layers: 1, recipe: duet, epochs: 2, lr: 0.0002, warmup_steps: 100}
+    set:
+      model.text_adapter_layers: 1
+      rollout.recipe: duet
+      optim.epochs: 2
+      optim.lr: 0.0002
+      optim.warmup_steps: 100
   - name: hidden384_tf
     train: configs/default.yaml
-    set: {model.text_adapter_layers: 1, model.hidden: 384, model.heads: 6}
+    set:
+      model.text_adapter_layers: 1
+      model.hidden: 384
+      model.heads: 6
   - name: hidden384
     train: configs/default.yaml
     init: hidden384_tf
-    set: {model.text_adapter_layers: 1, model.hidden: 384, model.heads: 6, recipe: duet, epochs: 2, lr: 0.0002,
-          warmup_steps: 100}
+    set:
+      model.text_adapter_layers: 1
+      model.hidden: 384
+      model.heads: 6
+      rollout.recipe: duet
+      optim.epochs: 2
+      optim.lr: 0.0002
+      optim.warmup_steps: 100
   - name: pretraining
     train: configs/default.yaml
     pretrain: true
-    set: {model.text_adapter_layers: 1, model.mrc_classes: 1091, pretrain_steps: 6000, lr: 0.0002}
+    set:
+      model.text_adapter_layers: 1
+      model.mrc_classes: 1091
+      pretrain.steps: 6000
+      optim.lr: 0.0002
   - name: pretrained_tf
     train: configs/default.yaml
     init: pretraining
-    set: {model.text_adapter_layers: 1, model.mrc_classes: 1091}
+    set:
+      model.text_adapter_layers: 1
+      model.mrc_classes: 1091
   - name: pretrained
     train: configs/default.yaml
     init: pretrained_tf
-    set: {model.text_adapter_layers: 1, model.mrc_classes: 1091, recipe: duet, epochs: 2, lr: 0.0002,
-          warmup_steps: 100}
+    set:
+      model.text_adapter_layers: 1
+      model.mrc_classes: 1091
+      rollout.recipe: duet
+      optim.epochs: 2
+      optim.lr: 0.0002
+      optim.warmup_steps: 100

@@ -7,24 +7,45 @@ stages:
   - name: imitation
     description: teacher-forced imitation from scratch, with the trainable layer over the instruction's tokens
     train: configs/default.yaml
-    set: {model.text_adapter_layers: 1}
+    set:
+      model.text_adapter_layers: 1
   - name: duet
     description: DUET's recipe (a teacher-forced and a sampled rollout per batch)
     train: configs/default.yaml
     init: imitation
-    set: {model.text_adapter_layers: 1, recipe: duet, epochs: 5, lr: 0.0002, warmup_steps: 100}
+    set:
+      model.text_adapter_layers: 1
+      rollout.recipe: duet
+      optim.epochs: 5
+      optim.lr: 0.0002
+      optim.warmup_steps: 100
   - name: mirror
     description: one epoch with half the episodes reflected left to right
     train: configs/default.yaml
     init: duet
-    set: {model.text_adapter_layers: 1, recipe: duet, epochs: 1, lr: 0.0001, warmup_steps: 25, mirror_prob: 0.5}
+    set:
+      model.text_adapter_layers: 1
+      rollout.recipe: duet
+      optim.epochs: 1
+      optim.lr: 0.0001
+      optim.warmup_steps: 25
+      augment.mirror_prob: 0.5
   - name: head
     description: the recovery-confidence head alone on the frozen planner, on its own (greedy and sampled) states
     train: configs/default.yaml
     init: mirror
-    set: {model.text_adapter_layers: 1, batch_size: 32, trainable: confidence, epochs: 1, lr: 0.001,
-          warmup_steps: 10, confidence_target: remaining, recipe: on_policy, val_splits: [heldout],
-          val_episodes: 100, val_full_at_end: false}
+    set:
+      model.text_adapter_layers: 1
+      optim.batch_size: 32
+      optim.trainable: confidence
+      optim.epochs: 1
+      optim.lr: 0.001
+      optim.warmup_steps: 10
+      loss.confidence_target: remaining
+      rollout.recipe: on_policy
+      validation.splits: [heldout]
+      validation.episodes: 100
+      validation.full_at_end: false
   - name: prior
     description: the opening prior's BETA, by first-step accuracy on the held-out split
     study: prior

@@ -6,7 +6,11 @@ stages:
   - name: r4r
     train: configs/r4r.yaml
     init_weights: results/checkpoints/default.weights.pt
-    set: {teacher: ndtw, train_episodes: 12800, epochs: 2, val_episodes: 300}
+    set:
+      rollout.teacher: ndtw
+      train_episodes: 12800
+      optim.epochs: 2
+      validation.episodes: 300
   - name: switch
     study: calibrate
     planner: r4r

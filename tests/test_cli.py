@@ -150,7 +150,7 @@ def test_train_run_and_resume_commands(tmp_path, capsys):
     # epochs (the schedules were fixed when the run started), is refused.
     assert main(["train", *base, "--set", "train_episodes=8", "--resume"]) == 0
     assert json.loads(capsys.readouterr().out)["epochs"] == 1
-    for change in ("lr=0.5", "epochs=2"):
+    for change in ("optim.lr=0.5", "optim.epochs=2"):
         assert main(["train", *base, "--set", "train_episodes=8", change, "--resume"]) == 1
         assert f"another configuration: {change.split('=')[0]}" in capsys.readouterr().err
     pred = tmp_path / "pred.json"
@@ -166,13 +166,13 @@ def test_train_run_and_resume_commands(tmp_path, capsys):
     run = ["run", "--agent", "neural", "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",
            "--episodes", "4", "--out", str(pred), "--quiet"]
     assert main(run) == 0
-    assert f"planner: opening prior 0.7 (saved in {out / 'best.policy.json'})" in capsys.readouterr().out
+    assert f"planner: opening prior 0.7 (saved in {out / 'best.settings.json'})" in capsys.readouterr().out
     assert main([*run, "--planner", "opening_prior=0"]) == 0
     assert "planner: opening prior 0.0\n" in capsys.readouterr().out
     assert main(["run", "--agent", "neural", "--split", "val_seen", "--out", str(pred)]) == 1
     assert "need a checkpoint (--checkpoint)" in capsys.readouterr().err
     assert main(["pretrain", "--config", tiny, "--out", str(tmp_path / "pt"), "--quiet",
-                 "--set", "pretrain_steps=4", "pretrain_tasks={sap: 1.0, dp: 1.0}"]) == 0
+                 "--set", "pretrain.steps=4", "pretrain.tasks={sap: 1.0, dp: 1.0}"]) == 0
     assert json.loads(capsys.readouterr().out)["steps"] == 4
 
 

@@ -21,7 +21,7 @@ from stratxplore.cli import main
 from stratxplore.data.errors import DataError
 from stratxplore.data.io import exclusive, lock_path, write_json_atomic
 from stratxplore.features.store import FeatureStore, partial_path, write_view_features
-from stratxplore.recovery import RecoveryConfig
+from stratxplore.recovery import RecoveryConfig, ScoreConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKPOINT = ROOT / "results" / "checkpoints" / "default.weights.pt"
@@ -62,7 +62,7 @@ def _holder(path: Path, seconds: float = 60.0) -> subprocess.Popen:
 
 @pytest.mark.parametrize("command", [
     ["run", "--agent", "shortest", "--split", "val_seen", "--episodes", "3", "--out", "{out}"],
-    ["train", "--config", "configs/tiny.yaml", "--out", "{out}", "--set", "train_episodes=4", "val_episodes=4"],
+    ["train", "--config", "configs/tiny.yaml", "--out", "{out}", "--set", "train_episodes=4", "validation.episodes=4"],
     ["study", "r2r", "--agents", "shortest", "--splits", "val_seen", "--episodes", "3", "--out", "{out}"],
     ["features", "build", "--embedding", "glove", "--out", "{out}"],
 ], ids=["run", "train", "study", "features"])
@@ -210,7 +210,8 @@ def test_a_command_writing_onto_a_full_disk_says_so_in_one_line_and_keeps_the_ol
 def test_training_onto_a_full_disk_stops_in_one_line_naming_the_checkpoint(small_disk):
     _fill(small_disk, 200_000)
     code, _, err = _cli("train", "--config", "configs/tiny.yaml", "--out", small_disk / "run", "--set",
-                        "train_episodes=32", "val_episodes=4", "checkpoint_every=1", "--quiet", timeout=300)
+                        "train_episodes=32", "validation.episodes=4", "runtime.checkpoint_every=1", "--quiet",
+                        timeout=300)
     line = _one_line(err)
     assert code == 1 and f"{small_disk / 'run'}/" in line and "No space left on device" in line, line
 
@@ -270,10 +271,12 @@ def test_settings_beside_a_checkpoint_are_checked_by_type_and_range_when_read(tm
 
 
 def test_every_typed_field_refuses_values_of_another_type():
-    for field, value in (("free_routes", 7), ("confidence_threshold", True), ("gamma", "abc"),
-                         ("cooldown", math.nan), ("frontier_weights", (1e39,) * 8), ("switch_candidates", "some")):
+    for field, value in (("free_routes", 7), ("confidence_threshold", True), ("cooldown", math.nan),
+                         ("frontier_weights", (1e39,) * 8), ("switch_candidates", "some")):
         with pytest.raises(ValueError, match=field):
             RecoveryConfig(**{field: value})
+    with pytest.raises(ValueError, match="scores.gamma"):
+        ScoreConfig(gamma="abc")
     assert RecoveryConfig(frontier_weights=[1] * 8).frontier_weights == (1.0,) * 8  # JSON's ints are numbers
 
 
@@ -359,12 +362,12 @@ CASES = [  # (argv, words the line must hold); {tmp} is a fresh folder, {file} a
     (["study", "calibrate", "--first", "0"], "--first"),
     (["study", "ablations"], "--checkpoint"),
     (["study", "confidence", "--checkpoint", "{tmp}", "--split", "val_seen"], "is a folder"),
-    ([*TRAIN, "--set", "epochs=-1"], "epochs must be >= 1"),
-    ([*TRAIN, "--set", "lr=abc"], "lr must be a number"),
-    ([*TRAIN, "--set", "batch_size=0"], "batch_size must be >= 1"),
-    ([*TRAIN, "--set", "device=toaster"], "device must be"),
-    ([*TRAIN, "--set", "val_splits=val_seen"], "val_splits must be a list"),
-    ([*TRAIN, "--set", "select_on=val_unsen"], "select_on must be one of the val_splits"),
+    ([*TRAIN, "--set", "optim.epochs=-1"], "optim.epochs must be >= 1"),
+    ([*TRAIN, "--set", "optim.lr=abc"], "optim.lr must be a number"),
+    ([*TRAIN, "--set", "batch_size=0"], "optim.batch_size must be >= 1"),
+    ([*TRAIN, "--set", "runtime.device=toaster"], "runtime.device must be"),
+    ([*TRAIN, "--set", "validation.splits=val_seen"], "validation.splits must be a list"),
+    ([*TRAIN, "--set", "validation.select_on=val_unsen"], "validation.select_on must be one of the splits"),
     ([*TRAIN, "--set", "model.hidden=30", "model.heads=4"], "model.hidden (30) must be a multiple of model.heads"),
     (["train", "--out", "{file}"], "is a file, not a folder"),
     (["train", "--out", "{tmp}/r", "--config", "{tmp}/missing.yaml"], "--config"),

@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -21,7 +20,7 @@ from stratxplore.data.errors import DataError
 from stratxplore.features.store import FeatureStore, done_path, partial_path
 from stratxplore.model.weights import read_state
 from stratxplore.train.checkpoint import load_checkpoint
-from stratxplore.train.config import load_config, with_overrides
+from stratxplore.train.config import load_config, replaced, with_overrides
 from stratxplore.train.trainer import Trainer, rank_state_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -156,7 +155,7 @@ def test_a_reference_viewpoint_not_in_its_scan_is_named_by_check_and_run(tmp_pat
 
 
 def _trainer(out, source, **kwargs):
-    config = replace(TINY, train_episodes=4, val_episodes=2, checkpoint_every=1)
+    config = replaced(TINY, train_episodes=4, val_episodes=2, checkpoint_every=1)
     return Trainer(config, out, source, progress=False, **kwargs)
 
 
@@ -214,7 +213,7 @@ def test_missing_or_damaged_random_states_are_clear_errors(tmp_path, source):
 
 
 def test_unknown_set_keys_and_embeddings_name_what_is_valid(tmp_path, capsys):
-    with pytest.raises(DataError, match="unknown config field 'nope.x'; the fields are: .*batch_size"):
+    with pytest.raises(DataError, match="unknown config field 'nope.x'; the fields are: .*optim"):
         with_overrides(TINY, ["nope.x=1"])
     with pytest.raises(DataError, match="unknown config field 'model.nope'; the fields of 'model' are: .*hidden"):
         with_overrides(TINY, ["model.nope=1"])
@@ -281,7 +280,7 @@ def test_a_cuda_device_without_cuda_is_a_clear_error(tmp_path, source):
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA: the error case cannot happen here")
     with pytest.raises(DataError, match="CUDA is not available"):
-        Trainer(replace(TINY, device="cuda"), tmp_path / "run", source, progress=False)
+        Trainer(replaced(TINY, device="cuda"), tmp_path / "run", source, progress=False)
 
 
 def _scans_of_tiny_run(config, source, graphs):
@@ -292,15 +291,15 @@ def _scans_of_tiny_run(config, source, graphs):
     train = list(load_task("r2r", config.train_split, source, graphs))
     random.Random(config.seed * 1000).shuffle(train)
     scans = {ep.scan for ep in train[:config.train_episodes]}
-    for split in config.val_splits:
+    for split in config.validation.splits:
         episodes = load_task("r2r", split, source, graphs)
-        scans |= {ep.scan for ep in fixed_sample(episodes, config.val_episodes) + episodes[:2]}
+        scans |= {ep.scan for ep in fixed_sample(episodes, config.validation.episodes) + episodes[:2]}
     return scans
 
 
 @pytest.mark.slow
 def test_a_users_768_d_features_train_and_run(tmp_path, source, graphs, capsys):
-    config = with_overrides(TINY, ["train_episodes=4", "val_episodes=2"])
+    config = with_overrides(TINY, ["train_episodes=4", "validation.episodes=2"])
     store = tmp_path / "clip.h5"
     rng = np.random.default_rng(0)
     with h5py.File(store, "w") as f:
@@ -310,7 +309,7 @@ def test_a_users_768_d_features_train_and_run(tmp_path, source, graphs, capsys):
     out = tmp_path / "run"
     tiny = str(ROOT / "configs" / "tiny.yaml")
     assert main(["train", "--config", tiny, "--out", str(out), "--quiet", "--set", "train_episodes=4",
-                 "val_episodes=2", "model.feature_dim=768", f"features={store}"]) == 0
+                 "validation.episodes=2", "model.feature_dim=768", f"features={store}"]) == 0
     capsys.readouterr()
     pred = tmp_path / "pred.json"
     assert main(["run", "--agent", "neural", "--checkpoint", str(out / "best.weights.pt"), "--split", "val_seen",

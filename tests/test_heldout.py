@@ -1,5 +1,6 @@
 """The selection split: a fixed tenth of train's houses, in no training set (DESIGN section 9)."""
 
+
 from dataclasses import replace
 
 import pytest
@@ -10,7 +11,7 @@ from stratxplore.data.errors import DataError
 from stratxplore.data.heldout import HELDOUT_SCANS, draw_heldout_scans
 from stratxplore.data.r2r import load_r2r, load_released, load_reverie, r2r_file
 from stratxplore.env.tasks import load_task
-from stratxplore.train.config import TrainConfig, selection_split
+from stratxplore.train.config import TrainConfig, ValidationConfig, replaced, selection_split
 from stratxplore.train.pretrain import Pretrainer
 
 
@@ -42,7 +43,7 @@ def test_no_training_set_holds_a_heldout_house(source, graphs):
 
 @pytest.mark.parametrize("dataset", ["r2r", "r4r"])
 def test_training_and_pretraining_read_no_heldout_house(tmp_path, source, dataset):
-    config = replace(TINY, dataset=dataset, train_episodes=None, pretrain_tasks={"og": 1.0, "mlm": 1.0},
+    config = replaced(TINY, dataset=dataset, train_episodes=None, pretrain_tasks={"og": 1.0, "mlm": 1.0},
                      model=replace(TINY.model, og_dim=50))
     trainer = Pretrainer(config, tmp_path / "run", source, progress=False)
     assert not {ep.scan for ep in trainer.episodes} & HELDOUT_SCANS
@@ -51,8 +52,8 @@ def test_training_and_pretraining_read_no_heldout_house(tmp_path, source, datase
 
 
 def test_the_selection_split_is_chosen_on_and_never_trained_on():
-    assert selection_split(TrainConfig()) == "heldout" and selection_split(TrainConfig(val_splits=("val_seen",))) \
-        == "val_seen"
+    only_seen = TrainConfig(validation=ValidationConfig(splits=("val_seen",)))
+    assert selection_split(TrainConfig()) == "heldout" and selection_split(only_seen) == "val_seen"
     with pytest.raises(ValueError, match="train_split must be one of train"):
         TrainConfig(train_split="heldout")
 
@@ -72,17 +73,17 @@ def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
     assert not trained_without_heldout(read_state(committed))
     tiny = "configs/tiny.yaml"
     fresh, started = tmp_path / "fresh", tmp_path / "started"
-    assert main(["train", "--config", tiny, "--out", str(fresh), "--set", "train_episodes=4", "val_episodes=2",
+    assert main(["train", "--config", tiny, "--out", str(fresh), "--set", "train_episodes=4", "validation.episodes=2",
                  "--quiet"]) == 0
     assert trained_without_heldout(read_state(fresh / "best.weights.pt"))
     assert main(["train", "--config", tiny, "--out", str(started), "--init", str(fresh / "best.weights.pt"),
-                 "--set", "train_episodes=4", "val_episodes=2", "--quiet"]) == 0
+                 "--set", "train_episodes=4", "validation.episodes=2", "--quiet"]) == 0
     assert trained_without_heldout(read_state(started / "best.weights.pt"))
     exposed = read_state(fresh / "best.weights.pt")
     exposed["held_out"] = []  # as weights trained before the split
     torch.save(exposed, tmp_path / "exposed.pt")
     assert main(["train", "--config", tiny, "--out", str(tmp_path / "late"), "--init", str(tmp_path / "exposed.pt"),
-                 "--set", "train_episodes=4", "val_episodes=2", "--quiet"]) == 0
+                 "--set", "train_episodes=4", "validation.episodes=2", "--quiet"]) == 0
     assert not trained_without_heldout(read_state(tmp_path / "late" / "best.weights.pt"))
 
 

@@ -12,6 +12,7 @@ from conftest import NoObjects, make_graph
 from stratxplore.agents.policy import PolicyAgent, PolicyOutput
 from stratxplore.agents.recovery_agent import RecoveryAgent
 from stratxplore.data.errors import DataError
+from stratxplore.data.io import read_settings, settings_path, write_json_atomic
 from stratxplore.data.r2r import Episode
 from stratxplore.eval.runner import run_agent
 from stratxplore.experiments.forks import ForkConfig, collect_forks, perturbation
@@ -21,7 +22,6 @@ from stratxplore.recovery.learned_switch import (
     Tree,
     load_learned_switch,
     save_learned_switch,
-    switch_path,
 )
 from stratxplore.recovery.switch_features import FEATURES
 
@@ -119,7 +119,7 @@ def test_the_learned_switch_round_trips_beside_its_checkpoint(tmp_path):
     model = _model(np.random.default_rng(1))
     checkpoint = tmp_path / "default.weights.pt"
     path = save_learned_switch(checkpoint, model, fit_on="test")
-    assert path == switch_path(checkpoint) == tmp_path / "default.switch.json"
+    assert path == settings_path(checkpoint) == tmp_path / "default.settings.json"
     back = load_learned_switch(checkpoint)
     probe = np.random.default_rng(2).normal(size=(30, len(FEATURES)))
     assert np.array_equal(back.gain(probe), model.gain(probe))
@@ -127,14 +127,14 @@ def test_the_learned_switch_round_trips_beside_its_checkpoint(tmp_path):
 
 
 @pytest.mark.parametrize("change, words", [
-    (lambda p: p["switch"].update(features=["max S_conf"]), "features must be exactly"),
-    (lambda p: p["switch"].update(kind="forest"), "kind must be 'trees' or 'linear'"),
-    (lambda p: p["switch"].update(base=float("nan")), "base must be finite"),
-    (lambda p: p["switch"]["trees"][0]["value"].__setitem__(0, "x"), "value must be numbers"),
-    (lambda p: p["switch"]["trees"][0]["left"].__setitem__(0, 0), "left must name a later node"),
-    (lambda p: p["switch"]["trees"][0]["feature"].__setitem__(0, len(FEATURES)), "feature must be -1"),
-    (lambda p: p["switch"]["trees"][0].pop("right"), "right is missing"),
-    (lambda p: p["switch"].update(trees=[]), "trees must be a non-empty list"),
+    (lambda p: p["switch"]["settings"].update(features=["max S_conf"]), "features must be exactly"),
+    (lambda p: p["switch"]["settings"].update(kind="forest"), "kind must be 'trees' or 'linear'"),
+    (lambda p: p["switch"]["settings"].update(base=float("nan")), "base must be finite"),
+    (lambda p: p["switch"]["settings"]["trees"][0]["value"].__setitem__(0, "x"), "value must be numbers"),
+    (lambda p: p["switch"]["settings"]["trees"][0]["left"].__setitem__(0, 0), "left must name a later node"),
+    (lambda p: p["switch"]["settings"]["trees"][0]["feature"].__setitem__(0, len(FEATURES)), "feature must be -1"),
+    (lambda p: p["switch"]["settings"]["trees"][0].pop("right"), "right is missing"),
+    (lambda p: p["switch"]["settings"].update(trees=[]), "trees must be a non-empty list"),
 ])
 def test_a_bad_learned_switch_file_is_one_error_naming_the_file(tmp_path, change, words):
     model = _model(np.random.default_rng(1))
@@ -197,9 +197,10 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     from stratxplore.experiments.studies import SwitchStudy
     from stratxplore.experiments.study import run_study
 
-    for name in ("default.weights.pt", "default.recovery.json", "default.policy.json"):
+    for name in ("default.weights.pt", "default.settings.json"):
         shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
     checkpoint = tmp_path / "default.weights.pt"
+    before = settings_path(checkpoint).read_bytes()
     study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=10,
                         selection_episodes=8, unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,))
     result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
@@ -212,7 +213,7 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert 0 <= result["detector"]["val_unseen"]["learned"]["auc"] <= 1
     assert "### The learned switch as a detector" in table
     assert (tmp_path / "out" / "forks.npz").is_file() and (tmp_path / "out" / "table.md").is_file()
-    assert not (tmp_path / "default.switch.json").exists()  # chosen on a sample: nothing saved
+    assert settings_path(checkpoint).read_bytes() == before  # chosen on a sample: nothing saved
     again, _ = run_study(SwitchStudy(agents=study.agents, selection="val_seen",
                                      forks=str(tmp_path / "out" / "forks.npz"), selection_episodes=8,
                                      unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,)),
@@ -228,9 +229,10 @@ def test_study_confidence_judges_a_saved_learned_switch_as_a_detector(source, gr
     from stratxplore.experiments.studies import ConfidenceStudy
     from stratxplore.experiments.study import run_study
 
-    for name in ("default.weights.pt", "default.recovery.json", "default.policy.json"):
-        shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
+    shutil.copy("results/checkpoints/default.weights.pt", tmp_path / "default.weights.pt")
     checkpoint = tmp_path / "default.weights.pt"
+    chosen = read_settings("results/checkpoints/default.weights.pt")
+    write_json_atomic(settings_path(checkpoint), {k: chosen[k] for k in ("policy", "recovery")})  # no model yet
     study = ConfidenceStudy(agents=AgentOptions(checkpoint=checkpoint), split="val_seen", episodes=12)
     result, table = run_study(study, source, graphs, None, progress=False)
     assert "learned_switch" not in result and "learned switch" not in table

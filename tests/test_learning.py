@@ -43,6 +43,7 @@ from stratxplore.recovery.targets import (
     remaining_targets,
 )
 from stratxplore.train import imitation, teacher
+from stratxplore.train.config import replaced, with_overrides
 from stratxplore.train.first_view_dropout import blind_starts, hide_first_views
 from stratxplore.train.imitation import imitation_loss, sampled
 from stratxplore.train.mirror import mirrored
@@ -50,6 +51,10 @@ from stratxplore.train.teacher import confidence_labels, teacher_targets
 from stratxplore.train.trainer import lr_factor
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _set(config, *assignments):
+    return with_overrides(config, list(assignments))
 
 
 def test_the_teacher_walks_back_to_a_passed_goal_and_stops_there(glove_obs, graphs, val_seen):
@@ -108,12 +113,13 @@ def test_sampled_rollouts_move_to_candidates_and_are_told_to_stop_at_the_goal(gl
 
 
 def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_obs, graphs, val_seen):
-    config = replace(TINY, recipe="teacher_forced")
+    config = replaced(TINY, recipe="teacher_forced")
     policy = tiny_policy(glove_obs.views, graphs)
     policy.model.train()  # dropout is 0 in the tiny config: the two must agree exactly up to float error
-    batched, stats = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=True), seed=0)
+    batched, stats = imitation_loss(policy, val_seen[:6], graphs, _set(config, "runtime.batched_forward=true"), seed=0)
     grads = torch.autograd.grad(batched, list(policy.model.global_score.parameters()))
-    stepwise, stats_step = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=False), seed=0)
+    stepwise, stats_step = imitation_loss(policy, val_seen[:6], graphs, _set(config, "runtime.batched_forward=false"),
+                                          seed=0)
     grads_step = torch.autograd.grad(stepwise, list(policy.model.global_score.parameters()))
     assert stats["steps"] == stats_step["steps"] > 6
     assert torch.allclose(batched, stepwise, atol=1e-5)
@@ -121,10 +127,11 @@ def test_the_batched_teacher_forced_forward_gives_the_step_by_step_loss(glove_ob
     # In groups of rows of similar graph size, each padded to its own largest, sharing the instructions' keys and
     # values: the same loss, and the same gradients everywhere, the text's projection and cross-attention included.
     params = [p for p in policy.model.parameters() if p.requires_grad]
-    stepwise, _ = imitation_loss(policy, val_seen[:6], graphs, replace(config, batched_forward=False), seed=0)
+    stepwise, _ = imitation_loss(policy, val_seen[:6], graphs, _set(config, "runtime.batched_forward=false"), seed=0)
     grads_step = torch.autograd.grad(stepwise, params, allow_unused=True)
     for buckets in (3, 100):
-        grouped, _ = imitation_loss(policy, val_seen[:6], graphs, replace(config, forward_buckets=buckets), seed=0)
+        grouped, _ = imitation_loss(policy, val_seen[:6], graphs, _set(config, f"runtime.forward_buckets={buckets}"),
+                                    seed=0)
         grads_grouped = torch.autograd.grad(grouped, params, allow_unused=True)
         assert torch.allclose(grouped, stepwise, atol=1e-5)
         assert [g is None for g in grads_grouped] == [g is None for g in grads_step]
@@ -138,7 +145,7 @@ def test_the_groups_of_a_batch_project_each_instruction_once_per_cross_attention
     policy = tiny_policy(glove_obs.views, graphs)
     projected, real = [], packing.keys_values
     monkeypatch.setattr(packing, "keys_values", lambda attn, *args: projected.append(attn) or real(attn, *args))
-    config = replace(TINY, recipe="teacher_forced", forward_buckets=3)
+    config = replaced(TINY, recipe="teacher_forced", forward_buckets=3)
     imitation_loss(policy, val_seen[:6], graphs, config, seed=0)
     cross = [m.cross_attn for m in policy.model.modules() if isinstance(m, CrossModalLayer)]
     of_text = [attn for attn in projected if any(attn is c for c in cross)]  # not the local self-attention's
@@ -146,17 +153,18 @@ def test_the_groups_of_a_batch_project_each_instruction_once_per_cross_attention
 
 
 def test_the_first_step_weight_scales_the_action_loss_of_the_first_decisions_only(glove_obs, graphs, val_seen):
-    config = replace(TINY, recipe="teacher_forced", loss_lambda=1.0)
+    config = replaced(TINY, recipe="teacher_forced", loss_lambda=1.0)
     policy = tiny_policy(glove_obs.views, graphs)
     policy.model.eval()
     episodes = val_seen[:6]
     plain, stats = imitation_loss(policy, episodes, graphs, config, seed=0)
     # The first decisions alone: one step per episode, averaged over the whole rollout's steps as above.
-    first, first_stats = imitation_loss(policy, episodes, graphs, replace(config, max_steps=1), seed=0)
+    first, first_stats = imitation_loss(policy, episodes, graphs, _set(config, "rollout.max_steps=1"), seed=0)
     first_sum = first * first_stats["steps"]
     for batched in (True, False):
         weighted, weighted_stats = imitation_loss(
-            policy, episodes, graphs, replace(config, first_step_weight=3.0, batched_forward=batched), seed=0)
+            policy, episodes, graphs, _set(config, "loss.first_step_weight=3.0", f"runtime.batched_forward={batched}"),
+            seed=0)
         assert weighted_stats["steps"] == stats["steps"]  # every step counted once in the average
         assert torch.allclose(weighted * stats["steps"], plain * stats["steps"] + 2.0 * first_sum, atol=1e-4)
     assert first_stats["steps"] == len(episodes) < stats["steps"]
@@ -210,7 +218,7 @@ def test_the_local_branch_s_target_is_the_candidate_toward_the_teacher_s_node(gl
 
 def test_cached_teacher_rows_give_the_loss_of_a_fresh_rollout_for_every_instruction_of_a_path(glove_obs, graphs,
                                                                                              val_seen):
-    config = replace(TINY, recipe="teacher_forced")
+    config = replaced(TINY, recipe="teacher_forced")
     policy = tiny_policy(glove_obs.views, graphs)
     policy.model.eval()
     # Two instructions of one path (R2R has three per path), and other paths.
@@ -702,7 +710,7 @@ def test_confidence_labels_follow_the_chosen_variant():
 
 @pytest.mark.parametrize("schedule", ["linear", "cosine", "constant"])
 def test_learning_rate_schedules(schedule):
-    config = replace(TINY, lr_schedule=schedule, warmup_steps=10, lr_min=0.1)
+    config = replaced(TINY, lr_schedule=schedule, warmup_steps=10, lr_min=0.1)
     factors = [lr_factor(config, s, 110) for s in range(110)]
     assert factors[0] == pytest.approx(0.1) and factors[9] == pytest.approx(1.0)
     assert all(a <= b for a, b in zip(factors[:10], factors[1:10]))
@@ -743,7 +751,7 @@ def test_a_checkpoint_from_before_the_geometry_inputs_loads_with_the_old_layout(
     from stratxplore.train.checkpoint import save_weights
 
     old = tiny_policy(glove_obs.views, graphs, **LEGACY)
-    path = save_weights(tmp_path / "old.weights.pt", replace(TINY, model=old.model.config), old.model)
+    path = save_weights(tmp_path / "old.weights.pt", replaced(TINY, model=old.model.config), old.model)
     state = torch.load(path, weights_only=True)
     for key in LEGACY:  # what a file of that release holds: none of the newer fields, and a removed one
         del state["config"]["model"][key]
@@ -768,9 +776,9 @@ def test_the_released_training_variant():
 
     args = build_parser().parse_args(["train", "--out", "x", "--released-variant", "--config", "configs/tiny.yaml"])
     config = _train_config(args)
-    assert (config.confidence_target, config.deviation_labels) == ("softmax", "swapped")
+    assert (config.loss.confidence_target, config.loss.deviation_labels) == ("softmax", "swapped")
     plain = _train_config(build_parser().parse_args(["train", "--out", "x", "--config", "configs/tiny.yaml"]))
-    assert (plain.confidence_target, plain.deviation_labels) == ("progress", "paper")
+    assert (plain.loss.confidence_target, plain.loss.deviation_labels) == ("progress", "paper")
     path = [ON_TRACK, DEVIATED, DEVIATED, RECOVERING, ON_TRACK]
     assert deviation_classes(path) == [0, 1, 1, 2, 0] and deviation_classes(path, swapped=True) == [0, 2, 2, 1, 0]
     graph = make_graph([(0, 0, 0), (1, 0, 0), (2, 0, 0), (3, 0, 0), (10, 0, 0)], [(0, 1), (1, 2), (2, 3), (3, 4)])
@@ -781,7 +789,7 @@ def test_the_released_training_variant():
     softmax = confidence_labels(obs, graphs, {"toy_0": [0, 1, 2]}, {"toy_0": {0, 1}}, 3, "softmax", 3.0)
     assert softmax[0].tolist() == [0.5, 0.5, 0]  # both candidates lie on the reference: equal shares
     with pytest.raises(ValueError, match="confidence_target"):
-        replace(TINY, confidence_target="sigmoid")
+        replaced(TINY, confidence_target="sigmoid")
 
 
 def test_a_reflected_episode_is_the_episode_in_the_mirror_image_of_its_house():
@@ -916,26 +924,27 @@ def test_the_mirrored_episodes_of_a_batch_are_drawn_by_seed_and_instruction(val_
     assert 150 < len(half) < 250
     assert mirrored(episodes, 7, 0.0) == frozenset() and len(mirrored(episodes, 7, 1.0)) == len(episodes)
     with pytest.raises(ValueError, match="panorama"):
-        replace(TINY, mirror_prob=0.5, model=replace(TINY.model, local_branch="bev"))
+        replaced(TINY, mirror_prob=0.5, model=replace(TINY.model, local_branch="bev"))
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
-        replace(TINY, mirror_prob=1.5)
+        replaced(TINY, mirror_prob=1.5)
 
 
 def test_the_mirror_augmentation_reflects_the_chosen_episodes_of_the_loss(glove_obs, graphs, val_seen):
-    config = replace(TINY, recipe="teacher_forced")
+    config = replaced(TINY, recipe="teacher_forced")
     policy = tiny_policy(glove_obs.views, graphs)
     policy.model.eval()
     episodes = val_seen[:6]
     plain, _ = imitation_loss(policy, episodes, graphs, config, seed=0)
-    every, _ = imitation_loss(policy, episodes, graphs, replace(config, mirror_prob=1.0), seed=0)
+    every, _ = imitation_loss(policy, episodes, graphs, _set(config, "augment.mirror_prob=1.0"), seed=0)
     assert not torch.allclose(plain, every)
     # Reflected by hand, one episode at a time, the same sum.
     ep = episodes[0]
-    alone = [imitation.teacher_forced(policy, [e], graphs, max_steps=config.max_steps, variant=config.confidence_target,
-                                      d_max=config.d_max, mirror=frozenset([e.instr_id])) for e in episodes]
+    alone = [imitation.teacher_forced(policy, [e], graphs, max_steps=config.rollout.max_steps,
+                                      variant=config.loss.confidence_target, d_max=config.loss.d_max,
+                                      mirror=frozenset([e.instr_id])) for e in episodes]
     total = sum(a.ce for a in alone) / sum(a.steps for a in alone)
-    both = imitation.teacher_forced(policy, episodes, graphs, max_steps=config.max_steps,
-                                    variant=config.confidence_target, d_max=config.d_max,
+    both = imitation.teacher_forced(policy, episodes, graphs, max_steps=config.rollout.max_steps,
+                                    variant=config.loss.confidence_target, d_max=config.loss.d_max,
                                     mirror=frozenset(e.instr_id for e in episodes))
     assert torch.allclose(both.ce / both.steps, total, atol=1e-5)
     with pytest.raises(ValueError, match="batched"):
@@ -958,24 +967,25 @@ def test_first_view_dropout_hides_the_views_of_the_chosen_episodes_first_decisio
         else:
             assert torch.equal(hidden[key], rows[key]), key
     # Through the loss: every episode blind changes it; in houses whose views hold nothing, it changes nothing.
-    config = replace(TINY, recipe="teacher_forced")
+    config = replaced(TINY, recipe="teacher_forced")
     plain, _ = imitation_loss(policy, episodes, graphs, config, seed=0)
-    blind, _ = imitation_loss(policy, episodes, graphs, replace(config, first_view_dropout=1.0), seed=0)
+    blind, _ = imitation_loss(policy, episodes, graphs, _set(config, "augment.first_view_dropout=1.0"), seed=0)
     assert not torch.allclose(plain, blind)
     empty = tiny_policy(lambda scan, viewpoint: np.zeros((36, TINY.model.feature_dim), np.float32), graphs)
     empty.model.load_state_dict(policy.model.state_dict())
     empty.model.eval()
     assert torch.allclose(imitation_loss(empty, episodes, graphs, config, seed=0)[0],
-                          imitation_loss(empty, episodes, graphs, replace(config, first_view_dropout=1.0), seed=0)[0])
+                          imitation_loss(empty, episodes, graphs, _set(config, "augment.first_view_dropout=1.0"),
+                                         seed=0)[0])
     # Drawn per episode and seed, independently of the mirror augmentation's draw.
     many = val_seen[:400]
     half = blind_starts(many, 7, 0.5)
     assert half == blind_starts(list(reversed(many)), 7, 0.5) and 150 < len(half) < 250
     assert half != mirrored(many, 7, 0.5)
     with pytest.raises(ValueError, match=r"first_view_dropout must be in \[0, 1\]"):
-        replace(TINY, first_view_dropout=-0.1)
+        replaced(TINY, first_view_dropout=-0.1)
     with pytest.raises(ValueError, match="batched"):
-        replace(TINY, first_view_dropout=0.5, batched_forward=False)
+        replaced(TINY, first_view_dropout=0.5, batched_forward=False)
 
 
 def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_instr_id(glove_obs, graphs, val_seen):
@@ -997,7 +1007,7 @@ def test_an_instruction_is_read_from_its_episode_though_another_split_used_its_i
 @pytest.mark.slow
 def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_unless_told_otherwise(
         tmp_path, source, graphs):
-    """A checkpoint with no ``.policy.json`` runs without the prior; one saved beside it is read by
+    """A checkpoint with no saved ``policy`` settings runs without the prior; one saved beside it is read by
     ``from_checkpoint`` (and so by every agent and study), an explicit BETA wins, and a bad file names itself."""
     from stratxplore.agents.neural import load_policy_settings, save_policy_settings
     from stratxplore.data.errors import DataError
@@ -1008,14 +1018,15 @@ def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_u
     assert load_policy_settings(checkpoint) == {}
     assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs).opening_prior == 0.0
     saved = save_policy_settings(checkpoint, 1.5, chosen_on="val_seen")
-    assert saved == tmp_path / "run.policy.json"
+    assert saved == tmp_path / "run.settings.json"
     assert load_policy_settings(checkpoint) == {"opening_prior": 1.5}
     assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs).opening_prior == 1.5
     assert NeuralPolicy.from_checkpoint(checkpoint, source, graphs, opening_prior=0.0).opening_prior == 0.0
-    for text, problem in (('{"policy": {"opening_prior": -1}}', "must be a number >= 0"),
-                          ('{"policy": {"opening_prior": "1.5"}}', "must be a number >= 0"),
-                          ('{"policy": {"beta": 1.5}}', "unknown inference options"),
-                          ('{"opening_prior": 1.5}', "not a policy settings file"), ("{", "not a policy settings")):
+    for text, problem in (('{"policy": {"settings": {"opening_prior": -1}}}', "must be a number >= 0"),
+                          ('{"policy": {"settings": {"opening_prior": "1.5"}}}', "must be a number >= 0"),
+                          ('{"policy": {"settings": {"beta": 1.5}}}', "unknown inference options"),
+                          ('{"policy": {"opening_prior": 1.5}}', "a section is an object with its settings"),
+                          ('{"opening_prior": 1.5}', "not a section of a settings file"), ("{", "not a settings file")):
         saved.write_text(text)
         with pytest.raises(DataError, match=problem) as err:
             load_policy_settings(checkpoint)

@@ -15,7 +15,7 @@ from stratxplore.env.batch import BatchEnv
 from stratxplore.env.tasks import load_task
 from stratxplore.eval.metrics import episode_metrics
 from stratxplore.train import imitation
-from stratxplore.train.config import TrainConfig
+from stratxplore.train.config import RolloutConfig, TrainConfig
 from stratxplore.train.teacher import Labeller, walk_dtw
 
 # A square loop of 2 m sides, v0 -> v1 -> v2 -> v3, with a short way back v0 -> v4 -> v3 below it.
@@ -100,9 +100,9 @@ def test_off_the_reference_the_choice_is_the_map_node_of_highest_ndtw(source, gr
 
 
 def test_the_teacher_is_a_training_option():
-    assert TrainConfig().teacher == "shortest" and TrainConfig(teacher="ndtw").teacher == "ndtw"
+    assert TrainConfig().rollout.teacher == "shortest" and RolloutConfig(teacher="ndtw").teacher == "ndtw"
     with pytest.raises(ValueError, match="teacher"):
-        TrainConfig(teacher="dtw")
+        RolloutConfig(teacher="dtw")
     assert torch.is_tensor(imitation.teacher_forced(
         tiny_policy(_views, {"toy": LOOP}), [Episode("toy_0", "toy", 0, AROUND, 0.0, "walk around")], {"toy": LOOP},
         max_steps=6, variant="progress", d_max=3.0, teacher="ndtw").ce)

@@ -6,13 +6,16 @@ from pathlib import Path
 import pytest
 import yaml
 
+from stratxplore.agents.recovery_agent import save_recovery_settings
 from stratxplore.cli.main import main
 from stratxplore.data.errors import DataError
+from stratxplore.data.io import read_beside, read_settings, settings_path
 from stratxplore.experiments.pipeline import StudyStage, TrainStage, load_pipeline, publish_checkpoint, run_pipeline
 from stratxplore.model.weights import read_state, trained_without_heldout
+from stratxplore.recovery import RecoveryConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_RUN = {"train_episodes": 8, "val_episodes": 2}
+TINY_RUN = {"train_episodes": 8, "validation.episodes": 2}
 
 
 def _write(tmp_path, pipeline: dict) -> Path:
@@ -24,7 +27,7 @@ def _write(tmp_path, pipeline: dict) -> Path:
 def _tiny(tmp_path, **changes) -> dict:
     pipeline = {"version": 1, "checkpoint": str(tmp_path / "ckpt" / "tiny.weights.pt"), "stages": [
         {"name": "first", "train": "configs/tiny.yaml", "set": TINY_RUN},
-        {"name": "second", "train": "configs/tiny.yaml", "init": "first", "set": {**TINY_RUN, "lr": 0.0005}},
+        {"name": "second", "train": "configs/tiny.yaml", "init": "first", "set": {**TINY_RUN, "optim.lr": 0.0005}},
         {"name": "prior", "study": "prior", "planner": "second", "options": {"betas": [0, 1], "episodes": 2}},
     ], "publish": "second", "table": str(tmp_path / "table")}
     return {**pipeline, **changes}
@@ -105,8 +108,10 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     published = tmp_path / "ckpt" / "tiny.weights.pt"
     state = read_state(published)
     assert trained_without_heldout(state) and state["metrics"]
-    assert yaml.safe_load((tmp_path / "ckpt" / "tiny.yaml").read_text())["lr"] == 0.0005
+    assert yaml.safe_load((tmp_path / "ckpt" / "tiny.yaml").read_text())["optim"]["lr"] == 0.0005
     assert json.loads((out / "prior" / "result.json").read_text())["chosen_on"] == "heldout"
+    # The prior study looked at a sample (episodes: 2), so it chose nothing to save: no settings are published.
+    assert sorted(p.name for p in published.parent.iterdir()) == ["tiny.weights.pt", "tiny.yaml"]
     # The table of the training stages: each at its kept epoch, and the one the selection split prefers.
     table = json.loads((tmp_path / "table" / "result.json").read_text())
     assert [r["stage"] for r in table["rows"]] == ["first", "second"] and table["rows"][1]["start"] == "first"
@@ -118,8 +123,8 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     run_pipeline(pipeline, out, source, progress=False, say=said.append)
     assert all(line.endswith("kept") for line in said[:3])
     changed = _tiny(tmp_path)
-    changed["stages"][1]["set"] = {**TINY_RUN, "lr": 0.0009}
-    with pytest.raises(DataError, match="stage 'second': finished with other settings than the file's \\(lr"):
+    changed["stages"][1]["set"] = {**TINY_RUN, "optim.lr": 0.0009}
+    with pytest.raises(DataError, match="stage 'second': finished with other settings than the file's \\(optim.lr"):
         run_pipeline(load_pipeline(_write(tmp_path, changed), out), out, source, progress=False, say=said.append)
 
 
@@ -128,15 +133,18 @@ def test_publishing_copies_the_settings_and_drops_stale_ones(tmp_path):
     stage.mkdir()
     (stage / "best.weights.pt").write_bytes(b"PK weights")
     (stage / "config.yaml").write_text("lr: 0.1\n")
-    (stage / "best.recovery.json").write_text(json.dumps({"switch": "learned", "learned_switch": "best.switch.json"}))
-    (stage / "best.switch.json").write_text("{}")
+    save_recovery_settings(stage / "best.weights.pt", RecoveryConfig(switch="learned"), chosen_on="heldout")
     ckpt.parent.mkdir()
-    (ckpt.parent / "default.policy.json").write_text('{"opening_prior": 2.0}')  # an old choice
+    (ckpt.parent / "default.policy.json").write_text('{"policy": {"opening_prior": 2.0}}')  # an old choice, old layout
     written = publish_checkpoint(stage, ckpt)
-    assert sorted(p.name for p in written) == ["default.recovery.json", "default.switch.json", "default.weights.pt",
-                                               "default.yaml"]
+    assert sorted(p.name for p in written) == ["default.settings.json", "default.weights.pt", "default.yaml"]
     assert ckpt.read_bytes() == b"PK weights" and not (ckpt.parent / "default.policy.json").exists()
-    assert json.loads((ckpt.parent / "default.recovery.json").read_text())["learned_switch"] == "default.switch.json"
+    assert read_settings(ckpt) == read_settings(stage / "best.weights.pt")
+    assert read_beside(ckpt, "recovery")["switch"] == "learned" and read_beside(ckpt, "policy") == {}
+    # A stage whose studies chose nothing leaves the checkpoint no settings: none from before are read with it.
+    (stage / "best.settings.json").unlink()
+    publish_checkpoint(stage, ckpt)
+    assert read_settings(ckpt) == {} and not settings_path(ckpt).exists()
 
 
 def test_a_study_stage_takes_switch_settings_checked_as_the_command_line_does(tmp_path):
@@ -173,7 +181,7 @@ def test_the_opening_prior_is_chosen_on_the_selection_split_by_first_step_accura
 def test_a_pretraining_stage_starts_the_next_and_is_neither_published_nor_studied(tmp_path):
     pipeline = _tiny(tmp_path)
     pipeline["stages"][0] = {"name": "first", "train": "configs/tiny.yaml", "pretrain": True,
-                             "set": {"pretrain_steps": 2, "train_episodes": 8}}
+                             "set": {"pretrain.steps": 2, "train_episodes": 8}}
     loaded = load_pipeline(_write(tmp_path, pipeline), tmp_path / "out")
     assert loaded.stages[0].pretrain and loaded.stages[1].init == "first"
     with pytest.raises(DataError, match="publish: names no training stage: 'first'"):
@@ -188,7 +196,7 @@ def test_a_pretraining_stage_runs_and_its_last_weights_start_the_next(tmp_path, 
     pipeline = _tiny(tmp_path, publish=None, checkpoint=None)
     pipeline = {k: v for k, v in pipeline.items() if v is not None}
     pipeline["stages"] = [{"name": "pt", "train": "configs/tiny.yaml", "pretrain": True,
-                           "set": {"pretrain_steps": 2, "train_episodes": 8, "pretrain_tasks": {"mlm": 1.0}}},
+                           "set": {"pretrain.steps": 2, "train_episodes": 8, "pretrain.tasks": {"mlm": 1.0}}},
                           {"name": "ft", "train": "configs/tiny.yaml", "init": "pt", "set": TINY_RUN}]
     out = tmp_path / "out"
     record = run_pipeline(load_pipeline(_write(tmp_path, pipeline), out), out, source, progress=False,

@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.multiprocessing as mp
 
-from stratxplore.train.config import load_config
+from stratxplore.train.config import load_config, replaced
 
 pytestmark = pytest.mark.slow
 
@@ -20,7 +20,7 @@ def test_pretraining_losses_fall(task, tmp_path, source):
     from stratxplore.train.pretrain import Pretrainer
 
     model = replace(TINY.model, mrc_classes=1091, og_dim=50, hidden=64)
-    config = replace(TINY, model=model, pretrain_tasks={task: 1.0}, pretrain_steps=40, train_episodes=8,
+    config = replaced(TINY, model=model, pretrain_tasks={task: 1.0}, pretrain_steps=40, train_episodes=8,
                      batch_size=8, lr=3e-3, checkpoint_every=1000)
     trainer = Pretrainer(config, tmp_path / task, source, progress=False)
     result = trainer.train()
@@ -52,7 +52,7 @@ def _grads(rank: int, world: int, episodes, out: str, port: int):
     model = StratXplorePlanner(TINY.model)
     policy = NeuralPolicy(model, obs.views, graphs)
     shard = episodes[rank::world]
-    loss, stats = imitation_loss(policy, shard, graphs, replace(TINY, max_steps=6, recipe="duet"), 7, world)
+    loss, stats = imitation_loss(policy, shard, graphs, replaced(TINY, max_steps=6, recipe="duet"), 7, world)
     assert stats["sampled_steps"] > 0
     loss.backward()
     average_gradients(model, world)

@@ -13,6 +13,7 @@ from stratxplore.recovery import (
     RecoveryConfig,
     RecoveryModule,
     SceneObjectMemory,
+    ScoreConfig,
     StepInput,
     select_frontier,
     should_explore,
@@ -116,7 +117,7 @@ def explorations(draw):
 @given(case=explorations())
 def test_selection_properties_on_random_graphs(case):
     g, steps, rng, variant = case
-    config = RecoveryConfig() if variant == "paper" else RecoveryConfig.released()
+    config = ScoreConfig() if variant == "paper" else ScoreConfig.released()
     dim = 3
     memory, scene, node = ActionMemory(dim), SceneObjectMemory(dim), 0
     entities = rng.normal(size=(int(rng.integers(0, 4)), dim))
@@ -184,7 +185,7 @@ def test_alignment_gate_is_strict():
     m.observe(1, "e", ["a"], [1.0], [1], E2[0], np.zeros((1, 2)))
     ranked = {f.node: f for f in select_frontier(m, SceneObjectMemory(2), np.array([E2[0]]), 2, "a", "e").ranked}
     assert ranked["b"].action == pytest.approx(0.5) and ranked["b"].alignment == 0  # S_act > 0.5, not >=
-    loose = RecoveryConfig(alignment_min_action=0.49)
+    loose = ScoreConfig(alignment_min_action=0.49)
     ranked = {f.node: f for f in select_frontier(m, SceneObjectMemory(2), np.array([E2[0]]), 2, "a", "e",
                                                  loose).ranked}
     assert ranked["b"].alignment > 0 and ranked["c"].alignment == 0
@@ -211,8 +212,8 @@ def test_unit_alignment_ignores_how_many_objects_were_summed():
         sel = select_frontier(m, SceneObjectMemory(2), np.array([E2[0]]), 2, "a", "c", config)
         return {f.node: f.alignment for f in sel.ranked}["b"]
 
-    assert alignment(1, RecoveryConfig()) != pytest.approx(alignment(8, RecoveryConfig()))
-    unit = RecoveryConfig(alignment_vectors="unit")
+    assert alignment(1, ScoreConfig()) != pytest.approx(alignment(8, ScoreConfig()))
+    unit = ScoreConfig(alignment_vectors="unit")
     assert alignment(1, unit) == pytest.approx(alignment(8, unit))
     # K_path: a (1, 0) and b (1, 1) / sqrt(2) against the entity (1, 0).
     assert alignment(8, unit) == pytest.approx(math.exp(-(0 + math.sqrt(2 - math.sqrt(2))) / 2))
@@ -249,7 +250,7 @@ def test_dtw_with_steps_is_the_cheapest_warping_path_and_its_length(n, m, seed):
 def test_warping_path_alignment_in_selection():
     m = two_step_memory()
     entities = np.array([E2[0], E2[1]])
-    config = RecoveryConfig(dtw_denominator="warping_path")
+    config = ScoreConfig(dtw_denominator="warping_path")
     d = select_frontier(m, SceneObjectMemory(2), entities, 2, "a", "b", config).ranked[0]
     path = np.array([E2[0], E2[1], E2[0]])  # a, b, then d's direction (1, 0)
     assert d.node == "d" and d.alignment == pytest.approx(warping_alignment_score(*dtw_with_steps(path, entities)))
@@ -260,7 +261,7 @@ def test_novelty_against_the_current_viewpoint():
     scene = SceneObjectMemory(2)
     scene.update(E2[0])
     ranked = {f.node: f for f in select_frontier(m, scene, np.zeros((0, 2)), 2, "a", "b",
-                                                 RecoveryConfig(novelty_reference="current")).ranked}
+                                                 ScoreConfig(novelty_reference="current")).ranked}
     assert ranked["c"].novelty == pytest.approx(math.sqrt(2))  # (1, 1) against (0, 1)
     assert ranked["d"].novelty == 10  # (1, 0) is orthogonal to (0, 1): capped
 
@@ -282,9 +283,14 @@ def test_selection_after_a_relocation_keeps_to_the_reachable_part():
 
 
 def test_score_options_are_checked():
-    for bad in ({"alignment_vectors": "cosine"}, {"novelty_reference": "start"}, {"dtw_denominator": "sum"}):
-        with pytest.raises(ValueError):
-            RecoveryConfig(**bad)
+    for bad in ({"alignment_vectors": "cosine"}, {"novelty_reference": "start"}, {"dtw_denominator": "sum"},
+                {"dropped": ("smell",)}):
+        with pytest.raises(ValueError, match="scores."):
+            ScoreConfig(**bad)
+    assert ScoreConfig(dropped=["action"]).dropped == ("action",)  # a JSON list: the config stays hashable
+    # RecoveryConfig.released() is the released code's scores with the switch as given.
+    assert RecoveryConfig.released(confidence_threshold=0.2) == RecoveryConfig(confidence_threshold=0.2,
+                                                                               scores=ScoreConfig.released())
 
 
 @pytest.mark.slow

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from stratxplore.data.io import settings_path
 from stratxplore.eval.runner import run_agent
 from stratxplore.recovery import RecoveryConfig, RecoveryModule, Relocation, RelocationConfig, StepInput
 
@@ -196,13 +197,12 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
     from stratxplore.agents.heuristic import HEURISTIC_SWITCH
     from stratxplore.agents.recovery_agent import (
         load_recovery_settings,
-        recovery_settings_path,
         save_recovery_settings,
     )
     from stratxplore.data.errors import DataError
 
     checkpoint = tmp_path / "run.weights.pt"
-    assert recovery_settings_path(checkpoint) == tmp_path / "run.recovery.json"
+    assert settings_path(checkpoint) == tmp_path / "run.settings.json"
     assert load_recovery_settings(checkpoint) == {}
     save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.3, max_explorations=1), chosen_on="x")
     assert load_recovery_settings(checkpoint)["confidence_threshold"] == 0.3
@@ -222,10 +222,10 @@ def test_settings_beside_the_checkpoint_round_trip_and_overrides_win(tmp_path, s
     assert paper.recovery_config("neural") == paper.recovery_config("heuristic") == RecoveryConfig()
     with pytest.raises(ValueError, match="no chosen switch"):
         factory.recovery_config("random")
-    recovery_settings_path(checkpoint).write_text('{"recovery": {"confidence_threshold": 3}}')
-    with pytest.raises(DataError, match="run.recovery.json"):
+    settings_path(checkpoint).write_text('{"recovery": {"settings": {"confidence_threshold": 3}}}')
+    with pytest.raises(DataError, match="run.settings.json"):
         load_recovery_settings(checkpoint)
-    recovery_settings_path(checkpoint).write_text('{"recovery": {"c_thresh": 0.3}}')
+    settings_path(checkpoint).write_text('{"recovery": {"settings": {"c_thresh": 0.3}}}')
     with pytest.raises(DataError, match="unknown RecoveryConfig fields"):
         load_recovery_settings(checkpoint)
 
@@ -254,7 +254,7 @@ def test_calibration_on_a_few_real_episodes(tmp_path, capsys):
     assert result["report"][0]["fired_pct"] == 0 and result["report"][1]["confidence_threshold"] == result["chosen"]
     assert "c_thresh" in (out / "table.md").read_text()
     assert "saved the switch settings" not in capsys.readouterr().out  # a quick look (--episodes) saves nothing
-    assert not (tmp_path / "default.recovery.json").exists()
+    assert not (tmp_path / "default.settings.json").exists()
 
 
 def test_switch_settings_on_the_command_line_are_typed_by_their_config(capsys):

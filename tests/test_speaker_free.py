@@ -3,7 +3,6 @@
 import json
 import math
 import random
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from stratxplore.data.errors import DataError
 from stratxplore.data.heldout import HELDOUT_SCANS
 from stratxplore.data.objects import AnnotatedObject, load_objects
 from stratxplore.data.r2r import check_references, load_r2r, parse_paths
+from stratxplore.train.config import replaced
 from stratxplore.train.speaker_free import describe_path, sample_paths, turn
 from stratxplore.train.trainer import Trainer
 
@@ -63,7 +63,7 @@ def test_a_run_trains_on_the_augmentation_beside_train_and_refuses_a_held_out_ho
     out = tmp_path / "aug.json"
     assert main(["data", "augment", "--paths", "5", "--out", str(out), "--quiet"]) == 0
     assert "wrote 5 paths, 15 instructions" in capsys.readouterr().out
-    config = replace(TINY, augment=str(out))
+    config = replaced(TINY, augment=str(out))
     trainer = Trainer(config, tmp_path / "run", source, progress=False)
     ids = {ep.instr_id for ep in trainer.episodes}
     assert {f"sf{k}_{i}" for k in range(5) for i in range(3)} <= ids

@@ -16,7 +16,7 @@ from stratxplore.env.batch import BatchEnv
 from stratxplore.eval.evaluate import evaluate
 from stratxplore.eval.runner import run_agent
 from stratxplore.train.checkpoint import load_checkpoint
-from stratxplore.train.config import dump_config, from_dict, load_config, to_dict
+from stratxplore.train.config import dump_config, from_dict, load_config, replaced, to_dict
 from stratxplore.train.imitation import imitation_loss, sampled
 from stratxplore.train.teacher import teacher_targets
 from stratxplore.train.trainer import Trainer, make_optimizer
@@ -95,7 +95,7 @@ def test_the_model_overfits_16_real_episodes(glove_obs, graphs, val_seen):
     opt = torch.optim.Adam([p for p in policy.model.parameters() if p.requires_grad], lr=3e-3)
     for _ in range(150):
         policy.model.train()
-        loss, stats = imitation_loss(policy, sample, graphs, replace(TINY, max_steps=10, recipe="teacher_forced"),
+        loss, stats = imitation_loss(policy, sample, graphs, replaced(TINY, max_steps=10, recipe="teacher_forced"),
                                      0)
         opt.zero_grad()
         loss.backward()
@@ -121,7 +121,7 @@ def load_config_text(text, tmp_path):
 
 
 def small_trainer(out, glove_obs, source, resume=False, **overrides):
-    config = replace(TINY, **overrides)
+    config = replaced(TINY, **overrides)
     return Trainer(config, out, source, resume=resume, progress=False, observations=glove_obs)
 
 
@@ -307,7 +307,7 @@ def test_training_on_r4r_reads_r4r_episodes(tmp_path, glove_obs, source):
     trainer.train()
     assert trainer.state["step"] == 1 and "val_seen_sr" in trainer.state["history"][0]
     with pytest.raises(ValueError, match="dataset must be one of"):
-        replace(TINY, dataset="rxr")
+        replaced(TINY, dataset="rxr")
 
 
 @pytest.mark.slow
@@ -359,13 +359,13 @@ def test_the_greedy_rollout_acts_as_the_deployed_planner(glove_obs, graphs, val_
 def test_the_fused_optimizer_takes_adamws_steps():
     """The trainer's fused AdamW moves the weights as the per-tensor loop does (the arithmetic of AdamW with its
     decoupled weight decay), over several steps, so switching to it changed speed, not training."""
-    config = replace(TINY, lr=1e-2, weight_decay=0.1)
+    config = replaced(TINY, lr=1e-2, weight_decay=0.1)
     torch.manual_seed(0)
     start = [torch.randn(5, 3), torch.randn(7)]
     ours = [w.clone().requires_grad_(True) for w in start]
     loop = [w.clone().requires_grad_(True) for w in start]
     fused = make_optimizer(ours, config)
-    plain = torch.optim.AdamW(loop, lr=config.lr, weight_decay=config.weight_decay, foreach=False)
+    plain = torch.optim.AdamW(loop, lr=config.optim.lr, weight_decay=config.optim.weight_decay, foreach=False)
     assert fused.defaults["fused"]
     for _ in range(5):
         grads = [torch.randn_like(w) for w in start]
@@ -393,7 +393,7 @@ def test_a_run_on_sighted_views_trains_and_runs_on_them(tmp_path, glove_obs, sou
                                           observations=lambda name: glove_obs)
     assert np.array_equal(policy.views(ep.scan, ep.start), sighted)
     with pytest.raises(ValueError, match="view_objects must be one of"):
-        replace(TINY, view_objects="all")
+        replaced(TINY, view_objects="all")
 
 
 def test_averaged_weights_are_the_mean_of_the_files_and_load_as_a_planner(tmp_path):
@@ -423,11 +423,11 @@ def test_weights_of_other_inputs_or_shapes_are_not_averaged(tmp_path):
     from stratxplore.train.checkpoint import average_weights, save_weights
 
     base = save_weights(tmp_path / "a.weights.pt", TINY, StratXplorePlanner(TINY.model))
-    sighted = save_weights(tmp_path / "b.weights.pt", replace(TINY, view_objects="sighted"),
+    sighted = save_weights(tmp_path / "b.weights.pt", replaced(TINY, view_objects="sighted"),
                            StratXplorePlanner(TINY.model))
     with pytest.raises(DataError, match="b.weights.pt.*'view_objects' differs"):
         average_weights([base, sighted], tmp_path / "soup.weights.pt")
-    wider = replace(TINY, model=replace(TINY.model, hidden=2 * TINY.model.hidden))
+    wider = replaced(TINY, model=replace(TINY.model, hidden=2 * TINY.model.hidden))
     with pytest.raises(DataError, match="'model' differs"):
         average_weights([base, save_weights(tmp_path / "c.weights.pt", wider, StratXplorePlanner(wider.model))],
                         tmp_path / "soup.weights.pt")

@@ -3,8 +3,11 @@
 usage: python tools/check_tables.py FOLDER [FOLDER ...]    (e.g. stopping_r4r r2r; --all: every current entry)
 
 Each command runs as listed with its --out moved to a scratch folder (a study without --out is given one), so the
-committed folder is never touched; the new table.md is compared with results/FOLDER/table.md. Exit status 1 when a
-table differs (its first differing line is printed) or a command fails. Some commands take minutes (INDEX.md).
+committed folder is never touched; the new table.md is compared with results/FOLDER/table.md. A study that saves what
+it chooses beside the checkpoint it ran (calibrate, switch, prior) would rewrite the committed settings: each
+checkpoint's settings file is put back as it was after every command, and a command that changed it fails the
+check. Exit status 1 when a table differs (its first differing line is printed), a command fails or it changed a
+settings file. Some commands take minutes (INDEX.md).
 """
 
 import argparse
@@ -35,8 +38,16 @@ def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
     """(the table came out the same, what to print)."""
     out = scratch / folder
     start = time.time()
-    done = subprocess.run(rerun(command, out), cwd=RESULTS.parent, capture_output=True, text=True)
+    settings = {p: p.read_bytes() for p in (RESULTS / "checkpoints").glob("*.settings.json")}
+    try:
+        done = subprocess.run(rerun(command, out), cwd=RESULTS.parent, capture_output=True, text=True)
+    finally:
+        changed = [p.name for p, text in settings.items() if not p.is_file() or p.read_bytes() != text]
+        for p, text in settings.items():
+            p.write_bytes(text)
     took = f"{time.time() - start:.0f} s"
+    if changed:
+        return False, f"{folder}: the command rewrote {', '.join(changed)} (put back as committed; {took})"
     if done.returncode != 0:
         return False, f"{folder}: the command failed ({took}): {done.stderr.strip().splitlines()[-1:]}"
     committed, written = (RESULTS / folder / "table.md").read_bytes(), (out / "table.md").read_bytes()

@@ -25,7 +25,7 @@ if [ ! -f "$ckpt" ]; then
     model.text_adapter_layers="$adapter" view_objects="$view_objects" > "$out/head.log" 2>&1
   echo $(( $(date +%s) - start )) > "$out/head_seconds"
 fi
-[ -f "$head/best.recovery.json" ] || stratxplore study recovery --calibrate --checkpoint "$ckpt" --quiet \
+[ -f "$head/best.settings.json" ] || stratxplore study recovery --calibrate --checkpoint "$ckpt" --quiet \
   --switch-candidates unvisited --out "$out/recovery_calibration_unvisited" > /dev/null
 [ -f "$out/default/stratxplore_val_unseen_metrics.json" ] || bash "$(dirname "$0")/evaluate_default.sh" "$ckpt" \
   "$out/default"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The committed planner without the opening prior (`--opening-prior 0`; the default runs with the BETA saved beside
-# the checkpoint, results/checkpoints/default.policy.json): neural and stratxplore on both whole splits, and the
+# the checkpoint, the policy section of results/checkpoints/default.settings.json): neural and stratxplore on both whole splits, and the
 # planner and confidence studies of val_unseen. What opening_prior.sh and mirror_ensemble.sh compare against; each
 # part is skipped when its file is there.
 # usage: bash results/without_opening_prior.sh [OUT_DIR]   (default runs/without_opening_prior; about 10 min on 2

@@ -7,7 +7,7 @@
 # same with --no-relocated-explores: where the switch fires after the jump and does not stop, the planner acts, so
 # they measure the stop without the explorations (c_thresh 1.0 always fires: a stop rule on P(stop) alone).
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, beside the planner alone and the
-# chosen switch; the row with the smallest loss is written into results/checkpoints/default.recovery.json, which
+# chosen switch; the row with the smallest loss is written into the recovery section of results/checkpoints/default.settings.json, which
 # every later run reads; results/kidnap_return_sweep.sh then weighs walking back after a relocation against it.
 # -> results/kidnap_relocated_sweep.{md,json} (about 1 min per run on 2 AVX2 cores, 2.3 for the two agents of the
 # base; 20.2 min of study for the 21 runs, the sum of their wall-time lines)
@@ -37,7 +37,8 @@ import json
 import os
 from pathlib import Path
 
-from stratxplore.agents.recovery_agent import save_recovery_settings
+from stratxplore.agents.recovery_agent import save_recovery_settings, split_settings
+from stratxplore.data.io import read_beside, read_provenance
 from stratxplore.experiments.kidnap import write_close_sweep
 from stratxplore.recovery import RecoveryConfig
 
@@ -58,11 +59,12 @@ t, s, explores = grid[best]
 text = write_close_sweep("results/kidnap_relocated_sweep", "The switch after a relocation (`--relocated-threshold`, "
                          "`--relocated-stop-threshold`, `--no-relocated-explores`: else the planner acts; not the "
                          "paper's)", rows, 2 + best, grid[best])
-saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
-settings = {**saved.pop("recovery"), "relocated_threshold": float(t),
+saved = read_provenance(checkpoint, "recovery")
+settings = {**read_beside(checkpoint, "recovery"), "relocated_threshold": float(t),
             "relocated_stop_threshold": None if s == "-" else float(s), "relocated_explores": explores,
             "relocated_return_steps": 0}  # measured without a return: results/kidnap_return_sweep.sh comes next
-save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
+own, relocation = split_settings(settings)
+save_recovery_settings(checkpoint, RecoveryConfig(**own), relocation, **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_relocated_sweep.sh)"})
 print(text, end="")
 PY

@@ -4,12 +4,12 @@
 # every candidate's S_conf at the landing is below C, and keep a landing it is sure of (a Guiding kidnap sets it
 # ahead on the path). stratxplore on val_seen (where a choice may be made), all four scenarios, seeds 0-2, beside
 # the planner alone; the C with the largest mean change over the four scenarios is written into
-# results/checkpoints/default.recovery.json, which every later run reads.
+# the recovery section of results/checkpoints/default.settings.json, which every later run reads.
 # -> results/kidnap_return_gate.{md,json} (about 3.3 min per run on 2 AVX2 cores, 16.6 for the 5)
 set -euo pipefail
 export GATES=${GATES:-"0.5 0.7 0.9 1.0"}
 CHECKPOINT=results/checkpoints/default.weights.pt
-N=$(python -c "import json; print(json.load(open('results/checkpoints/default.recovery.json'))['recovery']['relocated_return_steps'])")
+N=$(python -c "from stratxplore.data.io import read_beside as r; print(r('$CHECKPOINT', 'recovery')['relocated_return_steps'])")
 run() {  # run DIR FLAGS...
   [ -f "$1/kidnap.json" ] || stratxplore study kidnap --checkpoint $CHECKPOINT --split val_seen --seeds 0 1 2 \
     --quiet --out "$1" "${@:2}"
@@ -24,7 +24,8 @@ import json
 import os
 from pathlib import Path
 
-from stratxplore.agents.recovery_agent import save_recovery_settings
+from stratxplore.agents.recovery_agent import save_recovery_settings, split_settings
+from stratxplore.data.io import read_beside, read_provenance
 from stratxplore.data.io import atomic_write, write_json_atomic
 from stratxplore.experiments.kidnap import SCENARIOS
 from stratxplore.recovery import RecoveryConfig
@@ -57,9 +58,10 @@ write_json_atomic(Path("results/kidnap_return_gate.json"), {
     "val_seen": {name: {"baseline": r["baseline"], "scenarios": r["scenarios"]} for name, r in rows},
     "chosen": float(gates[best])}, indent=2)
 checkpoint = Path("results/checkpoints/default.weights.pt")
-saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
-settings = {**saved.pop("recovery"), "relocated_return_threshold": float(gates[best])}
-save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
+saved = read_provenance(checkpoint, "recovery")
+settings = {**read_beside(checkpoint, "recovery"), "relocated_return_threshold": float(gates[best])}
+own, relocation = split_settings(settings)
+save_recovery_settings(checkpoint, RecoveryConfig(**own), relocation, **{
     **saved, "relocated_chosen_on": "val_seen kidnaps, seeds 0-2 (results/kidnap_return_sweep.sh, then "
                                     "results/kidnap_return_gate.sh)"})
 print("\n".join(lines))

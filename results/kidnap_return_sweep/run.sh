@@ -6,7 +6,7 @@
 # of results/kidnap_relocated_sweep.sh (c_thresh 0.5, stop at P(stop) >= 0.02), or none ("plain").
 # stratxplore on val_seen (where a choice may be made), Close only, seeds 0-2, beside the planner alone and the
 # switch without a return (results/kidnap_relocated_sweep.sh's runs, rerun here if missing); the row with the
-# smallest loss is written into results/checkpoints/default.recovery.json; results/kidnap_return_gate.sh then
+# smallest loss is written into the recovery section of results/checkpoints/default.settings.json; results/kidnap_return_gate.sh then
 # chooses where to walk back (`stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt` then
 # regenerates results/kidnap.md on val_unseen).
 # -> results/kidnap_return_sweep.{md,json} (about 1 min per run on 2 AVX2 cores)
@@ -32,7 +32,8 @@ import json
 import os
 from pathlib import Path
 
-from stratxplore.agents.recovery_agent import save_recovery_settings
+from stratxplore.agents.recovery_agent import save_recovery_settings, split_settings
+from stratxplore.data.io import read_beside, read_provenance
 from stratxplore.experiments.kidnap import write_close_sweep
 from stratxplore.recovery import RecoveryConfig
 
@@ -57,12 +58,13 @@ best = max(range(len(grid)), key=lambda i: rows[3 + i][1]["scenarios"]["close"][
 n, t, s = grid[best]
 text = write_close_sweep("results/kidnap_return_sweep", "Walking back after a relocation "
                          "(`--relocated-return-steps N`; not the paper's)", rows, 3 + best, grid[best])
-saved = json.loads(checkpoint.with_name("default.recovery.json").read_text())
-settings = {**saved.pop("recovery"), "relocated_return_steps": int(n),
+saved = read_provenance(checkpoint, "recovery")
+settings = {**read_beside(checkpoint, "recovery"), "relocated_return_steps": int(n),
             "relocated_threshold": None if t == "none" else float(t),
             "relocated_stop_threshold": None if s == "none" else float(s), "relocated_explores": True,
             "relocated_return_threshold": 1.0}  # wherever it can: results/kidnap_return_gate.sh comes next
-save_recovery_settings(checkpoint, RecoveryConfig(**settings), **{
+own, relocation = split_settings(settings)
+save_recovery_settings(checkpoint, RecoveryConfig(**own), relocation, **{
     **saved, "relocated_chosen_on": "val_seen Close kidnaps, seeds 0-2 (results/kidnap_return_sweep.sh)"})
 print(text, end="")
 PY

@@ -3,12 +3,12 @@
 # planner's probability of each candidate is multiplied by exp(BETA cos(its heading - the heading the instruction's
 # opening names)), where the opening names a move ("turn left", "turn around", "walk straight"...). BETA is chosen
 # on val_seen by first-step accuracy (`study planner --max-steps 1`; the first of equals, the smallest) and saved
-# beside the checkpoint (results/checkpoints/default.policy.json), which makes it the planner's default. The chosen
+# beside the checkpoint (the policy section of results/checkpoints/default.settings.json), which makes it the planner's default. The chosen
 # one is then run on both whole splits (neural and stratxplore, the switch saved beside the checkpoint) and in the
 # whole planner and confidence studies of val_unseen, against the same checkpoint without it (`--opening-prior 0`,
 # results/without_opening_prior.sh).
 # usage: bash results/opening_prior.sh [OUT_DIR]   (writes results/opening_prior.{md,json} and the checkpoint's
-# .policy.json; 20 min on 2 AVX2 cores, and about 10 more for the runs without the prior)
+# settings file; 20 min on 2 AVX2 cores, and about 10 more for the runs without the prior)
 set -euo pipefail
 out=${1:-runs/opening_prior}
 ckpt=results/checkpoints/default.weights.pt

@@ -139,11 +139,12 @@ class AgentFactory:
 
     def learned_switch(self):
         """The learned switch saved beside the checkpoint (``switch="learned"``), checked when read."""
-        from ..recovery.learned_switch import load_learned_switch, switch_path
+        from ..data.io import settings_path
+        from ..recovery.learned_switch import load_learned_switch
 
         model = load_learned_switch(self.options.checkpoint)
         if model is None:
-            raise DataError(str(switch_path(self.options.checkpoint)), None, "switch=learned, but no learned "
+            raise DataError(str(settings_path(self.options.checkpoint)), "switch", "switch=learned, but no learned "
                             "switch was saved beside the checkpoint (`stratxplore study switch` fits one)")
         return model
 

@@ -14,7 +14,7 @@ import torch
 
 from ..data.errors import DataError
 from ..data.fields import finite32
-from ..data.io import beside, read_beside, write_beside
+from ..data.io import read_beside, settings_path, write_beside
 from ..data.r2r import Episode
 from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
@@ -225,14 +225,9 @@ class NeuralPolicy:
         return [outputs.get(o.instr_id, PolicyOutput(np.zeros(0), np.zeros(0), True)) for o in observations]
 
 
-# The inference options chosen for a checkpoint on val_seen (``results/opening_prior/run.sh``) live beside it, as its
-# switch does (``default.recovery.json``): the committed planner runs with them unless told otherwise.
+# The inference options chosen for a checkpoint (``study prior``) live in its settings file (``default.settings.json``,
+# section ``policy``), as its switch does: the committed planner runs with them unless told otherwise.
 POLICY_FIELDS = ("opening_prior",)
-
-
-def policy_settings_path(checkpoint: str | os.PathLike) -> Path:
-    """``default.weights.pt`` -> ``default.policy.json`` in the same folder."""
-    return beside(checkpoint, "policy")
 
 
 def save_policy_settings(checkpoint: str | os.PathLike, opening_prior: float, **provenance) -> Path:
@@ -247,10 +242,10 @@ def load_policy_settings(checkpoint: str | os.PathLike | None) -> dict:
     settings = read_beside(checkpoint, "policy")
     unknown = set(settings) - set(POLICY_FIELDS)
     if unknown:
-        raise DataError(str(policy_settings_path(checkpoint)), "policy", f"unknown inference options "
+        raise DataError(str(settings_path(checkpoint)), "policy", f"unknown inference options "
                         f"{sorted(unknown)} (known: {', '.join(POLICY_FIELDS)})")
     try:
         NeuralPolicy.check_opening_prior(settings.get("opening_prior", 0.0))
     except ValueError as err:
-        raise DataError(str(policy_settings_path(checkpoint)), "policy", str(err)) from None
+        raise DataError(str(settings_path(checkpoint)), "policy", str(err)) from None
     return settings

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..data.errors import DataError
 from ..data.fields import coerce
-from ..data.io import beside, read_beside, write_beside
+from ..data.io import read_beside, settings_path, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -108,18 +108,13 @@ class RecoveryAgent:
         return actions
 
 
-# The switch settings chosen for a checkpoint live beside it (``study calibrate``; ``study switch`` for the learned
-# one, whose model is ``default.switch.json``), as RecoveryConfig fields and, for what it does once relocated,
-# RelocationConfig's with their prefix (``relocated_``): those are chosen on kidnaps (results/kidnap_relocated_sweep/,
-# kidnap_return_sweep/, kidnap_return_gate/), not by the calibration.
+# The switch settings chosen for a checkpoint live in its settings file, section ``recovery`` (``study calibrate``;
+# ``study switch`` for the learned one, whose model is the section ``switch``), as RecoveryConfig fields and, for
+# what it does once relocated, RelocationConfig's with their prefix (``relocated_``): those are chosen on kidnaps
+# (results/kidnap_relocated_sweep/, kidnap_return_sweep/, kidnap_return_gate/), not by the calibration.
 CONFIG_FIELDS = ("switch", "confidence_threshold", "gain_threshold", "switch_candidates", "max_explorations",
                  "cooldown", "free_routes", "frontier_choice", "frontier_weights", "stop_threshold")
 SWITCH_FIELDS = (*CONFIG_FIELDS, *RELOCATED_FIELDS)
-
-
-def recovery_settings_path(checkpoint: str | os.PathLike) -> Path:
-    """``default.weights.pt`` -> ``default.recovery.json`` in the same folder."""
-    return beside(checkpoint, "recovery")
 
 
 def switch_settings(config: RecoveryConfig, relocation: RelocationConfig) -> dict:
@@ -157,12 +152,12 @@ def load_recovery_settings(checkpoint: str | os.PathLike | None) -> dict:
     settings = read_beside(checkpoint, "recovery")
     unknown = set(settings) - {f.name for f in fields(RecoveryConfig)} - set(RELOCATED_FIELDS)
     if unknown:
-        raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
+        raise DataError(str(settings_path(checkpoint)), "recovery",
                         f"unknown RecoveryConfig fields {sorted(unknown)}")
     try:
         own, _ = split_settings(settings)  # the RelocationConfig checks its own
         replace(RecoveryConfig(), **own)  # validated as a config would be
     except (ValueError, TypeError) as err:
-        raise DataError(str(recovery_settings_path(checkpoint)), "recovery",
+        raise DataError(str(settings_path(checkpoint)), "recovery",
                         f"not a recovery settings file ({err})") from None
     return settings

@@ -13,7 +13,7 @@ from ..agents.factory import AGENTS as COMPARED
 from ..agents.factory import NEEDS_CHECKPOINT, AgentFactory
 from ..data.check import check_data
 from ..data.errors import DataError
-from ..data.io import exclusive
+from ..data.io import exclusive, settings_path
 from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--force", action="store_true", help="start over in a folder that already holds a run "
                                                             "(its checkpoints are removed)")
         p.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
-                       help="override config fields, e.g. epochs=2 model.hidden=128")
+                       help="override config fields, e.g. optim.epochs=2 model.hidden=128")
         p.add_argument("--init", type=readable_file, help="start from this checkpoint's weights (e.g. pre-training's)")
         p.add_argument("--released-variant", action="store_true",
                        help="the authors' released code's training targets: the softmax confidence target and the "
@@ -392,7 +392,7 @@ def _factory(args, source, graphs) -> AgentFactory:
 def _train_config(args):
     from ..train.config import load_config, with_overrides
 
-    released = ["confidence_target=softmax", "deviation_labels=swapped"] if args.released_variant else []
+    released = ["loss.confidence_target=softmax", "loss.deviation_labels=swapped"] if args.released_variant else []
     return with_overrides(load_config(args.config), released + args.set)
 
 
@@ -463,14 +463,14 @@ def _run(args) -> int:
     write_json_atomic(args.out, trajectories)
     print(f"wrote {len(trajectories)} trajectories to {args.out}")
     from ..agents.base import Wrapper
-    from ..agents.neural import NeuralPolicy, policy_settings_path
+    from ..agents.neural import NeuralPolicy
     from ..agents.recovery_agent import RecoveryAgent
 
     policy = agent.policy if isinstance(agent, Wrapper) else None
     if isinstance(policy, NeuralPolicy):  # a planner: say which prior it ran with, as the switch's settings below
         beta = policy.opening_prior
         saved = "opening_prior" not in dict(args.planner) and beta
-        print(f"planner: opening prior {float(beta)}" + (f" (saved in {policy_settings_path(args.checkpoint)})"
+        print(f"planner: opening prior {float(beta)}" + (f" (saved in {settings_path(args.checkpoint)})"
                                                          if saved else ""))
     if isinstance(agent, RecoveryAgent):
         config, logs = agent.config, agent.logs

@@ -159,39 +159,81 @@ def remove_stale_temp_files(folder: str | os.PathLike) -> list[Path]:
     return stale
 
 
-def beside(checkpoint: str | os.PathLike, kind: str) -> Path:
-    """The settings of ``kind`` chosen for a checkpoint, a JSON file in its folder: ``default.weights.pt`` ->
-    ``default.{kind}.json`` (``recovery``: the switch; ``policy``: the planner's inference options)."""
+# What is chosen for a checkpoint after training, one section each of the file beside it: the planner's inference
+# options (``policy``), the recovery switch (``recovery``) and the learned switch's model (``switch``).
+SECTIONS = ("policy", "recovery", "switch")
+
+
+def settings_path(checkpoint: str | os.PathLike) -> Path:
+    """The settings file of a checkpoint, in its folder: ``default.weights.pt`` -> ``default.settings.json``."""
+    return legacy_settings_path(checkpoint, "settings")
+
+
+def legacy_settings_path(checkpoint: str | os.PathLike, kind: str) -> Path:
+    """Where a checkpoint from before the one settings file kept section ``kind``: ``default.recovery.json``."""
     checkpoint = Path(checkpoint)
-    stem = checkpoint.name.removesuffix(".pt").removesuffix(".weights")
-    return checkpoint.with_name(f"{stem}.{kind}.json")
+    return checkpoint.with_name(f"{checkpoint.name.removesuffix('.pt').removesuffix('.weights')}.{kind}.json")
+
+
+def read_settings(checkpoint: str | os.PathLike | None) -> dict:
+    """Every section saved beside ``checkpoint`` ({} when none), each ``{"settings": {...}, how it was chosen}``.
+    A checkpoint from before the one file has a file per section (``default.recovery.json``), read as its
+    section. A file that is not such an object is a DataError naming it and the section."""
+    if checkpoint is None:
+        return {}
+    path = settings_path(checkpoint)
+    if path.is_file():
+        payload = _json_object(path, None)
+        for kind, section in payload.items():
+            if kind not in SECTIONS:
+                raise DataError(str(path), kind, f"not a section of a settings file (those are: {', '.join(SECTIONS)})")
+            if not isinstance(section, dict) or not isinstance(section.get("settings"), dict):
+                raise DataError(str(path), kind, "a section is an object with its settings (an object) and how they "
+                                "were chosen")
+        return payload
+    legacy = {}
+    for kind in SECTIONS:
+        old = legacy_settings_path(checkpoint, kind)
+        if old.is_file():
+            payload = _json_object(old, kind)
+            if not isinstance(payload.get(kind), dict):
+                raise DataError(str(old), kind, f"not a {kind} settings file ({kind!r} holds no object)")
+            legacy[kind] = {"settings": payload.pop(kind), **payload}
+    return legacy
+
+
+def _json_object(path: Path, record: str | None) -> dict:
+    try:
+        payload = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise DataError(str(path), record, f"not a settings file ({type(err).__name__}: {err})") from None
+    if not isinstance(payload, dict):
+        raise DataError(str(path), record, "not a settings file (a JSON object)")
+    return payload
 
 
 def write_beside(checkpoint: str | os.PathLike, kind: str, settings: dict, **provenance) -> Path:
-    """``settings`` of ``kind`` chosen for ``checkpoint``, written beside it (atomically) with how they were chosen."""
-    return write_json_atomic(beside(checkpoint, kind), {kind: settings, **provenance}, indent=2)
+    """``settings`` of section ``kind`` chosen for ``checkpoint``, with how they were chosen, written into its
+    settings file (atomically, the other sections kept; a checkpoint's older per-section files become the one)."""
+    if kind not in SECTIONS:
+        raise ValueError(f"unknown settings section {kind!r} (known: {', '.join(SECTIONS)})")
+    path = settings_path(checkpoint)
+    with exclusive(path, wait=True):
+        payload = {**read_settings(checkpoint), kind: {"settings": settings, **provenance}}
+        write_json_atomic(path, {k: payload[k] for k in SECTIONS if k in payload}, indent=2)
+        for old in SECTIONS:
+            legacy_settings_path(checkpoint, old).unlink(missing_ok=True)
+    return path
 
 
 def read_beside(checkpoint: str | os.PathLike | None, kind: str) -> dict:
-    """The settings of ``kind`` saved beside ``checkpoint`` by ``write_beside`` ({} when there are none). A file
-    that holds no such object is a DataError naming it; what the fields may be is the caller's to check."""
-    path = None if checkpoint is None else beside(checkpoint, kind)
-    if path is None or not path.is_file():
-        return {}
-    try:
-        settings = json.loads(path.read_text())[kind]
-        if not isinstance(settings, dict):
-            raise TypeError(f"{kind!r} holds a {type(settings).__name__}, not an object")
-    except (ValueError, KeyError, TypeError) as err:
-        raise DataError(str(path), kind, f"not a {kind} settings file ({type(err).__name__}: {err})") from None
-    return settings
+    """The settings of section ``kind`` saved beside ``checkpoint`` ({} when there are none); what the fields may
+    be is the caller's to check."""
+    return read_settings(checkpoint).get(kind, {}).get("settings", {})
 
 
-def read_provenance(path: str | os.PathLike) -> dict:
-    """What a settings file written by ``write_beside`` says besides its settings (how they were chosen); {} for a
-    file that is not there or holds no object."""
-    try:
-        payload = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return {}
-    return payload if isinstance(payload, dict) else {}
+def read_provenance(checkpoint: str | os.PathLike | None, kind: str) -> dict:
+    """How the settings of section ``kind`` were chosen (the section less its settings; {} when none)."""
+    return {k: v for k, v in read_settings(checkpoint).get(kind, {}).items() if k != "settings"}
+
+

@@ -63,29 +63,35 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: bool = Fal
         chosen = base if base.switch == "learned" else r(base, switch="learned")
         rows += [Ablation(f"learned switch (gain above {chosen.gain_threshold:g})", "switch", chosen),
                  Ablation("learned switch and ideal frontier", "choice", chosen, ideal_frontier=True)]
-    rows += [Ablation(f"without {SYMBOLS[s]}", "scores", r(base, dropped_scores=(s,))) for s in SCORES]
+    rows += [Ablation(f"without {SYMBOLS[s]}", "scores", scored(base, dropped=(s,))) for s in SCORES]
     rows += [Ablation("random frontier", "choice", r(base, frontier_choice="random")),
              Ablation("nearest frontier", "choice", r(base, frontier_choice="nearest")),
              *([Ablation("the planner's frontier (its scores over the map now)", "choice",
                          r(base, frontier_choice="planner"))] if whole_map else []),
              Ablation("ideal frontier (closest to the goal)", "choice", base, ideal_frontier=True),
              Ablation("ground-truth confidence and ideal frontier", "choice", truth, True, True)]
-    rows += [Ablation(f"gamma {g}", "gamma", r(base, gamma=g)) for g in (0.0, 0.05, 0.1, 0.2, 0.5)]
-    rows += [Ablation(f"novelty gate {g}", "novelty gate", r(base, novelty_gate=g)) for g in (1.25, 1.5, 2.0, 3.0)]
-    rows += [Ablation(f"S_act gate {g}", "S_act gate", r(base, alignment_min_action=g)) for g in (0.1, 0.3, 0.5)]
+    rows += [Ablation(f"gamma {g}", "gamma", scored(base, gamma=g)) for g in (0.0, 0.05, 0.1, 0.2, 0.5)]
+    rows += [Ablation(f"novelty gate {g}", "novelty gate", scored(base, novelty_gate=g)) for g in (1.25, 1.5, 2.0, 3.0)]
+    rows += [Ablation(f"S_act gate {g}", "S_act gate", scored(base, alignment_min_action=g)) for g in (0.1, 0.3, 0.5)]
     rows += [Ablation(f"cap {c}", "cap", r(base, max_explorations=c)) for c in (1, 2, None)]
     rows += [Ablation("reads unvisited candidates only", "switch options", r(base, switch_candidates="unvisited")),
              Ablation("cooldown 2", "switch options", r(base, cooldown=2)),
              Ablation("free routes", "switch options", r(base, free_routes=True)),
              Ablation("free routes, cap 1", "switch options", r(base, free_routes=True, max_explorations=1))]
-    rows += [Ablation("unit vectors in S_align", "score options", r(base, alignment_vectors="unit")),
-             Ablation("DTW over the warping path", "score options", r(base, dtw_denominator="warping_path")),
-             Ablation("S_novel against the current viewpoint", "score options", r(base, novelty_reference="current"))]
+    rows += [Ablation("unit vectors in S_align", "score options", scored(base, alignment_vectors="unit")),
+             Ablation("DTW over the warping path", "score options", scored(base, dtw_denominator="warping_path")),
+             Ablation("S_novel against the current viewpoint", "score options",
+                      scored(base, novelty_reference="current"))]
     switch = {name: getattr(base, name) for name in CONFIG_FIELDS}
     rows += [Ablation("paper", "variant", base),
              Ablation("released code", "variant", RecoveryConfig.released(**switch))]
     return rows
 
+
+
+def scored(config: RecoveryConfig, **changes) -> RecoveryConfig:
+    """``config`` with its frontier scores changed."""
+    return replace(config, scores=replace(config.scores, **changes))
 
 class TrueConfidence:
     """``policy`` with its S_conf replaced by the truth: 1 for a candidate within 3 m of the reference path not yet

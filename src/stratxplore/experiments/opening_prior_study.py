@@ -1,8 +1,8 @@
 """The opening prior's BETA (``agents/compass.py``; not the paper's) chosen for a checkpoint: at the first step each
 candidate's probability is multiplied by exp(BETA cos(its heading - the heading the instruction's opening names)).
 BETA is chosen on the selection split by first-step accuracy of the teacher-forced rollout (the first of equals,
-so the smallest), val_unseen is reported, and the choice is saved beside the checkpoint (``.policy.json``), where
-every command that runs the planner reads it."""
+so the smallest), val_unseen is reported, and the choice is saved in the checkpoint's settings file (section
+``policy``), where every command that runs the planner reads it."""
 
 from collections.abc import Mapping, Sequence
 

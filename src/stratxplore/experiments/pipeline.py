@@ -38,10 +38,11 @@ from ..agents.factory import AgentOptions
 from ..agents.recovery_agent import SWITCH_FIELDS, switch_value
 from ..data.errors import DataError
 from ..data.fields import check_fields
-from ..data.io import atomic_write, write_json_atomic
+from ..data.io import SECTIONS, atomic_write, legacy_settings_path, read_settings, settings_path, write_json_atomic
 from ..data.source import DataSource
 from ..env.graph import GraphStore
 from ..train.config import TrainConfig, config_differences, from_dict, load_config, to_dict, with_overrides
+from . import studies  # noqa: F401  (every study registers itself in STUDIES as it is imported)
 from .study import STUDIES, Study, run_study
 
 VERSION = 1
@@ -49,7 +50,6 @@ TOP_KEYS = {"version", "checkpoint", "stages", "publish", "table", "description"
 TRAIN_KEYS = {"name", "train", "pretrain", "set", "init", "init_weights", "description"}
 STUDY_KEYS = {"name", "study", "planner", "options", "switch", "description"}
 WEIGHTS = "best.weights.pt"
-SETTINGS = ("policy", "recovery", "switch")  # the files studies save beside a checkpoint: NAME.<kind>.json
 DONE = "done.json"
 
 
@@ -232,7 +232,7 @@ def stage_table(pipeline: Pipeline, out: Path, record: dict) -> dict:
         if not isinstance(stage, TrainStage) or stage.pretrain:  # pre-training validates nothing
             continue
         metrics = read_state(out / stage.name / WEIGHTS).get("metrics", {})
-        splits = [s for s in stage.config.val_splits if f"{s}_sr" in metrics]
+        splits = [s for s in stage.config.validation.splits if f"{s}_sr" in metrics]
         figures = {f"{s}_{k}": round(metrics[f"{s}_{k}"], 2) for s in splits for k in ("sr", "spl", "ndtw")}
         rows.append({"stage": stage.name, "start": stage.init or stage.init_weights,
                      "selection": selection_split(stage.config),
@@ -306,27 +306,20 @@ def stage_weights(folder: Path) -> Path:
 
 
 def publish_checkpoint(stage: Path, checkpoint: Path) -> list[Path]:
-    """A stage's best weights as ``checkpoint``, its configuration beside it as NAME.yaml and every setting a study
-    saved beside the weights as NAME.<kind>.json; a setting of the checkpoint that the stage has none of is removed,
-    so no old choice is read with new weights. Each file is written whole (a temporary file, then renamed)."""
+    """A stage's best weights as ``checkpoint``, its configuration beside it as NAME.yaml and the settings its
+    studies chose as NAME.settings.json; settings the stage has none of are removed, so no old choice is read with
+    new weights. Each file is written whole (a temporary file, then renamed)."""
     name = checkpoint.name.removesuffix(".weights.pt")
     checkpoint.parent.mkdir(parents=True, exist_ok=True)
-    pairs = [(stage / WEIGHTS, checkpoint), (stage / "config.yaml", checkpoint.parent / f"{name}.yaml")]
-    pairs += [(stage / f"best.{kind}.json", checkpoint.parent / f"{name}.{kind}.json") for kind in SETTINGS]
-    renamed = {src.name: dst.name for src, dst in pairs}
     written = []
-    for src, dst in pairs:
-        if not src.exists():
-            dst.unlink(missing_ok=True)
-            continue
-        if src.suffix == ".json":  # the settings name one another (the recovery settings name the switch file)
-            text = src.read_text()
-            for old, new in renamed.items():
-                text = text.replace(f'"{old}"', f'"{new}"')
-            atomic_write(dst, lambda f, text=text: f.write(text))
-        else:
-            atomic_write(dst, lambda f, src=src: _copy(src, f), binary=True)
+    for src, dst in ((stage / WEIGHTS, checkpoint), (stage / "config.yaml", checkpoint.parent / f"{name}.yaml")):
+        atomic_write(dst, lambda f, src=src: _copy(src, f), binary=True)
         written.append(dst)
+    settings = read_settings(stage / WEIGHTS)
+    for old in (*(legacy_settings_path(checkpoint, kind) for kind in SECTIONS), settings_path(checkpoint)):
+        old.unlink(missing_ok=True)  # the per-section files of before the one file too
+    if settings:
+        written.append(write_json_atomic(settings_path(checkpoint), settings, indent=2))
     return written
 
 
@@ -344,9 +337,10 @@ def describe(pipeline: Pipeline) -> str:
         if isinstance(s, TrainStage):
             c = s.config
             start = s.init or s.init_weights
-            what = (f"pretrain {', '.join(t for t, w in c.pretrain_tasks.items() if w)}, {c.pretrain_steps} steps"
-                    if s.pretrain else f"train {c.dataset} {c.recipe} ({c.teacher} teacher), {c.epochs} epoch(s)")
-            lines.append(f"  {s.name}: {what}, lr {c.lr}" + (f", from {start}" if start else ", from scratch"))
+            what = (f"pretrain {', '.join(t for t, w in c.pretrain.tasks.items() if w)}, {c.pretrain.steps} steps"
+                    if s.pretrain else f"train {c.dataset} {c.rollout.recipe} ({c.rollout.teacher} teacher), "
+                    f"{c.optim.epochs} epoch(s)")
+            lines.append(f"  {s.name}: {what}, lr {c.optim.lr}" + (f", from {start}" if start else ", from scratch"))
         else:
             lines.append(f"  {s.name}: study {s.study.name} of {s.planner}'s planner")
     return "\n".join(lines)

@@ -501,7 +501,6 @@ class SwitchStudy(Study):
 
         from ..agents.recovery_agent import (
             load_recovery_settings,
-            recovery_settings_path,
             save_recovery_settings,
             split_settings,
         )
@@ -562,10 +561,10 @@ class SwitchStudy(Study):
             settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
                                max_explorations=switch.max_explorations)
             # The settings after a relocation stay as they were chosen, and the file keeps saying how.
-            kept = {k: v for k, v in read_provenance(recovery_settings_path(self.agents.checkpoint)).items()
+            kept = {k: v for k, v in read_provenance(self.agents.checkpoint, "recovery").items()
                     if k == "relocated_chosen_on"}
             save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on=self.selection,
-                                   by=result["by"], learned_switch=str(saved.name), **kept)
+                                   by=result["by"], **kept)
             print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
         return result
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .action_memory import ActionMemory
-from .config import RecoveryConfig
+from .config import ScoreConfig
 from .scene_memory import SceneObjectMemory
 from .scores import (
     alignment_score,
@@ -58,7 +58,7 @@ class FrontierSelection:
 
 
 def select_frontier(memory: ActionMemory, scene: SceneObjectMemory, entities: np.ndarray, t: int, start: str,
-                    current: str, config: RecoveryConfig = RecoveryConfig(),
+                    current: str, config: ScoreConfig = ScoreConfig(),
                     frontier_scores: Mapping[str, float] | None = None) -> FrontierSelection:
     """``entities``: (m, D) embeddings of the instruction's landmarks, in order (m may be 0); ``frontier_scores``:
     a whole-map planner's scores now (kept in ``FrontierScore.planner``)."""
@@ -83,7 +83,7 @@ def select_frontier(memory: ActionMemory, scene: SceneObjectMemory, entities: np
     else:
         aligned = action > config.alignment_min_action
     alignment = _alignments(memory, entities, start, candidates, knowledge, aligned, config)
-    dropped = set(config.dropped_scores)
+    dropped = set(config.dropped)
     kept_action = np.ones(len(action)) if "action" in dropped else action
     kept_recency = np.ones(len(recency)) if "recency" in dropped else recency
     kept_novelty = np.zeros(len(novelty)) if "novelty" in dropped else novelty

@@ -3,9 +3,10 @@ success over going on with the planner, read from ``switch_features.FEATURES``; 
 above ``RecoveryConfig.gain_threshold``.
 
 It is fit on forked episodes (``experiments.forks``: at the agent's own states, one fork explores, the other goes
-on) by gradient-boosted regression trees, and kept beside its checkpoint as JSON (``default.switch.json``): each tree
-as arrays of split feature, threshold, children and leaf value, evaluated here with numpy, so the recovery module
-needs no learning library. A linear model is the other kind the file may hold (the baseline it was measured against).
+on) by gradient-boosted regression trees, and kept in its checkpoint's settings file (``default.settings.json``,
+section ``switch``): each tree as arrays of split feature, threshold, children and leaf value, evaluated here with
+numpy, so the recovery module needs no learning library. A linear model is the other kind the file may hold (the
+baseline it was measured against).
 """
 
 import os
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data.errors import DataError
-from ..data.io import beside, read_beside, write_beside
+from ..data.io import read_beside, settings_path, write_beside
 from .switch_features import FEATURES
 
 
@@ -135,11 +136,6 @@ def _tree(t, name: str, fail) -> Tree:
     return Tree(ints["feature"], arrays["threshold"], ints["left"], ints["right"], arrays["value"])
 
 
-def switch_path(checkpoint: str | os.PathLike) -> Path:
-    """``default.weights.pt`` -> ``default.switch.json`` in the same folder."""
-    return beside(checkpoint, "switch")
-
-
 def save_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, **provenance) -> Path:
     """Write ``model`` beside ``checkpoint`` (atomically), with how it was fit."""
     return write_beside(checkpoint, "switch", model.to_json(), **provenance)
@@ -148,4 +144,4 @@ def save_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, **p
 def load_learned_switch(checkpoint: str | os.PathLike | None) -> LearnedSwitch | None:
     """The learned switch saved beside ``checkpoint`` (None when there is none), checked field by field."""
     payload = read_beside(checkpoint, "switch")
-    return LearnedSwitch.from_json(payload, str(switch_path(checkpoint))) if payload else None
+    return LearnedSwitch.from_json(payload, str(settings_path(checkpoint))) if payload else None

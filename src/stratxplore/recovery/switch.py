@@ -76,11 +76,11 @@ class RecoveryModule:
                  learned: LearnedSwitch | None = None, record: bool = False):
         if config.switch == "learned" and learned is None:
             raise ValueError("switch='learned' needs the learned switch (`stratxplore study switch` fits it and "
-                             "saves it beside the checkpoint as .switch.json)")
+                             "saves it in the checkpoint's settings file)")
         self.config, self.entities = config, np.asarray(entities, dtype=float).reshape(-1, dim)
         self.oracle, self.learned = oracle, learned
         self.memory = ActionMemory(dim)
-        self.scene = SceneObjectMemory(dim, config.novelty_gate, config.novelty_cap)
+        self.scene = SceneObjectMemory(dim, config.scores.novelty_gate, config.scores.novelty_cap)
         self.history = SwitchHistory(words=words, landmarks=len(self.entities))
         self.features: dict[int, np.ndarray] | None = {} if record else None
         self.t, self.start = 0, None
@@ -117,7 +117,7 @@ class RecoveryModule:
             decision = Decision(False, stop=True)
         elif fires and explore:
             selection = self._choose(select_frontier(self.memory, self.scene, self.entities, self.t, self.start,
-                                                     inp.node, self.config, inp.frontier_scores), inp, forced)
+                                                     inp.node, self.config.scores, inp.frontier_scores), inp, forced)
             # No frontier left: nothing to explore, the planner acts.
             decision = Decision(selection.target is not None, selection.path[1:], selection)
             if decision.explore:

@@ -340,19 +340,21 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
 
     The averages over agent-steps divide by the steps of every process, and gradients are averaged over the
     processes afterwards, so the update is the one of the whole batch in one process."""
-    kind, head_only = config.confidence_target, config.trainable == "confidence"
-    rollout = dict(max_steps=config.max_steps, variant=kind, d_max=config.d_max, teacher=config.teacher,
-                   buckets=config.forward_buckets, action=ActionLoss(config.first_step_weight, config.branch_weight))
+    kind, head_only = config.loss.confidence_target, config.optim.trainable == "confidence"
+    weights, augment = config.loss, config.augment
+    rollout = dict(max_steps=config.rollout.max_steps, variant=kind, d_max=weights.d_max,
+                   teacher=config.rollout.teacher, buckets=config.runtime.forward_buckets,
+                   action=ActionLoss(weights.first_step_weight, weights.branch_weight))
     parts = []
-    if config.recipe in ("teacher_forced", "duet"):
-        parts.append((teacher_forced(policy, episodes, graphs, batched=config.batched_forward, cache=cache,
-                                     mirror=mirrored(episodes, seed, config.mirror_prob),
-                                     blind=blind_starts(episodes, seed, config.first_view_dropout), **rollout), 1.0))
-    if config.recipe == "on_policy":
+    if config.rollout.recipe in ("teacher_forced", "duet"):
+        parts.append((teacher_forced(policy, episodes, graphs, batched=config.runtime.batched_forward, cache=cache,
+                                     mirror=mirrored(episodes, seed, augment.mirror_prob),
+                                     blind=blind_starts(episodes, seed, augment.first_view_dropout), **rollout), 1.0))
+    if config.rollout.recipe == "on_policy":
         parts.append((sampled(policy, episodes, graphs, seed=seed, greedy=True, head_only=head_only, **rollout), 1.0))
-    if config.recipe in ("duet", "on_policy"):
+    if config.rollout.recipe in ("duet", "on_policy"):
         parts.append((sampled(policy, episodes, graphs, seed=seed, head_only=head_only, **rollout),
-                      config.sample_weight))
+                      config.rollout.sample_weight))
     weighted_steps = torch.tensor([float(sum(w * p.steps for p, w in parts))])
     if world > 1:
         torch.distributed.all_reduce(weighted_steps)
@@ -360,7 +362,7 @@ def imitation_loss(policy: NeuralPolicy, episodes: Sequence[Episode], graphs: Ma
     ce = sum(w * p.ce for p, w in parts) / denominator
     conf = sum(w * p.conf for p, w in parts) / denominator
     # Only the confidence head learns under ``head_only``: the action loss has no gradient to give it.
-    loss = conf if head_only else config.loss_lambda * ce + (1 - config.loss_lambda) * conf
+    loss = conf if head_only else weights.action_weight * ce + (1 - weights.action_weight) * conf
     first = parts[0][0]
     stats = {"loss": loss.item(), "ce": ce.item(), "confidence_loss": conf.item(),
              "accuracy": first.correct / max(first.steps, 1), "steps": first.steps}

@@ -42,7 +42,7 @@ class Pretrainer(Trainer):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         vocab = self.observations.vocab
-        if self.model.config.mrc_classes not in (0, len(vocab.names)) and self.config.pretrain_tasks.get("mrc"):
+        if self.model.config.mrc_classes not in (0, len(vocab.names)) and self.config.pretrain.tasks.get("mrc"):
             raise ValueError(f"model.mrc_classes is {self.model.config.mrc_classes}, the object vocabulary has "
                              f"{len(vocab.names)} names")
         self.task_rng = random.Random(self.config.seed + 17 * (self.rank + 1))
@@ -54,28 +54,28 @@ class Pretrainer(Trainer):
         return {"task": python_rng(self.task_rng.getstate())}
 
     def total_steps(self) -> int:
-        return self.config.pretrain_steps
+        return self.config.pretrain.steps
 
     def train(self, max_batches: int | None = None) -> dict:
         cfg = self.config
-        tasks = [t for t, w in cfg.pretrain_tasks.items() if w > 0]
+        tasks = [t for t, w in cfg.pretrain.tasks.items() if w > 0]
         for task, head in (("mrc", self.model.mrc), ("og", self.model.og)):
             if task in tasks and head is None:
                 raise ValueError(f"pre-training task {task!r} needs its head: set model.mrc_classes / model.og_dim")
         unknown = set(tasks) - {"mlm", "sap", "mrc", "dp", "og"}
         if unknown:
             raise ValueError(f"unknown pre-training tasks {sorted(unknown)}")
-        weights = [cfg.pretrain_tasks[t] for t in tasks]
+        weights = [cfg.pretrain.tasks[t] for t in tasks]
         self.state.setdefault("losses", {t: [] for t in tasks})
-        bar = tqdm(total=cfg.pretrain_steps, initial=self.state["step"], desc="pretrain", unit="batch",
+        bar = tqdm(total=cfg.pretrain.steps, initial=self.state["step"], desc="pretrain", unit="batch",
                    disable=not self.progress or self.rank != 0)
         done = 0
         order = self.epoch_order(0)
-        while self.state["step"] < cfg.pretrain_steps and (max_batches is None or done < max_batches):
+        while self.state["step"] < cfg.pretrain.steps and (max_batches is None or done < max_batches):
             step = self.state["step"]
             task = self.task_rng.choices(tasks, weights)[0]
-            start = (step * cfg.batch_size * self.world) % max(1, len(order) - cfg.batch_size * self.world)
-            shard = order[start:start + cfg.batch_size * self.world][self.rank::self.world]
+            start = (step * cfg.optim.batch_size * self.world) % max(1, len(order) - cfg.optim.batch_size * self.world)
+            shard = order[start:start + cfg.optim.batch_size * self.world][self.rank::self.world]
             self.model.train()
             loss = getattr(self, f"_{task}")(shard)
             self.update(loss)
@@ -86,7 +86,7 @@ class Pretrainer(Trainer):
             bar.set_postfix(task=task, loss=f"{loss.item():.3f}")
             if self.rank == 0 and self.writer is not None:
                 self.writer.add_scalar(f"pretrain/{task}", loss.item(), self.state["step"])
-            if self.state["step"] % cfg.checkpoint_every == 0:
+            if self.state["step"] % cfg.runtime.checkpoint_every == 0:
                 self.save("last.pt")
         bar.close()
         self.save("last.pt")
@@ -171,7 +171,7 @@ class Pretrainer(Trainer):
 
     def _dp(self, episodes):
         routes, labels = [], []
-        swapped = self.config.deviation_labels == "swapped"
+        swapped = self.config.loss.deviation_labels == "swapped"
         for ep in episodes:
             g = self.graphs[ep.scan]
             path = [g.node(v) for v in ep.path]
@@ -195,8 +195,8 @@ class Pretrainer(Trainer):
         refs = {ep.instr_id: [self.graphs[ep.scan].node(v) for v in ep.path] for ep in episodes}
         walked = {o.instr_id: set(r) for o, r in zip(obs, routes)}
         conf_target = confidence_labels(obs, self.graphs, refs, walked, batch["cand_mask"].shape[1],
-                                        self.config.confidence_target, self.config.d_max)
-        return deviation + confidence_loss(out, batch, conf_target, self.config.confidence_target) / len(obs)
+                                        self.config.loss.confidence_target, self.config.loss.d_max)
+        return deviation + confidence_loss(out, batch, conf_target, self.config.loss.confidence_target) / len(obs)
 
     def _og(self, episodes):
         if not hasattr(self, "_reverie"):

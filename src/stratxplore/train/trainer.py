@@ -70,7 +70,7 @@ def rank_state_path(checkpoint: Path, rank: int, step: int) -> Path:
 def make_optimizer(params, config: TrainConfig) -> torch.optim.Optimizer:
     """AdamW, fused: one kernel for all parameters, 3 to 4 times faster a step than the per-tensor loop for the
     default planner on 2 cores (``benchmarks/bench_optimizer.py``)."""
-    return torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay, fused=True)
+    return torch.optim.AdamW(params, lr=config.optim.lr, weight_decay=config.optim.weight_decay, fused=True)
 
 
 def available_cores() -> int:
@@ -106,15 +106,15 @@ def selection_score(metrics: dict, split: str) -> float:
 
 
 def lr_factor(config: TrainConfig, step: int, total_steps: int) -> float:
-    """The learning rate at optimisation step ``step`` of a run of ``total_steps``, as a fraction of ``config.lr``:
-    a linear warm-up, then constant or a linear or cosine decay to ``lr_min`` at the last step."""
-    warmup = max(1, config.warmup_steps)
-    if step < warmup or config.lr_schedule == "constant":
+    """The learning rate at optimisation step ``step`` of a run of ``total_steps``, as a fraction of
+    ``config.optim.lr``: a linear warm-up, then constant or a linear or cosine decay to ``lr_min`` at the last step."""
+    warmup = max(1, config.optim.warmup_steps)
+    if step < warmup or config.optim.lr_schedule == "constant":
         return min(1.0, (step + 1) / warmup)
     total = max(total_steps, warmup + 1)
     progress = min(1.0, (step - warmup) / (total - warmup))
-    decay = 1 - progress if config.lr_schedule == "linear" else 0.5 * (1 + math.cos(math.pi * progress))
-    return config.lr_min + (1 - config.lr_min) * decay
+    decay = 1 - progress if config.optim.lr_schedule == "linear" else 0.5 * (1 + math.cos(math.pi * progress))
+    return config.optim.lr_min + (1 - config.optim.lr_min) * decay
 
 
 def fast_bfloat16(device: torch.device) -> bool:
@@ -183,16 +183,16 @@ class Trainer:
         checkpoint (e.g. pre-training's) whose matching weights start this run."""
         self.config, self.out, self.progress = config, Path(out), progress
         self.rank, self.world = distributed()
-        self.device = resolve_device(config.device)
+        self.device = resolve_device(config.runtime.device)
         resuming = (prepare_run_folder(self.out, resume, force) if self.rank == 0
                     else resume and (self.out / "last.pt").is_file())
         seed_everything(config.seed + self.rank)
         self.source = source or DataSource.resolve()
         self.graphs = GraphStore(self.source)
         self.observations = observations or make_views(config, self.source)
-        torch.set_num_threads(config.threads or available_cores())
+        torch.set_num_threads(config.runtime.threads or available_cores())
         self.model = StratXplorePlanner(config.model).to(self.device)
-        if config.trainable == "confidence":
+        if config.optim.trainable == "confidence":
             for name, p in self.model.named_parameters():
                 p.requires_grad_(name.startswith("confidence."))
         trainable = [p for p in self.model.parameters() if p.requires_grad]
@@ -204,16 +204,16 @@ class Trainer:
         self.policy = NeuralPolicy(self.model, views, self.graphs, context=self.context,
                                    coverage=config.features is None)
         self.episodes = load_task(config.dataset, config.train_split, self.source, self.graphs)
-        if config.augment is not None:
-            self.episodes += augmented_episodes(config.augment, self.graphs)
+        if config.augment.paths is not None:
+            self.episodes += augmented_episodes(config.augment.paths, self.graphs)
         # The learning-rate schedule is fixed by the run's length when it starts (and saved with it).
         self.state = {"epoch": 0, "batch": 0, "step": 0, "best": -1.0, "history": [],
                       "total_steps": self.total_steps()}
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer, self.lr_factor)
-        self.bf16 = fast_bfloat16(self.device) if config.bf16 is None else config.bf16
-        self.teacher_cache = TeacherCache(config.teacher_cache_mb) if config.teacher_cache_mb else None
+        self.bf16 = fast_bfloat16(self.device) if config.runtime.bf16 is None else config.runtime.bf16
+        self.teacher_cache = TeacherCache(config.runtime.teacher_cache_mb) if config.runtime.teacher_cache_mb else None
         self.text_cache, self.resumed_own_rng = None, {}
-        if config.text_cache and self.model.text.frozen:
+        if config.runtime.text_cache and self.model.text.frozen:
             from ..features.build import cache_root
 
             self.text_cache = cache_root() / "text" / f"{config.model.text}_frozen.npz"
@@ -234,10 +234,10 @@ class Trainer:
 
     def batches_per_epoch(self) -> int:
         n = min(len(self.episodes), self.config.train_episodes or len(self.episodes))
-        return n // (self.config.batch_size * self.world)
+        return n // (self.config.optim.batch_size * self.world)
 
     def total_steps(self) -> int:
-        return self.config.epochs * self.batches_per_epoch()
+        return self.config.optim.epochs * self.batches_per_epoch()
 
     def lr_factor(self, step: int) -> float:
         return lr_factor(self.config, step, self.state["total_steps"])
@@ -283,12 +283,13 @@ class Trainer:
         return order[: self.config.train_episodes] if self.config.train_episodes else order
 
     def train(self, max_batches: int | None = None) -> dict:
-        """Train to ``config.epochs`` (or stop after ``max_batches`` more batches, for tests); returns the state."""
+        """Train to ``config.optim.epochs`` (or stop after ``max_batches`` more batches, for tests); returns the
+        state."""
         cfg, done_now = self.config, 0
-        while self.state["epoch"] < cfg.epochs:
+        while self.state["epoch"] < cfg.optim.epochs:
             epoch = self.state["epoch"]
             order = self.epoch_order(epoch)
-            per_batch = cfg.batch_size * self.world
+            per_batch = cfg.optim.batch_size * self.world
             n_batches = len(order) // per_batch
             bar = tqdm(total=n_batches, initial=self.state["batch"], desc=f"epoch {epoch}", unit="batch",
                        disable=not self.progress or self.rank != 0)
@@ -304,20 +305,20 @@ class Trainer:
                 done_now += 1
                 bar.update(1)
                 bar.set_postfix(loss=f"{stats['loss']:.3f}", acc=f"{stats['accuracy']:.2f}")
-                if self.rank == 0 and self.state["step"] % cfg.log_every == 0:
+                if self.rank == 0 and self.state["step"] % cfg.runtime.log_every == 0:
                     for k, v in stats.items():
                         self.writer.add_scalar(f"train/{k}", v, self.state["step"])
                     self.writer.add_scalar("train/lr", self.scheduler.get_last_lr()[0], self.state["step"])
-                if self.state["step"] % cfg.checkpoint_every == 0:
+                if self.state["step"] % cfg.runtime.checkpoint_every == 0:
                     self.save("last.pt")
             bar.close()
-            metrics = self.validate(final=epoch == cfg.epochs - 1)
+            metrics = self.validate(final=epoch == cfg.optim.epochs - 1)
             self.state["epoch"] += 1
             self.state["batch"] = 0
             self.state["history"].append({"epoch": epoch, **metrics})
             # The best checkpoint is chosen on the selection split (SR + SPL): val_unseen is what it is reported on.
             score = selection_score(metrics, selection_split(cfg))
-            improved = score > self.state["best"] or cfg.trainable == "confidence"
+            improved = score > self.state["best"] or cfg.optim.trainable == "confidence"
             if improved:  # before last.pt is written: a resumed run must know the best so far
                 self.state["best"] = score
             self.save("last.pt")
@@ -330,7 +331,7 @@ class Trainer:
 
     def train_step(self, episodes) -> dict:
         self.model.train()
-        if self.config.trainable == "confidence":  # the frozen planner acts as it will when deployed
+        if self.config.optim.trainable == "confidence":  # the frozen planner acts as it will when deployed
             self.model.eval()
             self.model.confidence.train()
         with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=self.bf16):
@@ -355,13 +356,13 @@ class Trainer:
         if self.rank != 0:
             return {}
         metrics, cfg = {}, self.config
-        for split in cfg.val_splits:
+        for split in cfg.validation.splits:
             episodes = load_task(cfg.dataset, split, self.source, self.graphs)
-            subset = fixed_sample(episodes, cfg.val_episodes)
-            run = episodes if final and cfg.val_full_at_end else subset
+            subset = fixed_sample(episodes, cfg.validation.episodes)
+            run = episodes if final and cfg.validation.full_at_end else subset
             agent = PolicyAgent(NeuralPolicy(self.model, self.policy.views, self.graphs, context=self.context,
                                              coverage=self.policy.coverage))
-            trajectories = run_agent(agent, run, self.graphs, max_steps=cfg.max_steps, progress=self.progress)
+            trajectories = run_agent(agent, run, self.graphs, max_steps=cfg.rollout.max_steps, progress=self.progress)
             summary = evaluate(trajectories, run, self.graphs).summary
             for k in ("sr", "spl", "ne", "tl", "ndtw", "cls"):
                 metrics[f"{split}_{k}"] = summary[k]
