@@ -16,7 +16,10 @@ from stratxplore.data.io import read_settings, settings_path, write_json_atomic
 from stratxplore.data.r2r import Episode
 from stratxplore.eval.runner import run_agent
 from stratxplore.experiments.forks import ForkConfig, collect_forks, perturbation
+from stratxplore.experiments.switch_fit import fork_frontier_decisions, frontier_pick_rates
 from stratxplore.recovery import RecoveryConfig, RecoveryModule
+from stratxplore.recovery.config import LEARNED_FEATURES
+from stratxplore.recovery.frontier_scorer import fit_frontier_weights
 from stratxplore.recovery.learned_switch import (
     LearnedSwitch,
     Tree,
@@ -88,6 +91,35 @@ def test_the_forks_round_trip_through_their_file(branch, tmp_path):
     forks.save(tmp_path / "forks.npz")
     back = type(forks).load(tmp_path / "forks.npz")
     assert all(np.array_equal(getattr(back, k), getattr(forks, k)) for k in forks.__dataclass_fields__)
+
+
+def test_forks_to_the_top_frontiers_label_the_frontier_whose_fork_ended_best():
+    """A star: from v0 the planner turns to v3 and walks on to v4; at v3 the frontiers v1 (toward the goal v2) and
+    v5 (a dead end where it stops) are both 4 m away. The fork to v1 ends at the goal, the one to v5 does not."""
+    graph = make_graph([(0, 0, 0), (2, 0, 0), (4, 0, 0), (-2, 0, 0), (-4, 0, 0), (0, 2, 0)],
+                       [(0, 1), (1, 2), (0, 3), (3, 4), (0, 5)])
+    ep = Episode("toy_0", "toy", 0, ("v0", "v1", "v2"), 0.0, "walk to the end")
+    forks = collect_forks(WrongBranch(), NoObjects(), [ep], {"toy": graph}, ForkConfig(perturb=0.0, ranks=2),
+                          progress=False)
+    decisions, ids = fork_frontier_decisions(forks)
+    assert len(decisions) == 1 and ids.tolist() == ["toy_0"]  # one state (v3) with two frontiers explored
+    x, best = decisions[0]
+    at_v3 = forks.select(forks.explored & (forks.step == 1))
+    assert sorted(at_v3.rank.tolist()) == [0, 1] and at_v3.explore_success.sum() == 1
+    assert at_v3.explore_success[at_v3.rank == best].tolist() == [1.0]
+    assert x.shape == (2, len(LEARNED_FEATURES))
+    assert x[:, LEARNED_FEATURES.index("log(1 + metres)")] == pytest.approx(np.log1p([4.0, 4.0]))
+
+
+def test_the_learned_frontier_score_picks_what_the_forks_rewarded():
+    rng = np.random.default_rng(0)
+    decisions = []
+    for _ in range(200):  # the fork that ends best is the frontier with the highest S_align, whatever its rank
+        x = rng.normal(size=(3, len(LEARNED_FEATURES)))
+        decisions.append((x, int(np.argmax(x[:, LEARNED_FEATURES.index("S_align")]))))
+    rates = frontier_pick_rates(decisions, fit_frontier_weights(decisions))
+    assert rates["decisions"] == 200 and rates["learned"] > 0.95 and rates["score"] < 0.5
+    assert frontier_pick_rates([], np.zeros(len(LEARNED_FEATURES)))["learned"] is None
 
 
 def _data(rng, n=2000):
@@ -202,9 +234,15 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     checkpoint = tmp_path / "default.weights.pt"
     before = settings_path(checkpoint).read_bytes()
     study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=10,
-                        selection_episodes=8, unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,))
+                        episodes=8, thresholds=(-1.0, 0.0), caps=(1,),
+                        frontier_ranks=2)
     result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
     assert 0 < result["forks"]["episodes"] <= 10 and result["forks"]["rows"] > 10  # some stop at once
+    # The forks to the two best frontiers teach a frontier choice, run against the best S on the selection.
+    frontier = result["frontier"]
+    assert frontier["ranks"] == 2 and frontier["decisions"] > 0 and set(frontier["runs"]) == {"score", "learned"}
+    assert frontier["chosen"] in ("score", "learned") and len(frontier["weights"]) == len(LEARNED_FEATURES)
+    assert "### The frontier choice learned from forks to the top 2 frontiers" in table
     assert set(result["grids"]) == {"trees", "linear"} and result["kind"] in ("trees", "linear")
     assert len(result["grids"]["trees"]["grid"]) == 2
     # A threshold of -1 fires at every decision the cap allows: it explores in some episode.
@@ -215,8 +253,8 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert (tmp_path / "out" / "forks.npz").is_file() and (tmp_path / "out" / "table.md").is_file()
     assert settings_path(checkpoint).read_bytes() == before  # chosen on a sample: nothing saved
     again, _ = run_study(SwitchStudy(agents=study.agents, selection="val_seen",
-                                     forks=str(tmp_path / "out" / "forks.npz"), selection_episodes=8,
-                                     unseen_episodes=8, thresholds=(-1.0, 0.0), caps=(1,)),
+                                     forks=str(tmp_path / "out" / "forks.npz"), episodes=8,
+                                     thresholds=(-1.0, 0.0), caps=(1,)),
                          source, graphs, tmp_path / "again", progress=False)
     assert again["chosen"] == result["chosen"] and again["kind"] == result["kind"]
 

@@ -479,17 +479,18 @@ class SwitchStudy(Study):
                                                            distinct=True)
     thresholds: tuple[float, ...] = option((0.0, 0.03, 0.06, 0.09, 0.12, 0.15), "the gain thresholds tried")
     caps: tuple[int, ...] = option((1, 2), "the exploration caps tried (the forks explore once)")
+    frontier_ranks: int = option(1, "fork to each of the best K frontiers and learn the frontier choice from what "
+                                    "they led to (1: the best S only)", metavar="K")
     spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
                                               "planner alone's (none: by SR alone)", metavar="X|none")
-    selection_episodes: int | None = option(None, "choose on a fixed random sample of N selection episodes "
-                                                  "(default: all; nothing is saved)", metavar="N")
-    unseen_episodes: int | None = option(None, "judge the detector on a fixed random sample of N val_unseen "
-                                               "episodes (default: all)", metavar="N")
+    episodes: int | None = option(None, "a fixed random sample of N episodes of the selection split and of "
+                                        "val_unseen (default: the selection split whole, val_unseen whole on R2R "
+                                        "and its fixed 1,000-episode sample on R4R; nothing is saved)", metavar="N")
     seed: int = option(0, "of the perturbations and the model")
     max_steps: int | None = option(None, STEP_HELP)
 
     def __post_init__(self):
-        _checked(self, at_least_1=("train_episodes", "selection_episodes", "unseen_episodes", "max_steps"),
+        _checked(self, at_least_1=("train_episodes", "episodes", "max_steps", "frontier_ranks"),
                  at_least_0=("spl_tolerance", "seed"), fractions=("perturb",))
         if self.agents.checkpoint is None:
             raise ValueError("study switch needs --checkpoint (the planner whose switch it fits)")
@@ -508,13 +509,13 @@ class SwitchStudy(Study):
         from ..recovery import RecoveryConfig
         from ..recovery.learned_switch import save_learned_switch
         from .forks import ForkConfig, Forks, collect_forks, perturbation
-        from .switch_study import choose_switch, judge_detector
+        from .switch_study import choose_frontier, choose_switch, judge_detector
 
         graphs, steps = context.graphs, _steps(self)
         policy = context.factory.neural_policy()
         every = load_task(self.dataset, "train", context.source, graphs)
         train = fixed_sample(every, self.train_episodes)
-        config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps)
+        config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps, ranks=self.frontier_ranks)
         if self.forks is not None:
             forks = Forks.load(self.forks)
         else:
@@ -530,11 +531,18 @@ class SwitchStudy(Study):
             raise DataError(str(self.forks), f"episode {strangers[0]}", f"{len(strangers)} forked episodes are not "
                             f"in {self.dataset} train (forks of the held-out houses, from before the split?)")
         scans = np.array([scan[i] for i in forks.instr_id])
-        selection = fixed_sample(_selection(self, context), self.selection_episodes)
-        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs), self.unseen_episodes)
+        selection = fixed_sample(_selection(self, context), self.episodes)
+        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs),
+                              self.episodes or (R4R_SELECTION if self.dataset == "r4r" else None))
         chosen = choose_switch(policy, policy.observations, forks, scans, selection, graphs, self.kinds,
                                self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress)
+        frontier = choose_frontier(policy, policy.observations, forks, scans, chosen, selection, graphs, steps,
+                                   self.spl_tolerance, context.progress) if forks.rank.max(initial=0) > 0 else None
         model, switch = chosen.pop("model"), chosen.pop("config")
+        if frontier is not None:
+            learned_frontier = frontier.pop("config")
+            if frontier["chosen"] == "learned":
+                switch = learned_frontier
         detector = {split: judge_detector(policy, policy.observations, model, switch.gain_threshold, eps, graphs,
                                           steps, context.progress)
                     for split, eps in ((self.selection, selection), ("val_unseen", unseen))}
@@ -553,13 +561,15 @@ class SwitchStudy(Study):
                       "wins": int((forks.gain[explored] > 0).sum()), "loses": int((forks.gain[explored] < 0).sum()),
                       "same": int((forks.gain[explored] == 0).sum()), "shift": shift},
                   "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
-                             "max_explorations": switch.max_explorations}}
-        if self.selection_episodes is None and not chosen["off"]:
+                             "max_explorations": switch.max_explorations, "frontier_choice": switch.frontier_choice},
+                  **({"frontier": frontier} if frontier is not None else {})}
+        if self.episodes is None and not chosen["off"]:
             saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on=self.selection,
                                         fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
             own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
             settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
-                               max_explorations=switch.max_explorations)
+                               max_explorations=switch.max_explorations, frontier_choice=switch.frontier_choice,
+                               frontier_weights=switch.frontier_weights)
             # The settings after a relocation stay as they were chosen, and the file keeps saying how.
             kept = {k: v for k, v in read_provenance(self.agents.checkpoint, "recovery").items()
                     if k == "relocated_chosen_on"}

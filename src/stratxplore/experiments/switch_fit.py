@@ -112,3 +112,39 @@ def feature_table(forks: Forks) -> list[dict]:
     return [{"feature": name, **{label: float(rows.features[rows.gain == g, i].mean()) if (rows.gain == g).any()
                                  else float("nan") for label, g in (("wins", 1), ("same", 0), ("loses", -1))}}
             for i, name in enumerate(FEATURES)]
+
+
+# The frontier choice learned from forks to the top-k frontiers ("this frontier beats the others"; issue's item 1).
+def fork_frontier_decisions(forks: Forks) -> tuple[list[tuple[np.ndarray, int]], np.ndarray]:
+    """Every forked state with two or more frontiers explored, as a frontier choice: the explored frontiers'
+    features (``LEARNED_FEATURES``, from the forks' ``FRONTIER_FIELDS``), best S first, and the one whose fork
+    ended best (success, then the least final distance to the goal; of equals the better S); with each state's
+    episode id."""
+    from ..recovery.frontier_scorer import PLANNER_FLOOR
+    from .forks import FRONTIER_FIELDS
+
+    col = {name: FRONTIER_FIELDS.index(name) for name in FRONTIER_FIELDS}
+    explored = np.flatnonzero(forks.explored)
+    states: dict[tuple[str, int], list[int]] = {}
+    for i in explored[np.lexsort((forks.rank[explored], forks.step[explored], forks.instr_id[explored]))]:
+        states.setdefault((str(forks.instr_id[i]), int(forks.step[i])), []).append(int(i))
+    decisions, ids = [], []
+    for (iid, _), rows in states.items():
+        if len(rows) < 2:
+            continue
+        f = forks.frontier[rows]
+        x = np.stack([f[:, col["action"]], f[:, col["recency"]], np.log(np.maximum(f[:, col["novelty"]], 1.0)),
+                      f[:, col["alignment"]], f[:, col["probability"]], np.log1p(f[:, col["distance"]]),
+                      f[:, col["confidence"]], np.log(np.maximum(f[:, col["planner"]], PLANNER_FLOOR))], axis=1)
+        best = max(range(len(rows)), key=lambda k: (forks.explore_success[rows[k]], -forks.explore_distance[rows[k]]))
+        decisions.append((x, best))
+        ids.append(iid)
+    return decisions, np.array(ids, dtype=str)
+
+
+def frontier_pick_rates(decisions: Sequence[tuple[np.ndarray, int]], weights: np.ndarray) -> dict:
+    """How often the best-S frontier and the learned score pick the fork that ended best."""
+    if not decisions:
+        return {"decisions": 0, "score": None, "learned": None}
+    return {"decisions": len(decisions), "score": float(np.mean([best == 0 for _, best in decisions])),
+            "learned": float(np.mean([int(np.argmax(x @ weights)) == best for x, best in decisions]))}

@@ -15,8 +15,15 @@ from ..recovery import RecoveryConfig
 from ..recovery.learned_switch import LearnedSwitch
 from .confidence_study import roc_auc
 from .forks import ForkConfig, Forks, step_records
-from .recovery_study import calibrate_switch
-from .switch_fit import cross_validate, detector, feature_table, fit
+from .recovery_study import calibrate_switch, wrapped_run
+from .switch_fit import (
+    cross_validate,
+    detector,
+    feature_table,
+    fit,
+    fork_frontier_decisions,
+    frontier_pick_rates,
+)
 
 
 def choose_switch(policy: Policy, observations: ObjectObservations, forks: Forks, scans: np.ndarray,
@@ -39,6 +46,47 @@ def choose_switch(policy: Policy, observations: ObjectObservations, forks: Forks
     return {"cross_validation": cross_validate(forks, scans, kinds, seed=seed), "features": feature_table(forks),
             "grids": results, "kind": best, "off": results[best]["off"], "model": models[best],
             "config": config, "chosen": chosen, "alone": results[best]["alone"]}
+
+
+def choose_frontier(policy: Policy, observations: ObjectObservations, forks: Forks, scans: np.ndarray,
+                    switch: dict, selection: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                    max_steps: int = 15, spl_tolerance: float | None = 1.0, progress: bool = True) -> dict | None:
+    """The frontier choice learned from the forks to the top-k frontiers (``frontier_choice="learned"``, its
+    weights fit so that the frontier whose fork ended best scores highest), against the best S with the switch
+    ``choose_switch`` chose: how often each picks the best fork on houses left out of the fit (5 folds), and both
+    run on ``selection``; kept where it has the higher SR (then SPL) and its SPL is within ``spl_tolerance`` of the
+    planner alone's. None where the forks explored fewer than two frontiers of a state."""
+    from ..recovery.frontier_scorer import fit_frontier_weights
+
+    decisions, ids = fork_frontier_decisions(forks)
+    if len({best for _, best in decisions}) < 2:  # nothing to learn: one rank always ends best, or no decision
+        return None
+    house = dict(zip(forks.instr_id.tolist(), scans.tolist()))
+    groups = np.array([house[i] for i in ids])
+    folds = {h: k % 5 for k, h in enumerate(sorted(set(groups)))}
+    picks = {"score": [], "learned": []}
+    for fold in range(5):
+        out = [folds[h] == fold for h in groups]
+        fit_on = [d for d, o in zip(decisions, out) if not o]
+        check = [d for d, o in zip(decisions, out) if o]
+        if not check or len({best for _, best in fit_on}) < 2:
+            continue
+        rates = frontier_pick_rates(check, fit_frontier_weights(fit_on))
+        for name in picks:
+            picks[name] += [rates[name]] * rates["decisions"]
+    weights = fit_frontier_weights(decisions)
+    config, model = switch["config"], switch["model"]
+    learned = replace(config, frontier_choice="learned", frontier_weights=tuple(float(w) for w in weights))
+    runs = {"score": switch["grids"][switch["kind"]]["grid"][switch["grids"][switch["kind"]]["chosen"]],
+            "learned": wrapped_run(policy, observations, learned, selection, graphs, max_steps, progress, model)}
+    alone = switch["alone"]
+    allowed = spl_tolerance is None or runs["learned"]["spl"] >= alone["spl"] - spl_tolerance
+    better = (round(runs["learned"]["sr"], 2), round(runs["learned"]["spl"], 2)) > (
+        round(runs["score"]["sr"], 2), round(runs["score"]["spl"], 2))
+    return {"decisions": len(decisions), "ranks": int(forks.rank.max()) + 1, "weights": [float(w) for w in weights],
+            "held_out_picks": {k: float(np.mean(v)) if v else None for k, v in picks.items()},
+            "runs": runs, "chosen": "learned" if allowed and better and not switch["off"] else "score",
+            "config": learned}
 
 
 def _rank(result: Mapping) -> tuple:
@@ -95,6 +143,17 @@ def switch_markdown(result: Mapping) -> str:
         for r in grid["grid"]:
             lines.append(f"| {kind} | {r['gain_threshold']:g} | {r['max_explorations']} | {r['sr']:.2f} | "
                          f"{r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+    frontier = result.get("frontier")
+    if frontier:
+        picks = frontier["held_out_picks"]
+        lines += ["", f"### The frontier choice learned from forks to the top {frontier['ranks']} frontiers", "",
+                  f"{frontier['decisions']} forked states explored two or more frontiers. The fork that ended best "
+                  f"(success, then distance to the goal) is the best S's in {_pct(picks['score'])} of them and the "
+                  f"learned score's in {_pct(picks['learned'])} (houses left out of the fit, 5 folds). With the "
+                  f"chosen switch on {result['chosen_on']}; kept: **{frontier['chosen']}**.", "",
+                  "| frontier | SR | SPL | TL | fired (episodes) |", "|---|---:|---:|---:|---:|"]
+        for name, r in frontier["runs"].items():
+            lines.append(f"| {name} | {r['sr']:.2f} | {r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% |")
     return "\n".join(lines) + "\n\n" + detector_markdown(result["detector"])
 
 
@@ -109,6 +168,10 @@ def detector_markdown(detectors: Mapping[str, Mapping]) -> str:
                      f"{_f(d['confidence_auc'], 3)} | {m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | "
                      f"{_f(m['recall'], 3)} | {_f(m.get('steps_late'), 2)} |")
     return "\n".join(lines)
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.1f}%"
 
 
 def _f(value: float | None, digits: int) -> str:
