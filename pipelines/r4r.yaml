@@ -11,9 +11,16 @@ stages:
       train_episodes: 12800
       optim.epochs: 2
       validation.episodes: 300
-  - name: switch
+  - name: calibrate
+    description: the paper's switch, its threshold chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
     planner: r4r
     options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000}
     switch: {switch_candidates: unvisited}
+  - name: switch
+    description: the learned switch, fit on forks of R4R train episodes (a quarter of R2R's sample, R4R's being
+      three times as long), chosen on R4R's held-out sample
+    study: switch
+    planner: r4r
+    options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear]}
 publish: r4r

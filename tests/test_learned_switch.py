@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from conftest import NoObjects, make_graph
 from stratxplore.agents.policy import PolicyAgent, PolicyOutput
-from stratxplore.agents.recovery_agent import RecoveryAgent
+from stratxplore.agents.recovery_agent import RecoveryAgent, save_recovery_settings
 from stratxplore.data.errors import DataError
 from stratxplore.data.io import read_settings, settings_path, write_json_atomic
 from stratxplore.data.r2r import Episode
@@ -232,6 +232,8 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     for name in ("default.weights.pt", "default.settings.json"):
         shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
     checkpoint = tmp_path / "default.weights.pt"
+    # The paper's switch calibrated for the weights before: the learned one must beat it on the selection split.
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.0, switch_candidates="unvisited"))
     before = settings_path(checkpoint).read_bytes()
     study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=10,
                         episodes=8, thresholds=(-1.0, 0.0), caps=(1,),
@@ -243,6 +245,12 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert frontier["ranks"] == 2 and frontier["decisions"] > 0 and set(frontier["runs"]) == {"score", "learned"}
     assert frontier["chosen"] in ("score", "learned") and len(frontier["weights"]) == len(LEARNED_FEATURES)
     assert "### The frontier choice learned from forks to the top 2 frontiers" in table
+    saved = result["saved_switch"]
+    assert saved["confidence_threshold"] == 0.0 and saved["run"]["episodes"] == 8
+    assert saved["kept"] == ("learned" if (round(frontier["runs"][frontier["chosen"]]["sr"], 2),
+                                           round(frontier["runs"][frontier["chosen"]]["spl"], 2))
+                             > (round(saved["run"]["sr"], 2), round(saved["run"]["spl"], 2)) else "saved")
+    assert "The paper's switch saved for the checkpoint before (c_thresh 0 over unvisited" in table
     assert set(result["grids"]) == {"trees", "linear"} and result["kind"] in ("trees", "linear")
     assert len(result["grids"]["trees"]["grid"]) == 2
     # A threshold of -1 fires at every decision the cap allows: it explores in some episode.

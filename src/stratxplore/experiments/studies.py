@@ -509,7 +509,7 @@ class SwitchStudy(Study):
         from ..recovery import RecoveryConfig
         from ..recovery.learned_switch import save_learned_switch
         from .forks import ForkConfig, Forks, collect_forks, perturbation
-        from .switch_study import choose_frontier, choose_switch, judge_detector
+        from .switch_study import against_saved, choose_frontier, choose_switch, judge_detector
 
         graphs, steps = context.graphs, _steps(self)
         policy = context.factory.neural_policy()
@@ -563,10 +563,15 @@ class SwitchStudy(Study):
                   "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
                              "max_explorations": switch.max_explorations, "frontier_choice": switch.frontier_choice},
                   **({"frontier": frontier} if frontier is not None else {})}
-        if self.episodes is None and not chosen["off"]:
+        # The paper's switch calibrated for these weights before (``study calibrate``) is the one to beat.
+        own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
+        if own and own.get("switch", "threshold") == "threshold" and not chosen["off"]:
+            best = frontier["runs"][frontier["chosen"]] if frontier is not None else chosen["chosen"]
+            result["saved_switch"] = against_saved(policy, policy.observations, RecoveryConfig(**own), best,
+                                                   selection, graphs, steps, context.progress)
+        if self.episodes is None and not chosen["off"] and result.get("saved_switch", {}).get("kept") != "saved":
             saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on=self.selection,
                                         fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
-            own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
             settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
                                max_explorations=switch.max_explorations, frontier_choice=switch.frontier_choice,
                                frontier_weights=switch.frontier_weights)
@@ -576,6 +581,8 @@ class SwitchStudy(Study):
             save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on=self.selection,
                                    by=result["by"], **kept)
             print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
+        elif result.get("saved_switch", {}).get("kept") == "saved":
+            print("the paper's switch saved for the checkpoint scores higher on the selection split: kept")
         return result
 
     def render(self, result: dict) -> str:

@@ -89,6 +89,17 @@ def choose_frontier(policy: Policy, observations: ObjectObservations, forks: For
             "config": learned}
 
 
+def against_saved(policy: Policy, observations: ObjectObservations, saved: RecoveryConfig, learned: Mapping,
+                  selection: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
+                  progress: bool = True) -> dict:
+    """The paper's switch saved for the checkpoint (``saved``, calibrated before) run on ``selection``, beside the
+    learned switch's run there (``learned``): the learned one is kept where its SR, then SPL, is higher."""
+    run = wrapped_run(policy, observations, saved, selection, graphs, max_steps, progress)
+    wins = (round(learned["sr"], 2), round(learned["spl"], 2)) > (round(run["sr"], 2), round(run["spl"], 2))
+    return {"confidence_threshold": saved.confidence_threshold, "switch_candidates": saved.switch_candidates,
+            "run": run, "kept": "learned" if wins else "saved"}
+
+
 def _rank(result: Mapping) -> tuple:
     row = result["grid"][result["chosen"]]
     return (not result["off"], round(row["sr"], 2), round(row["spl"], 2))
@@ -143,6 +154,13 @@ def switch_markdown(result: Mapping) -> str:
         for r in grid["grid"]:
             lines.append(f"| {kind} | {r['gain_threshold']:g} | {r['max_explorations']} | {r['sr']:.2f} | "
                          f"{r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+    saved = result.get("saved_switch")
+    if saved:
+        r = saved["run"]
+        lines += ["", f"The paper's switch saved for the checkpoint before (c_thresh {saved['confidence_threshold']:g} "
+                      f"over {saved['switch_candidates']} candidates), on the same episodes: SR {r['sr']:.2f}, SPL "
+                      f"{r['spl']:.2f}, TL {r['tl']:.2f}, fired in {r['fired_pct']:.2f}% of episodes; kept: "
+                      f"**{saved['kept']}**."]
     frontier = result.get("frontier")
     if frontier:
         picks = frontier["held_out_picks"]
