@@ -233,8 +233,8 @@ def _copy_checkpoint(tmp_path, **changes) -> Path:
         state["model"][name] = tensor
     path = tmp_path / "c.weights.pt"
     torch.save(state, path)
-    for kind, text in changes.items():
-        (tmp_path / f"c.{kind}.json").write_text(text)
+    for name, text in changes.items():  # c.settings.json, or a section's own file from before it
+        (tmp_path / f"c.{name}.json").write_text(text)
     return path
 
 
@@ -255,6 +255,7 @@ def test_a_nan_weight_is_refused_by_every_command_that_reads_it(tmp_path):
 
 @pytest.mark.parametrize("kind, settings, named", [
     ("policy", {"opening_prior": 1e39}, "finite as float32"),
+    ("policy", {"opening_prior": -1.0}, "c.policy.json"),  # a checkpoint's file of one section, before the one file
     ("recovery", {"free_routes": 7}, "free_routes must be true or false"),
     ("recovery", {"confidence_threshold": True}, "confidence_threshold must be a number"),
     ("recovery", {"cooldown": float("nan")}, "cooldown must be a whole number"),
@@ -263,11 +264,13 @@ def test_a_nan_weight_is_refused_by_every_command_that_reads_it(tmp_path):
 ])
 @pytest.mark.slow
 def test_settings_beside_a_checkpoint_are_checked_by_type_and_range_when_read(tmp_path, kind, settings, named):
-    path = _copy_checkpoint(tmp_path, **{kind: json.dumps({kind: settings})})
+    legacy = named.endswith(".json")
+    path = _copy_checkpoint(tmp_path, **({kind: json.dumps({kind: settings})} if legacy
+                                         else {"settings": json.dumps({kind: {"settings": settings}})}))
     code, _, err = _cli("run", "--agent", "stratxplore", "--checkpoint", path, "--split", "val_seen", "--episodes",
                         "2", "--out", tmp_path / "p.json", "--quiet")
     line = _one_line(err)
-    assert code == 1 and f"c.{kind}.json" in line and named in line, line
+    assert code == 1 and ("c.policy.json" if legacy else "c.settings.json") in line and named in line, line
 
 
 def test_every_typed_field_refuses_values_of_another_type():

@@ -137,7 +137,7 @@ def test_kill_and_resume_continues_to_the_same_weights(tmp_path, glove_obs, sour
     resumed.train(max_batches=2)
     for (k, a), b in zip(straight.model.state_dict().items(), resumed.model.state_dict().values()):
         assert torch.equal(a, b), k
-    with pytest.raises(DataError, match="another configuration: lr"):
+    with pytest.raises(DataError, match="another configuration: optim.lr"):
         small_trainer(tmp_path / "b", glove_obs, source, resume=True, lr=0.5)
     state = load_checkpoint(tmp_path / "b" / "last.pt")
     assert state["progress"]["step"] == 4 and (tmp_path / "b" / "last.yaml").is_file()

@@ -14,7 +14,7 @@ import torch
 
 from ..data.errors import DataError
 from ..data.fields import finite32
-from ..data.io import read_beside, settings_path, write_beside
+from ..data.io import read_beside, settings_file, write_beside
 from ..data.r2r import Episode
 from ..data.source import DataSource
 from ..data.tokenizer import WordPieceTokenizer
@@ -242,10 +242,10 @@ def load_policy_settings(checkpoint: str | os.PathLike | None) -> dict:
     settings = read_beside(checkpoint, "policy")
     unknown = set(settings) - set(POLICY_FIELDS)
     if unknown:
-        raise DataError(str(settings_path(checkpoint)), "policy", f"unknown inference options "
+        raise DataError(str(settings_file(checkpoint, "policy")), "policy", f"unknown inference options "
                         f"{sorted(unknown)} (known: {', '.join(POLICY_FIELDS)})")
     try:
         NeuralPolicy.check_opening_prior(settings.get("opening_prior", 0.0))
     except ValueError as err:
-        raise DataError(str(settings_path(checkpoint)), "policy", str(err)) from None
+        raise DataError(str(settings_file(checkpoint, "policy")), "policy", str(err)) from None
     return settings

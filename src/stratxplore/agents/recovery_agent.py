@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..data.errors import DataError
 from ..data.fields import coerce
-from ..data.io import read_beside, settings_path, write_beside
+from ..data.io import read_beside, settings_file, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -152,12 +152,12 @@ def load_recovery_settings(checkpoint: str | os.PathLike | None) -> dict:
     settings = read_beside(checkpoint, "recovery")
     unknown = set(settings) - {f.name for f in fields(RecoveryConfig)} - set(RELOCATED_FIELDS)
     if unknown:
-        raise DataError(str(settings_path(checkpoint)), "recovery",
+        raise DataError(str(settings_file(checkpoint, "recovery")), "recovery",
                         f"unknown RecoveryConfig fields {sorted(unknown)}")
     try:
         own, _ = split_settings(settings)  # the RelocationConfig checks its own
         replace(RecoveryConfig(), **own)  # validated as a config would be
     except (ValueError, TypeError) as err:
-        raise DataError(str(settings_path(checkpoint)), "recovery",
+        raise DataError(str(settings_file(checkpoint, "recovery")), "recovery",
                         f"not a recovery settings file ({err})") from None
     return settings

@@ -13,7 +13,7 @@ from ..agents.factory import AGENTS as COMPARED
 from ..agents.factory import NEEDS_CHECKPOINT, AgentFactory
 from ..data.check import check_data
 from ..data.errors import DataError
-from ..data.io import exclusive, settings_path
+from ..data.io import exclusive, settings_file
 from ..data.r2r import R2R_SPLITS
 from ..data.source import DATA_ROOT_ENV, DataSource
 from ..env.graph import GraphStore
@@ -470,7 +470,7 @@ def _run(args) -> int:
     if isinstance(policy, NeuralPolicy):  # a planner: say which prior it ran with, as the switch's settings below
         beta = policy.opening_prior
         saved = "opening_prior" not in dict(args.planner) and beta
-        print(f"planner: opening prior {float(beta)}" + (f" (saved in {settings_path(args.checkpoint)})"
+        print(f"planner: opening prior {float(beta)}" + (f" (saved in {settings_file(args.checkpoint, 'policy')})"
                                                          if saved else ""))
     if isinstance(agent, RecoveryAgent):
         config, logs = agent.config, agent.logs

@@ -175,6 +175,13 @@ def legacy_settings_path(checkpoint: str | os.PathLike, kind: str) -> Path:
     return checkpoint.with_name(f"{checkpoint.name.removesuffix('.pt').removesuffix('.weights')}.{kind}.json")
 
 
+def settings_file(checkpoint: str | os.PathLike, kind: str) -> Path:
+    """The file section ``kind`` of a checkpoint's settings is read from (what an error about it names): the settings
+    file, or for a checkpoint from before it, its file of that section where there is one."""
+    path, old = settings_path(checkpoint), legacy_settings_path(checkpoint, kind)
+    return old if not path.is_file() and old.is_file() else path
+
+
 def read_settings(checkpoint: str | os.PathLike | None) -> dict:
     """Every section saved beside ``checkpoint`` ({} when none), each ``{"settings": {...}, how it was chosen}``.
     A checkpoint from before the one file has a file per section (``default.recovery.json``), read as its

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data.errors import DataError
-from ..data.io import read_beside, settings_path, write_beside
+from ..data.io import read_beside, settings_file, write_beside
 from .switch_features import FEATURES
 
 
@@ -144,4 +144,4 @@ def save_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, **p
 def load_learned_switch(checkpoint: str | os.PathLike | None) -> LearnedSwitch | None:
     """The learned switch saved beside ``checkpoint`` (None when there is none), checked field by field."""
     payload = read_beside(checkpoint, "switch")
-    return LearnedSwitch.from_json(payload, str(settings_path(checkpoint))) if payload else None
+    return LearnedSwitch.from_json(payload, str(settings_file(checkpoint, "switch"))) if payload else None
