@@ -236,16 +236,18 @@ REMOVED = {"teacher_prob"}
 
 def _grouped(raw: dict) -> dict:
     """``raw`` with every flat-layout field moved into its group (both layouts of one field at once is an error)."""
-    out = {k: (dict(v) if k in GROUPS and isinstance(v, dict) else v) for k, v in raw.items()
-           if not (k in FLAT and not (k in GROUPS and isinstance(v, dict)))}
-    for old, new in FLAT.items():
-        if old not in raw or (old in GROUPS and isinstance(raw[old], dict)):
+    def flat(key, value) -> bool:  # ``augment`` is both a flat name (the paths) and a group
+        return key in FLAT and not (key in GROUPS and isinstance(value, dict))
+
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in raw.items() if not flat(k, v)}
+    for old, value in raw.items():
+        if not flat(old, value):
             continue
-        group, name = new.split(".")
+        group, name = FLAT[old].split(".")
         target = out.setdefault(group, {})
         if not isinstance(target, dict) or name in target:
-            raise ValueError(f"{old} is the flat layout's name of {new}: give one of them")
-        target[name] = raw[old]
+            raise ValueError(f"{old} is the flat layout's name of {FLAT[old]}: give one of them")
+        target[name] = value
     return out
 
 
