@@ -30,13 +30,13 @@ confidence_val_unseen: {title: "The recovery confidence as a detector, val_unsee
                         command: "stratxplore study confidence --checkpoint results/checkpoints/default.weights.pt --split val_unseen --out results/confidence_val_unseen"}
 recovery_calibration_unvisited: {title: "The committed planner's switch, chosen on val_seen (unvisited candidates)",
                                  status: current,
-                                 command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --out results/recovery_calibration_unvisited"}
+                                 command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --no-save --out results/recovery_calibration_unvisited"}
 recovery_calibration_r4r: {title: "The R4R planner's switch, chosen on R4R val_seen", status: current,
-                           command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --out results/recovery_calibration_r4r"}
+                           command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r"}
 recovery_calibration_heuristic: {title: "The heuristic's switch on R2R (114 switches; HEURISTIC_SWITCH)", status: current,
                                  command: "stratxplore study calibrate --selection val_seen --out results/recovery_calibration_heuristic"}
 recovery_calibration_heuristic_r4r: {title: "The heuristic's switch on R4R", status: current,
-                                     command: "stratxplore study calibrate --selection val_seen --dataset r4r --out results/recovery_calibration_heuristic_r4r"}
+                                     command: "stratxplore study calibrate --selection val_seen --dataset r4r --unseen-episodes 1000 --out results/recovery_calibration_heuristic_r4r"}
 recovery_study: {title: "Recovery around the heuristic, the paper's switch", status: current,
                  command: "stratxplore study recovery --paper-switch --out results/recovery_study"}
 recovery_study_unvisited: {title: "Recovery around the heuristic, its chosen switch", status: current,
