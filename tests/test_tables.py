@@ -26,3 +26,27 @@ def test_a_command_s_output_folder_is_moved_to_the_scratch_one(tmp_path):
 def test_the_committed_stopping_table_is_written_again_byte_for_byte(capsys):
     assert _tool().main(["stopping_r4r"]) == 0
     assert "stopping_r4r: the same, byte for byte" in capsys.readouterr().out
+
+
+def test_a_command_that_rewrites_a_settings_file_fails_with_its_table_still_compared(tmp_path, monkeypatch):
+    tool = _tool()
+    results = tmp_path / "results"
+    (results / "checkpoints").mkdir(parents=True)
+    (results / "study").mkdir()
+    settings = results / "checkpoints" / "x.settings.json"
+    settings.write_text('{"recovery": "committed"}')
+    (results / "study" / "table.md").write_text("| a |\n")
+
+    def study(argv, **_):  # what a calibration does: its table, and its choice beside the checkpoint
+        out = Path(argv[argv.index("--out") + 1])
+        out.mkdir(parents=True)
+        (out / "table.md").write_text("| a |\n")
+        settings.write_text('{"recovery": "rewritten"}')
+        return tool.subprocess.CompletedProcess(argv, 0, "", "")
+
+    monkeypatch.setattr(tool, "RESULTS", results)
+    monkeypatch.setattr(tool.subprocess, "run", study)
+    same, line = tool.check("study", "stratxplore study calibrate", tmp_path / "scratch")
+    assert not same
+    assert line.startswith("study: the same, byte for byte") and "rewrote x.settings.json" in line
+    assert settings.read_text() == '{"recovery": "committed"}'

@@ -6,8 +6,8 @@ Each command runs as listed with its --out moved to a scratch folder (a study wi
 committed folder is never touched; the new table.md is compared with results/FOLDER/table.md. A study that saves what
 it chooses beside the checkpoint it ran (calibrate, switch, prior) would rewrite the committed settings: each
 checkpoint's settings file is put back as it was after every command, and a command that changed it fails the
-check. Exit status 1 when a table differs (its first differing line is printed), a command fails or it changed a
-settings file. Some commands take minutes (INDEX.md).
+check (its table is still compared, and the line says both). Exit status 1 when a table differs (its first
+differing line is printed), a command fails or it changed a settings file. Some commands take minutes (INDEX.md).
 """
 
 import argparse
@@ -46,18 +46,17 @@ def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
         for p, text in settings.items():
             p.write_bytes(text)
     took = f"{time.time() - start:.0f} s"
-    if changed:
-        return False, f"{folder}: the command rewrote {', '.join(changed)} (put back as committed; {took})"
     if done.returncode != 0:
         return False, f"{folder}: the command failed ({took}): {done.stderr.strip().splitlines()[-1:]}"
+    rewrote = f"; it rewrote {', '.join(changed)} (put back as committed)" if changed else ""
     committed, written = (RESULTS / folder / "table.md").read_bytes(), (out / "table.md").read_bytes()
     if committed == written:
-        return True, f"{folder}: the same, byte for byte ({took})"
+        return not changed, f"{folder}: the same, byte for byte ({took}){rewrote}"
     first = next((line for line in difflib.unified_diff(committed.decode().splitlines(),
                                                         written.decode().splitlines(), "committed", "written",
                                                         lineterm="", n=0)
                   if line[:1] in "+-" and not line.startswith(("+++", "---"))), "(line endings only)")
-    return False, f"{folder}: differs ({took}); first change: {first[:200]}"
+    return False, f"{folder}: differs ({took}){rewrote}; first change: {first[:200]}"
 
 
 def main(argv: list[str] | None = None) -> int:
