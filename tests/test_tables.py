@@ -50,3 +50,25 @@ def test_a_command_that_rewrites_a_settings_file_fails_with_its_table_still_comp
     assert not same
     assert line.startswith("study: the same, byte for byte") and "rewrote x.settings.json" in line
     assert settings.read_text() == '{"recovery": "committed"}'
+
+
+def test_a_wall_time_line_is_left_out_of_the_comparison_and_said(tmp_path, monkeypatch):
+    tool = _tool()
+    results = tmp_path / "results"
+    (results / "checkpoints").mkdir(parents=True)
+    (results / "kidnap").mkdir()
+    (results / "kidnap" / "table.md").write_text("| a |\n\nWall time of each agent's study: 1.0 min.\n")
+
+    def study(argv, table):
+        out = Path(argv[argv.index("--out") + 1])
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.md").write_text(table)
+        return tool.subprocess.CompletedProcess(argv, 0, "", "")
+
+    monkeypatch.setattr(tool, "RESULTS", results)
+    monkeypatch.setattr(tool.subprocess, "run", lambda argv, **_: study(argv, "| a |\n\nWall time: 2.0 min.\n"))
+    same, line = tool.check("kidnap", "stratxplore study kidnap", tmp_path / "one")
+    assert same and "but for its wall-time line" in line
+    monkeypatch.setattr(tool.subprocess, "run", lambda argv, **_: study(argv, "| b |\n\nWall time: 2.0 min.\n"))
+    same, line = tool.check("kidnap", "stratxplore study kidnap", tmp_path / "two")
+    assert not same and line.endswith("first change: -| a |")

@@ -6,8 +6,9 @@ Each command runs as listed with its --out moved to a scratch folder (a study wi
 committed folder is never touched; the new table.md is compared with results/FOLDER/table.md. A study that saves what
 it chooses beside the checkpoint it ran (calibrate, switch, prior) would rewrite the committed settings: each
 checkpoint's settings file is put back as it was after every command, and a command that changed it fails the
-check (its table is still compared, and the line says both). Exit status 1 when a table differs (its first
-differing line is printed), a command fails or it changed a settings file. Some commands take minutes (INDEX.md).
+check (its table is still compared, and the line says both). A wall-time line (the kidnap study's) is left out of
+the comparison, and the line says so. Exit status 1 when a table differs (its first differing line is printed), a
+command fails or it changed a settings file. Some commands take minutes (INDEX.md).
 """
 
 import argparse
@@ -34,6 +35,13 @@ def rerun(command: str, out: Path) -> list[str]:
     return [sys.executable, "-m", "stratxplore.cli", *argv[1:], "--quiet"]
 
 
+TIMING = b"Wall time"  # a line that reports how long the study took: no rerun writes it again
+
+
+def _untimed(table: bytes) -> list[bytes]:
+    return [line for line in table.splitlines() if not line.startswith(TIMING)]
+
+
 def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
     """(the table came out the same, what to print)."""
     out = scratch / folder
@@ -52,9 +60,11 @@ def check(folder: str, command: str, scratch: Path) -> tuple[bool, str]:
     committed, written = (RESULTS / folder / "table.md").read_bytes(), (out / "table.md").read_bytes()
     if committed == written:
         return not changed, f"{folder}: the same, byte for byte ({took}){rewrote}"
-    first = next((line for line in difflib.unified_diff(committed.decode().splitlines(),
-                                                        written.decode().splitlines(), "committed", "written",
-                                                        lineterm="", n=0)
+    if _untimed(committed) == _untimed(written):
+        return not changed, f"{folder}: the same, byte for byte, but for its wall-time line ({took}){rewrote}"
+    first = next((line for line in difflib.unified_diff([x.decode() for x in _untimed(committed)],
+                                                        [x.decode() for x in _untimed(written)], "committed",
+                                                        "written", lineterm="", n=0)
                   if line[:1] in "+-" and not line.startswith(("+++", "---"))), "(line endings only)")
     return False, f"{folder}: differs ({took}){rewrote}; first change: {first[:200]}"
 
@@ -63,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="*", help="results/ folders whose index entry has a command")
     parser.add_argument("--all", action="store_true", help="every current entry with a command")
+    parser.add_argument("--keep", type=Path, metavar="DIR", help="write the reruns' folders here, to read them after "
+                                                               "(default: a scratch folder, removed)")
     args = parser.parse_args(argv)
     entries = {e.folder: e for e in load_index(RESULTS / "index.yaml")}
     folders = [f for f, e in entries.items() if e.command and e.status == "current"] if args.all else args.folders
@@ -72,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ok = True
     with tempfile.TemporaryDirectory() as scratch:
         for folder in folders:
-            same, line = check(folder, entries[folder].command, Path(scratch))
+            same, line = check(folder, entries[folder].command, args.keep or Path(scratch))
             print(line, flush=True)
             ok &= same
     return 0 if ok else 1
