@@ -28,24 +28,33 @@ def test_the_committed_stopping_table_is_written_again_byte_for_byte(capsys):
     assert "stopping_r4r: the same, byte for byte" in capsys.readouterr().out
 
 
-def test_a_command_that_rewrites_a_settings_file_fails_with_its_table_still_compared(tmp_path, monkeypatch):
-    tool = _tool()
+
+def _faked(tool, monkeypatch, tmp_path, folder: str, committed: str):
+    """``tool`` over a results/ of one committed table, and a way to give its command what to write."""
     results = tmp_path / "results"
     (results / "checkpoints").mkdir(parents=True)
-    (results / "study").mkdir()
+    (results / folder).mkdir()
+    (results / folder / "table.md").write_text(committed)
+    monkeypatch.setattr(tool, "RESULTS", results)
+
+    def writes(table: str, then=lambda: None):
+        def study(argv, **_):
+            out = Path(argv[argv.index("--out") + 1])
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "table.md").write_text(table)
+            then()
+            return tool.subprocess.CompletedProcess(argv, 0, "", "")
+        monkeypatch.setattr(tool.subprocess, "run", study)
+
+    return results, writes
+
+
+def test_a_command_that_rewrites_a_settings_file_fails_with_its_table_still_compared(tmp_path, monkeypatch):
+    tool = _tool()
+    results, writes = _faked(tool, monkeypatch, tmp_path, "study", "| a |\n")
     settings = results / "checkpoints" / "x.settings.json"
     settings.write_text('{"recovery": "committed"}')
-    (results / "study" / "table.md").write_text("| a |\n")
-
-    def study(argv, **_):  # what a calibration does: its table, and its choice beside the checkpoint
-        out = Path(argv[argv.index("--out") + 1])
-        out.mkdir(parents=True)
-        (out / "table.md").write_text("| a |\n")
-        settings.write_text('{"recovery": "rewritten"}')
-        return tool.subprocess.CompletedProcess(argv, 0, "", "")
-
-    monkeypatch.setattr(tool, "RESULTS", results)
-    monkeypatch.setattr(tool.subprocess, "run", study)
+    writes("| a |\n", then=lambda: settings.write_text('{"recovery": "rewritten"}'))  # as a calibration saves
     same, line = tool.check("study", "stratxplore study calibrate", tmp_path / "scratch")
     assert not same
     assert line.startswith("study: the same, byte for byte") and "rewrote x.settings.json" in line
@@ -54,21 +63,10 @@ def test_a_command_that_rewrites_a_settings_file_fails_with_its_table_still_comp
 
 def test_a_wall_time_line_is_left_out_of_the_comparison_and_said(tmp_path, monkeypatch):
     tool = _tool()
-    results = tmp_path / "results"
-    (results / "checkpoints").mkdir(parents=True)
-    (results / "kidnap").mkdir()
-    (results / "kidnap" / "table.md").write_text("| a |\n\nWall time of each agent's study: 1.0 min.\n")
-
-    def study(argv, table):
-        out = Path(argv[argv.index("--out") + 1])
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "table.md").write_text(table)
-        return tool.subprocess.CompletedProcess(argv, 0, "", "")
-
-    monkeypatch.setattr(tool, "RESULTS", results)
-    monkeypatch.setattr(tool.subprocess, "run", lambda argv, **_: study(argv, "| a |\n\nWall time: 2.0 min.\n"))
+    _, writes = _faked(tool, monkeypatch, tmp_path, "kidnap", "| a |\n\nWall time of each agent's study: 1.0 min.\n")
+    writes("| a |\n\nWall time: 2.0 min.\n")
     same, line = tool.check("kidnap", "stratxplore study kidnap", tmp_path / "one")
     assert same and "but for its wall-time line" in line
-    monkeypatch.setattr(tool.subprocess, "run", lambda argv, **_: study(argv, "| b |\n\nWall time: 2.0 min.\n"))
+    writes("| b |\n\nWall time: 2.0 min.\n")
     same, line = tool.check("kidnap", "stratxplore study kidnap", tmp_path / "two")
     assert not same and line.endswith("first change: -| a |")
