@@ -13,7 +13,7 @@ kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status
 learned_switch: {title: "The learned switch: forks of train episodes, its kind and threshold chosen on val_seen, the detector",
                  status: current,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
-                 note: "this run read the forks from a collection made by the same code and options (--forks); without it the study collects them (18 min)"}
+                 note: "its forks were collected on train before train left out the held-out houses (412 of the 3,807 forked episodes are in them), so this version refuses that collection and a rerun fits a different switch on train less those houses; the pipeline's switch stage refits it under the rule"}
 stopping_r2r: {title: "Where the R2R planner stops, by reference length (val_unseen)", status: current,
                command: "stratxplore study stopping --checkpoint results/checkpoints/default.weights.pt --out results/stopping_r2r"}
 stopping_r4r: {title: "Where the R4R planner stops, by reference length (1,000 val_unseen episodes)", status: current,
