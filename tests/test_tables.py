@@ -28,7 +28,6 @@ def test_the_committed_stopping_table_is_written_again_byte_for_byte(capsys):
     assert "stopping_r4r: the same, byte for byte" in capsys.readouterr().out
 
 
-
 def _faked(tool, monkeypatch, tmp_path, folder: str, committed: str):
     """``tool`` over a results/ of one committed table, and a way to give its command what to write."""
     results = tmp_path / "results"
