@@ -1,8 +1,10 @@
 # The committed R2R planner, rebuilt in one go: `stratxplore pipeline pipelines/default.yaml`.
 # Trained on R2R train less the held-out houses; every epoch and setting is chosen on the held-out split
-# (data/heldout.py). Each stage writes runs/pipeline/default/<stage>/; a rerun continues where it stopped.
+# (data/heldout.py). Each stage writes runs/pipeline/default/<stage>/; a rerun continues where it stopped, and writes
+# the tables of results/default_* again.
 version: 1
 checkpoint: results/checkpoints/default.weights.pt
+table: results/default_stages  # the training stages at their kept epochs
 stages:
   - name: imitation
     description: teacher-forced imitation from scratch, with the trainable layer over the instruction's tokens
@@ -50,14 +52,23 @@ stages:
     description: the opening prior's BETA, by first-step accuracy on the held-out split
     study: prior
     planner: head
+    table: results/default_prior
   - name: calibrate
     description: the paper's switch, its threshold chosen on the held-out split (kept if the learned one loses)
     study: calibrate
     planner: head
+    table: results/default_calibration
     switch: {switch_candidates: unvisited}
+    options: {spl_tolerance: 1}  # as the learned switch's: the two are compared on one rule
   - name: switch
     description: the learned recovery switch, fit on forks of train episodes, chosen on the held-out split
     study: switch
     planner: head
+    table: results/default_switch
     options: {kinds: [linear]}
+  - name: relocation
+    description: what stratxplore does once kidnapped (how far it walks back, and where), on held-out kidnaps
+    study: relocation
+    planner: head
+    table: results/default_relocation
 publish: head

@@ -15,7 +15,7 @@ stages:
     description: the paper's switch, its threshold chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
     planner: r4r
-    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000}
+    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1}  # as the switch's
     switch: {switch_candidates: unvisited}
   - name: switch
     description: the learned switch, fit on forks of R4R train episodes (a quarter of R2R's sample, R4R's being

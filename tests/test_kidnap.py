@@ -386,3 +386,72 @@ def test_a_close_sweep_writes_its_table_its_target_and_its_choice(tmp_path):
     assert text.rstrip().endswith("Chosen (the smallest loss): switch a, saved beside the checkpoint.")
     saved = json.loads((tmp_path / "sweep.json").read_text())
     assert saved["chosen"] == ["a"] and list(saved["val_seen"]) == ["planner", "switch a", "switch b"]
+
+
+CHECKPOINT = "results/checkpoints/default.weights.pt"
+
+
+@pytest.mark.slow
+def test_the_relocation_study_chooses_how_far_on_close_then_where_on_every_kidnap(tmp_path, capsys):
+    from pathlib import Path
+
+    from stratxplore.cli.main import main
+    from stratxplore.data.io import settings_path
+    from stratxplore.experiments.relocation_study import mean_change
+
+    root = Path(__file__).resolve().parents[1]
+    saved = settings_path(root / CHECKPOINT).read_bytes()
+    # The committed checkpoint trained on the held-out houses: it chooses on val_seen.
+    assert main(["study", "relocation", "--checkpoint", str(root / CHECKPOINT), "--selection", "val_seen",
+                 "--episodes", "12", "--seeds", "0", "--return-steps", "2", "0", "1", "--return-thresholds", "1",
+                 "0.5", "--out", str(tmp_path), "--quiet"]) == 0
+    result = json.loads((tmp_path / "result.json").read_text())
+    close = result["close"]
+    assert [r["return_steps"] for r in close] == [0, 1, 2]  # the order equals are broken in: fewer moves first
+    assert all(list(r["scenarios"]) == ["close"] for r in close) and list(result["planner"]["scenarios"]) == [
+        *SCENARIOS]
+    # Without a kidnap a relocation setting changes nothing: every row has one baseline.
+    assert len({json.dumps(r["baseline"], sort_keys=True) for r in close + result["gates"]}) == 1
+    best = max(r["scenarios"]["close"]["d_sr"]["mean"] for r in close)
+    n = result["chosen"]["relocated_return_steps"]
+    assert n == next(r["return_steps"] for r in close if r["scenarios"]["close"]["d_sr"]["mean"] == best)
+    gates = result["gates"]
+    assert [r["return_threshold"] for r in gates] == ([0.5, 1.0] if n else [])
+    gate = result["chosen"]["relocated_return_threshold"]
+    assert gate == (next(r["return_threshold"] for r in gates if mean_change(r) == max(map(mean_change, gates)))
+                    if n else 1.0)
+    table = (tmp_path / "table.md").read_text()
+    assert "chosen on val_seen kidnaps (12 episodes, seeds 0" in table and "| neural (the planner alone) |" in table
+    assert settings_path(root / CHECKPOINT).read_bytes() == saved  # a sample chooses nothing to save
+    with pytest.raises(SystemExit) as exit_:
+        main(["study", "relocation", "--checkpoint", CHECKPOINT, "--switch", "relocated_return_steps=1"])
+    assert exit_.value.code == 2
+    assert "relocated_return_steps is what this study chooses" in capsys.readouterr().err
+
+
+def test_a_relocation_choice_is_saved_beside_the_switch_which_stays_as_chosen(tmp_path):
+    from stratxplore.agents.recovery_agent import load_recovery_settings, save_recovery_settings
+    from stratxplore.data.io import read_provenance
+    from stratxplore.experiments.relocation_study import save_relocation
+    from stratxplore.recovery import RecoveryConfig
+
+    checkpoint = tmp_path / "planner.weights.pt"
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.1, switch_candidates="unvisited"),
+                           chosen_on="heldout", by="SR")
+    save_relocation(checkpoint, {"relocated_return_steps": 2, "relocated_return_threshold": 0.7},
+                    "heldout kidnaps, seeds 0, 1, 2 (study relocation)", "Close, then all four")
+    settings = load_recovery_settings(checkpoint)
+    assert settings["confidence_threshold"] == 0.1 and settings["switch_candidates"] == "unvisited"
+    assert settings["relocated_return_steps"] == 2 and settings["relocated_return_threshold"] == 0.7
+    assert settings["relocated_threshold"] is None  # what was not chosen keeps its saved value
+    assert read_provenance(checkpoint, "recovery") == {
+        "chosen_on": "heldout", "by": "SR", "relocated_chosen_on": "heldout kidnaps, seeds 0, 1, 2 (study relocation)",
+        "relocated_by": "Close, then all four"}
+    # A later calibration saves its switch with the settings after a relocation, and how they were chosen.
+    from stratxplore.agents.recovery_agent import relocation_provenance, split_settings
+
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.2),
+                           split_settings(load_recovery_settings(checkpoint))[1], chosen_on="heldout", by="SPL",
+                           **relocation_provenance(checkpoint))
+    assert load_recovery_settings(checkpoint)["relocated_return_steps"] == 2
+    assert read_provenance(checkpoint, "recovery")["relocated_by"] == "Close, then all four"

@@ -28,7 +28,8 @@ def _tiny(tmp_path, **changes) -> dict:
     pipeline = {"version": 1, "checkpoint": str(tmp_path / "ckpt" / "tiny.weights.pt"), "stages": [
         {"name": "first", "train": "configs/tiny.yaml", "set": TINY_RUN},
         {"name": "second", "train": "configs/tiny.yaml", "init": "first", "set": {**TINY_RUN, "optim.lr": 0.0005}},
-        {"name": "prior", "study": "prior", "planner": "second", "options": {"betas": [0, 1], "episodes": 2}},
+        {"name": "prior", "study": "prior", "planner": "second", "options": {"betas": [0, 1], "episodes": 2},
+         "table": str(tmp_path / "prior_table")},
     ], "publish": "second", "table": str(tmp_path / "table")}
     return {**pipeline, **changes}
 
@@ -72,6 +73,7 @@ BAD_STAGES = [
     (2, {"options": {"betas": [-1]}}, "stage 'prior' options: betas must each be >= 0"),
     (2, {"options": {"selection": "val_unseen"}}, "stage 'prior' options: selection must be one of"),
     (2, {"study": "nothing"}, "stage 'prior': unknown study 'nothing'"),
+    (2, {"table": ["results"]}, "stage 'prior': table is the folder its table is copied to"),
     (1, {"name": "first"}, "stage 'first': two stages have this name"),
 ]
 
@@ -110,6 +112,9 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     assert trained_without_heldout(state) and state["metrics"]
     assert yaml.safe_load((tmp_path / "ckpt" / "tiny.yaml").read_text())["optim"]["lr"] == 0.0005
     assert json.loads((out / "prior" / "result.json").read_text())["chosen_on"] == "heldout"
+    for name in ("table.md", "result.json"):  # the study stage's table, copied to its results folder
+        assert (tmp_path / "prior_table" / name).read_bytes() == (out / "prior" / name).read_bytes()
+    (tmp_path / "prior_table" / "table.md").unlink()  # ... and written again by a run with every stage done
     # The prior study looked at a sample (episodes: 2), so it chose nothing to save: no settings are published.
     assert sorted(p.name for p in published.parent.iterdir()) == ["tiny.weights.pt", "tiny.yaml"]
     # The table of the training stages: each at its kept epoch, and the one the selection split prefers.
@@ -122,6 +127,7 @@ def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     said.clear()
     run_pipeline(pipeline, out, source, progress=False, say=said.append)
     assert all(line.endswith("kept") for line in said[:3])
+    assert (tmp_path / "prior_table" / "table.md").read_bytes() == (out / "prior" / "table.md").read_bytes()
     changed = _tiny(tmp_path)
     changed["stages"][1]["set"] = {**TINY_RUN, "optim.lr": 0.0009}
     with pytest.raises(DataError, match="stage 'second': finished with other settings than the file's \\(optim.lr"):

@@ -69,3 +69,13 @@ def test_a_wall_time_line_is_left_out_of_the_comparison_and_said(tmp_path, monke
     writes("| b |\n\nWall time: 2.0 min.\n")
     same, line = tool.check("kidnap", "stratxplore study kidnap", tmp_path / "two")
     assert not same and line.endswith("first change: -| a |")
+
+
+def test_a_table_a_pipeline_writes_is_named_not_rerun(tmp_path, monkeypatch, capsys):
+    tool = _tool()
+    results, writes = _faked(tool, monkeypatch, tmp_path, "default_switch", "| a |\n")
+    (results / "index.yaml").write_text('default_switch: {title: x, status: current, '
+                                        'command: "stratxplore pipeline pipelines/default.yaml"}\n')
+    writes("| b |\n", then=lambda: pytest.fail("a pipeline was rerun"))
+    assert tool.main(["--all"]) == 0
+    assert capsys.readouterr().out.startswith("default_switch: not checked: a pipeline writes it")

@@ -7,7 +7,8 @@ committed folder is never touched; the new table.md is compared with results/FOL
 it chooses beside the checkpoint it ran (calibrate, switch, prior) would rewrite the committed settings: each
 checkpoint's settings file is put back as it was after every command, and a command that changed it fails the
 check (its table is still compared, and the line says both). A wall-time line (the kidnap study's) is left out of
-the comparison, and the line says so. Exit status 1 when a table differs (its first differing line is printed), a
+the comparison, and the line says so. A table a pipeline writes (``stratxplore pipeline FILE``) is named and not
+rerun. Exit status 1 when a table differs (its first differing line is printed), a
 command fails or it changed a settings file. Some commands take minutes (INDEX.md).
 """
 
@@ -84,6 +85,10 @@ def main(argv: list[str] | None = None) -> int:
     ok = True
     with tempfile.TemporaryDirectory() as scratch:
         for folder in folders:
+            if shlex.split(entries[folder].command)[1] == "pipeline":
+                print(f"{folder}: not checked: a pipeline writes it (hours; its rerun copies the table of its run "
+                      "folder again)", flush=True)
+                continue
             same, line = check(folder, entries[folder].command, args.keep or Path(scratch))
             print(line, flush=True)
             ok &= same

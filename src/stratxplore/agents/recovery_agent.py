@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..data.errors import DataError
 from ..data.fields import coerce
-from ..data.io import read_beside, settings_file, write_beside
+from ..data.io import read_beside, read_provenance, settings_file, write_beside
 from ..env.batch import Observation
 from ..features.knowledge import visited_knowledge
 from ..features.provider import ObjectObservations
@@ -111,7 +111,7 @@ class RecoveryAgent:
 # The switch settings chosen for a checkpoint live in its settings file, section ``recovery`` (``study calibrate``;
 # ``study switch`` for the learned one, whose model is the section ``switch``), as RecoveryConfig fields and, for
 # what it does once relocated, RelocationConfig's with their prefix (``relocated_``): those are chosen on kidnaps
-# (results/kidnap_relocated_sweep/, kidnap_return_sweep/, kidnap_return_gate/), not by the calibration.
+# (``study relocation``), not by the calibration.
 CONFIG_FIELDS = ("switch", "confidence_threshold", "gain_threshold", "switch_candidates", "max_explorations",
                  "cooldown", "free_routes", "frontier_choice", "frontier_weights", "stop_threshold")
 SWITCH_FIELDS = (*CONFIG_FIELDS, *RELOCATED_FIELDS)
@@ -144,6 +144,12 @@ def save_recovery_settings(checkpoint: str | os.PathLike, config: RecoveryConfig
                            relocation: RelocationConfig = RelocationConfig(), **provenance) -> Path:
     """Write the switch (``switch_settings``) beside ``checkpoint`` (atomically), with how it was chosen."""
     return write_beside(checkpoint, "recovery", switch_settings(config, relocation), **provenance)
+
+
+def relocation_provenance(checkpoint: str | os.PathLike) -> dict:
+    """How the saved settings after a relocation were chosen (``relocated_*`` entries of the section's provenance),
+    for a study that saves the switch again and leaves those settings as they are."""
+    return {k: v for k, v in read_provenance(checkpoint, "recovery").items() if k.startswith("relocated_")}
 
 
 def load_recovery_settings(checkpoint: str | os.PathLike | None) -> dict:

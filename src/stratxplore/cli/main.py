@@ -421,7 +421,9 @@ def _pipeline(args) -> int:
         return 0
     record = run_pipeline(pipeline, out, DataSource.resolve(args.data_root), progress=not args.quiet,
                           until=args.until, publish=args.publish and args.until is None)
-    print(json.dumps(record))
+    # what each stage ran is in its done.json; here, how long the stages took
+    print(f"{len(record)} stage(s) done in {sum(r['seconds'] for r in record.values()) / 3600:.2f} h of runs: "
+          + ", ".join(f"{name} {r['seconds']} s" for name, r in record.items()))
     return 0
 
 

@@ -6,7 +6,8 @@ saves what it chooses beside the weights (the opening prior, the recovery switch
 whose weights, configuration and saved settings become the checkpoint. Every stage writes its own folder under the
 pipeline's; a stage that finished is not run again, one that stopped half-way resumes, so the pipeline continues
 across sessions. The file is checked whole before any stage runs: unknown keys, a config that does not load, an
-``init`` that names no earlier training stage, a study's options.
+``init`` that names no earlier training stage, a study's options. A study stage's ``table`` is a results folder its
+table and figures are copied to whenever the pipeline runs, so a rerun with every stage done writes them again.
 
     version: 1
     checkpoint: results/checkpoints/default.weights.pt
@@ -43,12 +44,12 @@ from ..data.source import DataSource
 from ..env.graph import GraphStore
 from ..train.config import TrainConfig, config_differences, from_dict, load_config, to_dict, with_overrides
 from . import studies  # noqa: F401  (every study registers itself in STUDIES as it is imported)
-from .study import STUDIES, Study, run_study
+from .study import RESULT, STUDIES, TABLE, Study, run_study
 
 VERSION = 1
 TOP_KEYS = {"version", "checkpoint", "stages", "publish", "table", "description"}
 TRAIN_KEYS = {"name", "train", "pretrain", "set", "init", "init_weights", "description"}
-STUDY_KEYS = {"name", "study", "planner", "options", "switch", "description"}
+STUDY_KEYS = {"name", "study", "planner", "options", "switch", "table", "description"}
 WEIGHTS = "best.weights.pt"
 DONE = "done.json"
 
@@ -67,6 +68,7 @@ class StudyStage:
     name: str
     study: Study  # its checkpoint is the ``planner`` stage's best weights
     planner: str
+    table: Path | None = None  # a results folder its table and figures are copied to, each time the pipeline runs
 
 
 @dataclass(frozen=True)
@@ -182,7 +184,10 @@ def _study_stage(entry: dict, trained: list[str], where: str, record: str, out: 
         check_fields(study)
     except (TypeError, ValueError) as err:
         raise DataError(where, f"{record} options", str(err)) from None
-    return StudyStage(entry["name"], study, entry["planner"])
+    table = entry.get("table")
+    if table is not None and not isinstance(table, str):
+        raise DataError(where, record, "table is the folder its table is copied to (results/NAME)")
+    return StudyStage(entry["name"], study, entry["planner"], None if table is None else Path(table))
 
 
 def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, progress: bool = True,
@@ -208,6 +213,10 @@ def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, pro
             done = {"stage": stage.name, "seconds": round(seconds), "ran": _what(stage)}
             write_json_atomic(folder / DONE, done, indent=2)
         record[stage.name] = done
+        if isinstance(stage, StudyStage) and stage.table is not None:
+            for name in (TABLE, RESULT):  # the results folder holds what the stage wrote, whole
+                atomic_write(stage.table / name, lambda f, src=folder / name: _copy(src, f), binary=True)
+            say(f"wrote {stage.table / TABLE}")
         if stage.name == until:
             return record
     if pipeline.table is not None:

@@ -1,6 +1,7 @@
 """Every study that writes a table, registered by name (``experiments.study``): the paper's tables (``r2r``,
-``r4r``, ``kidnap``), recovery around the heuristic (``recovery``), the switch's calibration (``calibrate``), the
-bounds of recovery (``ablations``), and what the planner and its confidence do (``planner``, ``confidence``).
+``r4r``, ``kidnap``), recovery around the heuristic (``recovery``), the switch's calibration (``calibrate``) and
+what it does once kidnapped (``relocation``), the bounds of recovery (``ablations``), and what the planner and its
+confidence do (``planner``, ``confidence``).
 
 Each class holds its options and turns them into calls of the module that does the work; ``docs/studies.md`` says
 what each measures.
@@ -135,6 +136,7 @@ class CalibrationStudy(Study):
     def _planner(self, context: Context) -> dict:
         from ..agents.recovery_agent import (
             load_recovery_settings,
+            relocation_provenance,
             save_recovery_settings,
             split_settings,
             switch_settings,
@@ -144,7 +146,7 @@ class CalibrationStudy(Study):
         factory, graphs, steps = context.factory, context.graphs, _steps(self)
         policy = factory.neural_policy()
         # The paper's switch with the settings given, and the settings after a relocation saved beside the
-        # checkpoint (chosen on kidnaps: results/kidnap_relocated_sweep; no calibration episode is relocated).
+        # checkpoint (chosen on kidnaps: ``study relocation``; no calibration episode is relocated).
         relocation = split_settings({**load_recovery_settings(self.agents.checkpoint), **self.agents.switch})[1]
         base = factory.recovery_config(None)
         seen, unseen = self._episodes(context)
@@ -169,6 +171,7 @@ class CalibrationStudy(Study):
         if self.saves:
             saved = save_recovery_settings(self.agents.checkpoint, chosen, relocation, chosen_on=self.selection,
                                            by=result["by"], grid=result["grid"],
+                                           **relocation_provenance(self.agents.checkpoint),
                                            **({"frontier_scorer": scorer} if scorer else {}))
             print(f"saved the switch settings to {saved}; `run --agent stratxplore --checkpoint ...` uses them")
         return result
@@ -255,6 +258,73 @@ class KidnapStudy(Study):
         from .kidnap import kidnap_markdown
 
         return kidnap_markdown(result["results"], result["split"], result["seeds"])
+
+
+@register
+@dataclass(frozen=True)
+class RelocationStudy(Study):
+    """What stratxplore does once kidnapped (``experiments.relocation_study``), saved beside its checkpoint."""
+
+    name = "relocation"
+    help = "choose what stratxplore does once kidnapped (how far it walks back, and where) on kidnaps of the " \
+           "selection split; saved beside the checkpoint"
+    uses = ("planner", "switch")
+
+    dataset: Literal["r2r"] = option("r2r", "the task")
+    selection: Selection = option("heldout", SELECTION_HELP)
+    return_steps: tuple[int, ...] = option((0, 1, 2, 3), "the walks back tried: at most N moves (0: none)",
+                                           distinct=True, metavar="N")
+    return_thresholds: tuple[float, ...] = option((0.5, 0.7, 1.0), "the gates tried: walk back only where every "
+                                                  "candidate's S_conf at the landing is below C", distinct=True,
+                                                  metavar="C")
+    seeds: tuple[int, ...] = option((0, 1, 2), "the kidnaps' seeds", distinct=True)
+    episodes: int | None = option(None, "a fixed random sample of N selection episodes (default: all; nothing is "
+                                        "saved)", metavar="N")
+    radius: float = option(3.0, "Close: metres from the reference path")
+    max_steps: int = option(15, "actions before an episode is stopped")
+    save: bool = option(True, "save the choice made on the whole selection split beside the checkpoint")
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("episodes", "max_steps"), at_least_0=("radius",))
+        if self.agents.checkpoint is None:
+            raise ValueError("study relocation needs --checkpoint (the planner stratxplore wraps)")
+        if any(n < 0 for n in self.return_steps) or not all(0 <= c <= 1 for c in self.return_thresholds):
+            raise ValueError("return_steps must each be >= 0 and return_thresholds each in [0, 1]")
+        swept = sorted(k for k in self.agents.switch if k in ("relocated_return_steps", "relocated_return_threshold"))
+        if swept:
+            raise ValueError(f"--switch {swept[0]} is what this study chooses: leave it out")
+
+    def run(self, context: Context) -> dict:
+        from ..agents.policy import PolicyAgent
+        from ..agents.recovery_agent import RecoveryAgent
+        from .relocation_study import choose_relocation, save_relocation
+
+        factory = context.factory
+        policy = factory.neural_policy()
+        config, relocation = factory.recovery_config("neural"), factory.relocation_config("neural")
+        learned = factory.learned_switch() if config.switch == "learned" else None
+
+        def wrapped(steps: int, gate: float):
+            agent = RecoveryAgent(policy, policy.observations, config, learned=learned,
+                                  relocation=replace(relocation, return_steps=steps, return_threshold=gate))
+            agent.name = "stratxplore"
+            return agent
+
+        episodes = fixed_sample(_selection(self, context), self.episodes)
+        result = choose_relocation(lambda: PolicyAgent(policy), wrapped, episodes, context.graphs, self.return_steps,
+                                   self.return_thresholds, self.seeds, self.max_steps, self.radius, context.progress)
+        result.update(chosen_on=self.selection, checkpoint=str(self.agents.checkpoint))
+        # Saved only when chosen on the whole split for the switch saved beside the checkpoint (no --switch).
+        if self.save and self.episodes is None and not self.agents.switch:
+            where = save_relocation(self.agents.checkpoint, result["chosen"], f"{self.selection} kidnaps, seeds "
+                                    f"{', '.join(map(str, self.seeds))} (study relocation)", result["by"])
+            print(f"saved {', '.join(f'{k}={v}' for k, v in result['chosen'].items())} to {where}")
+        return result
+
+    def render(self, result: dict) -> str:
+        from .relocation_study import relocation_markdown
+
+        return relocation_markdown(result)
 
 
 @dataclass(frozen=True)
@@ -502,10 +572,10 @@ class SwitchStudy(Study):
 
         from ..agents.recovery_agent import (
             load_recovery_settings,
+            relocation_provenance,
             save_recovery_settings,
             split_settings,
         )
-        from ..data.io import read_provenance
         from ..recovery import RecoveryConfig
         from ..recovery.learned_switch import save_learned_switch
         from .forks import ForkConfig, Forks, collect_forks, perturbation
@@ -576,10 +646,8 @@ class SwitchStudy(Study):
                                max_explorations=switch.max_explorations, frontier_choice=switch.frontier_choice,
                                frontier_weights=switch.frontier_weights)
             # The settings after a relocation stay as they were chosen, and the file keeps saying how.
-            kept = {k: v for k, v in read_provenance(self.agents.checkpoint, "recovery").items()
-                    if k == "relocated_chosen_on"}
             save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on=self.selection,
-                                   by=result["by"], **kept)
+                                   by=result["by"], **relocation_provenance(self.agents.checkpoint))
             print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
         elif result.get("saved_switch", {}).get("kept") == "saved":
             print("the paper's switch saved for the checkpoint scores higher on the selection split: kept")
