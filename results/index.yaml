@@ -4,22 +4,40 @@
 # it; kept for the comparison), not adopted (an option measured and left off).
 # command: a stratxplore command of this version; script: a script that ran at tag lab-scripts-2026-12-23 (its
 # command line is that version's; `git checkout lab-scripts-2026-12-23` and run it from there).
+# A superseded or not-adopted entry's command ran on the checkpoint of its day (INDEX.md says where the one before
+# the pipeline's is).
+default_stages: {title: "The committed planner's training stages, each at its epoch chosen on heldout", status: current,
+                 command: "stratxplore pipeline pipelines/default.yaml",
+                 note: "the pipeline writes it each time it runs; rebuilding every stage takes about 4.3 hours"}
+default_prior: {title: "The committed planner's opening prior, chosen on heldout", status: current,
+                command: "stratxplore pipeline pipelines/default.yaml", note: "its prior stage"}
+default_calibration: {title: "The committed planner's paper switch, its threshold chosen on heldout", status: current,
+                      command: "stratxplore pipeline pipelines/default.yaml", note: "its calibrate stage"}
+default_switch: {title: "The committed planner's learned switch against the paper's, on heldout; the detector",
+                 status: current, command: "stratxplore pipeline pipelines/default.yaml", note: "its switch stage"}
+default_relocation: {title: "What the committed planner's stratxplore does once kidnapped, chosen on heldout kidnaps",
+                     status: current, command: "stratxplore pipeline pipelines/default.yaml",
+                     note: "its relocation stage"}
+ablations_default: {title: "Bounds of recovery on the committed planner, both whole val splits (switch and frontier)",
+                    status: current,
+                    command: "stratxplore study ablations --checkpoint results/checkpoints/default.weights.pt --wrapped neural --groups switch choice --out results/ablations_default"}
 r2r: {title: "R2R, every agent on both val splits (Table I)", status: current,
       command: "stratxplore study r2r --checkpoint results/checkpoints/default.weights.pt"}
 r4r: {title: "R4R, every agent on 1,000-episode samples of both val splits (Table II)", status: current,
       command: "stratxplore study r4r --checkpoint results/checkpoints/r4r.weights.pt"}
 kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status: current,
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
-learned_switch: {title: "The learned switch: forks of train episodes, its kind and threshold chosen on val_seen, the detector",
-                 status: current,
+learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
+                 status: superseded,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
-                 note: "its forks were collected on train before train left out the held-out houses (412 of the 3,807 forked episodes are in them), so this version refuses that collection and a rerun fits a different switch on train less those houses; the pipeline's switch stage refits it under the rule"}
+                 note: "its forks were collected on train before train left out the held-out houses (412 of the 3,807 forked episodes are in them), so this version refuses that collection and a rerun fits a different switch on train less those houses; default_switch is its refit under the rule, on the pipeline's planner"}
 stopping_r2r: {title: "Where the R2R planner stops, by reference length (val_unseen)", status: current,
                command: "stratxplore study stopping --checkpoint results/checkpoints/default.weights.pt --out results/stopping_r2r"}
 stopping_r4r: {title: "Where the R4R planner stops, by reference length (1,000 val_unseen episodes)", status: current,
                command: "stratxplore study stopping --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --episodes 1000 --out results/stopping_r4r"}
-default: {title: "The committed planner, alone and wrapped, on both whole val splits (predictions and metrics)",
-          status: current, script: evaluate_default.sh}
+default: {title: "The previous checkpoint, alone and wrapped, on both whole val splits (predictions and metrics)",
+          status: superseded, script: evaluate_default.sh,
+          note: "its README has the eight commands that trained it, on train with the held-out houses"}
 planner_val_unseen: {title: "What the committed planner learned, on val_unseen", status: current,
                      command: "stratxplore study planner --checkpoint results/checkpoints/default.weights.pt --split val_unseen --out results/planner_val_unseen"}
 planner_val_unseen_without_opening_prior: {title: "The same without the opening prior", status: current,
@@ -28,8 +46,8 @@ confidence_val_seen: {title: "The recovery confidence as a detector, val_seen", 
                       command: "stratxplore study confidence --checkpoint results/checkpoints/default.weights.pt --split val_seen --out results/confidence_val_seen"}
 confidence_val_unseen: {title: "The recovery confidence as a detector, val_unseen", status: current,
                         command: "stratxplore study confidence --checkpoint results/checkpoints/default.weights.pt --split val_unseen --out results/confidence_val_unseen"}
-recovery_calibration_unvisited: {title: "The committed planner's switch, chosen on val_seen (unvisited candidates)",
-                                 status: current,
+recovery_calibration_unvisited: {title: "The previous checkpoint's switch, chosen on val_seen (unvisited candidates)",
+                                 status: superseded,
                                  command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --no-save --out results/recovery_calibration_unvisited"}
 recovery_calibration_r4r: {title: "The R4R planner's switch, chosen on R4R val_seen", status: current,
                            command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r"}
@@ -43,15 +61,16 @@ recovery_study_unvisited: {title: "Recovery around the heuristic, its chosen swi
                            command: "stratxplore study recovery --out results/recovery_study_unvisited"}
 recovery_study_released: {title: "Recovery around the heuristic, the released code's variant", status: current,
                           command: "stratxplore study recovery --paper-switch --released-variant --out results/recovery_study_released"}
-opening_prior: {title: "The opening prior's BETA, chosen on val_seen (saved beside the checkpoint)", status: current,
+opening_prior: {title: "The previous checkpoint's opening prior, chosen on val_seen", status: superseded,
                 script: opening_prior.sh}
-mirror: {title: "The mirror augmentation (stage 7 of the committed planner)", status: current, script: mirror.sh}
-confidence_head: {title: "The recovery-confidence head's target and rollouts (stages 4, 6, 8)", status: current,
+mirror: {title: "The mirror augmentation (stage 7 of the previous checkpoint)", status: superseded, script: mirror.sh}
+confidence_head: {title: "The recovery-confidence head's target and rollouts (the previous checkpoint's stages 4, 6, 8)",
+                  status: superseded,
                   script: confidence_head.sh}
-first_step_levers: {title: "Feature dropout and the text adapter (the adapter is stage 5)", status: current,
+first_step_levers: {title: "Feature dropout and the text adapter (the previous checkpoint's stage 5)", status: superseded,
                     script: first_step_levers.sh}
 ablation: {title: "Planner ablations at an equal training budget", status: current, script: ablation.sh}
-candidate_committed: {title: "The committed planner measured as a candidate is", status: current, script: candidate.sh}
+candidate_committed: {title: "The previous checkpoint measured as a candidate is", status: superseded, script: candidate.sh}
 kidnap_relocated_sweep: {title: "The switch after a relocation, on val_seen Close kidnaps (chose the committed settings)",
                          status: superseded, script: kidnap_relocated_sweep.sh,
                          note: "run before Close excluded the agent's own node; the settings it chose are the committed ones"}

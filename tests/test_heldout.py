@@ -65,12 +65,13 @@ def test_an_unknown_split_names_the_known_ones(source):
 
 def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
     """A run from scratch holds the selection split's houses out, and its weights say so; a run started from
-    weights that saw them (the committed checkpoint predates the split) does not, so choosing on them is refused."""
+    weights that saw them (the R4R checkpoint, fine-tuned from one before the split) does not, so choosing on them is
+    refused; the committed R2R checkpoint, which the pipeline trained without them, says so."""
     from stratxplore.cli.main import main
     from stratxplore.model.weights import read_state, trained_without_heldout
 
-    committed = "results/checkpoints/default.weights.pt"
-    assert not trained_without_heldout(read_state(committed))
+    assert trained_without_heldout(read_state("results/checkpoints/default.weights.pt"))
+    assert not trained_without_heldout(read_state("results/checkpoints/r4r.weights.pt"))
     tiny = "configs/tiny.yaml"
     fresh, started = tmp_path / "fresh", tmp_path / "started"
     assert main(["train", "--config", tiny, "--out", str(fresh), "--set", "train_episodes=4", "validation.episodes=2",
@@ -90,7 +91,7 @@ def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
 def test_choosing_on_heldout_for_weights_that_saw_its_houses_is_a_one_line_error(capsys):
     from stratxplore.cli.main import main
 
-    assert main(["study", "calibrate", "--checkpoint", "results/checkpoints/default.weights.pt", "--first", "2",
-                 "--quiet"]) == 1
+    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", "results/checkpoints/r4r.weights.pt",
+                 "--first", "2", "--quiet"]) == 1
     err = capsys.readouterr().err
     assert "trained on the held-out houses" in err and "--selection val_seen" in err and "Traceback" not in err

@@ -1033,10 +1033,10 @@ def test_the_opening_prior_chosen_for_a_checkpoint_is_saved_beside_it_and_read_u
         assert str(saved) in str(err.value)
     with pytest.raises(ValueError, match="opening_prior"):
         save_policy_settings(checkpoint, float("nan"))
-    # the committed checkpoint's is the BETA its study chose on val_seen, and the agents by name run with it
+    # the committed checkpoint's is the BETA its pipeline's prior stage chose, and the agents by name run with it
     from stratxplore.agents.factory import AgentOptions, PlannerOptions, make_agent
 
-    chosen = json.loads((ROOT / "results" / "opening_prior" / "result.json").read_text())["chosen"]
+    chosen = json.loads((ROOT / "results" / "default_prior" / "result.json").read_text())["chosen"]
     assert load_policy_settings(committed) == {"opening_prior": chosen}
     assert make_agent("neural", source, graphs, AgentOptions(checkpoint=committed)).policy.opening_prior == chosen
     off = make_agent("stratxplore", source, graphs,

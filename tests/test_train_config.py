@@ -49,12 +49,16 @@ def load_config_text(text: str) -> TrainConfig:
     return from_dict(yaml.safe_load(text))
 
 
-def test_the_committed_checkpoints_flat_settings_still_load():
-    for name in ("default", "r4r"):
-        saved = yaml.safe_load((ROOT / "results" / "checkpoints" / f"{name}.yaml").read_text())
-        config = from_dict(saved, saved=True)
-        assert config.optim.lr == saved.get("lr", config.optim.lr)
-        assert config.rollout.recipe == saved["recipe"] and config.loss.action_weight == saved["loss_lambda"]
+def test_the_committed_checkpoints_settings_load_flat_or_grouped():
+    # r4r.yaml was written in the flat layout of before the groups, default.yaml (the pipeline's) in the groups
+    saved = yaml.safe_load((ROOT / "results" / "checkpoints" / "r4r.yaml").read_text())
+    config = from_dict(saved, saved=True)
+    assert config.optim.lr == saved["lr"]
+    assert config.rollout.recipe == saved["recipe"] and config.loss.action_weight == saved["loss_lambda"]
+    saved = yaml.safe_load((ROOT / "results" / "checkpoints" / "default.yaml").read_text())
+    config = from_dict(saved, saved=True)
+    assert config.optim.lr == saved["optim"]["lr"] and config.rollout.recipe == saved["rollout"]["recipe"]
+    assert config.model.text_adapter_layers == saved["model"]["text_adapter_layers"] == 1
 
 
 def test_a_flat_set_key_names_its_grouped_field():

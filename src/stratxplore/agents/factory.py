@@ -48,8 +48,9 @@ class AgentOptions:
     max_steps: int = 15  # the move budget the agents run under (the planner's ``stop_at_best`` reads it)
     recovery: bool = False  # wrap the heuristic's policy with recovery (as "heuristic+recovery")
     recovery_config: RecoveryConfig = RecoveryConfig()  # the paper's, or RecoveryConfig.released()
-    # The switch chosen on val_seen by ``study calibrate``: stratxplore's saved beside its checkpoint,
-    # heuristic+recovery's in ``HEURISTIC_SWITCH[dataset]``; False: the paper's switch. ``switch`` overrides both.
+    # The switch chosen for the agent: stratxplore's saved beside its checkpoint (``study calibrate``, ``switch``,
+    # ``relocation``), heuristic+recovery's in ``HEURISTIC_SWITCH[dataset]``; False: the paper's switch. ``switch``
+    # overrides both.
     chosen_switch: bool = True
     dataset: str = "r2r"  # the task the agents run on (the heuristic's chosen switch is the task's)
     # Switch settings given for this run (RecoveryConfig fields, and ``relocated_*`` RelocationConfig ones).
@@ -114,7 +115,7 @@ class AgentFactory:
         return PolicyAgent(policy)
 
     def recovery_config(self, policy: str | None) -> RecoveryConfig:
-        """The base config, then the switch chosen on val_seen for ``policy`` ("neural": the settings saved beside
+        """The base config, then the switch chosen for ``policy`` ("neural": the settings saved beside
         the checkpoint; "heuristic": ``HEURISTIC_SWITCH`` of the task; None: none), then the overrides."""
         return replace(self.options.recovery_config, **self._switch(policy)[0])
 

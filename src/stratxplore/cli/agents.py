@@ -46,7 +46,7 @@ def add_agent_args(p: argparse.ArgumentParser, uses=("planner", "heuristic", "sw
         g.add_argument("--seed", type=seed, default=0, help="seed of the random agent and of the heuristic's "
                                                             "calibration sample")
     if "switch" in uses:
-        g = p.add_argument_group("recovery switch", "default: the one chosen on val_seen by `study calibrate` "
+        g = p.add_argument_group("recovery switch", "default: the one chosen by `study calibrate` and `study switch` "
                                                     "(stratxplore: saved beside its checkpoint; "
                                                     "heuristic+recovery: HEURISTIC_SWITCH)")
         g.add_argument("--paper-switch", action="store_true",

@@ -13,6 +13,7 @@ from ..data.fields import check_fields
 
 STATUSES = ("current", "superseded", "not adopted")
 TAG = "lab-scripts-2026-12-23"  # where the scripts of ``script:`` entries ran, at results/<script>
+PREVIOUS = "51930cf"  # the last commit whose default checkpoint predates the pipeline's
 NOT_STUDIES = ("checkpoints", "common", "report")  # folders of results/ that hold no study
 
 
@@ -61,7 +62,9 @@ def render_index(entries: list[Entry]) -> str:
              "`index.yaml` by `python tools/results_index.py`; do not edit by hand. **current**: the figures the "
              "README and the committed checkpoints stand on; **superseded**: replaced by a later run, kept for the "
              "comparison; **not adopted**: an option measured and left off. Each folder's `README.md` tells the story "
-             f"of the runs; a script entry ran at tag `{TAG}` with that version's command line.", ""]
+             f"of the runs; a script entry ran at tag `{TAG}` with that version's command line. A superseded or "
+             "not-adopted command ran on the checkpoint of its day: the one before the pipeline's is "
+             f"`git show {PREVIOUS}:results/checkpoints/default.weights.pt`.", ""]
     for status in STATUSES:
         rows = [e for e in entries if e.status == status]
         lines += [f"## {status.capitalize()} ({len(rows)})", "", "| study | what | reproduce |", "|---|---|---|"]
