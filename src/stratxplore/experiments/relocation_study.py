@@ -33,11 +33,6 @@ def mean_change(entry: Mapping) -> float:
     return round(sum(s["d_sr"]["mean"] for s in scenarios.values()) / len(scenarios), 2)
 
 
-def first_best(rows: Sequence[Mapping], score: Callable[[Mapping], float]) -> Mapping:
-    """The first row of the highest score: rows come in the order equals are broken (fewer moves, lower gate)."""
-    return max(rows, key=score)  # max keeps the first of equals
-
-
 def choose_relocation(planner: Callable[[], Agent], wrapped: Callable[[int, float], Agent],
                       episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], steps: Sequence[int],
                       gates: Sequence[float], seeds: Sequence[int], max_steps: int = 15, radius: float = 3.0,
@@ -49,11 +44,12 @@ def choose_relocation(planner: Callable[[], Agent], wrapped: Callable[[int, floa
         return {"baseline": entry["baseline"], "seconds": entry["seconds"],
                 "scenarios": {s: {k: v for k, v in d.items() if k != "runs"} for s, d in entry["scenarios"].items()}}
 
+    # Rows in ascending order, and max keeps the first of equals: the fewest moves, then the lowest gate.
     close = [{"return_steps": n, **kidnapped(lambda n=n: wrapped(n, 1.0), ["close"])} for n in sorted(steps)]
-    n = first_best(close, lambda r: r["scenarios"]["close"]["d_sr"]["mean"])["return_steps"]
+    n = max(close, key=lambda r: r["scenarios"]["close"]["d_sr"]["mean"])["return_steps"]
     walk = [] if n == 0 else [{"return_threshold": c, **kidnapped(lambda c=c: wrapped(n, c), list(SCENARIOS))}
                               for c in sorted(gates)]
-    gate = first_best(walk, mean_change)["return_threshold"] if walk else 1.0
+    gate = max(walk, key=mean_change)["return_threshold"] if walk else 1.0
     return {"planner": kidnapped(planner, list(SCENARIOS)), "close": close, "gates": walk,
             "chosen": {"relocated_return_steps": n, "relocated_return_threshold": gate},
             "episodes": len(episodes), "seeds": list(seeds), "by": BY}
