@@ -9,23 +9,35 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import NoObjects, make_graph
+from stratxplore.agents.factory import AgentFactory, AgentOptions
 from stratxplore.agents.policy import PolicyAgent, PolicyOutput
 from stratxplore.agents.recovery_agent import RecoveryAgent, save_recovery_settings
 from stratxplore.data.errors import DataError
 from stratxplore.data.io import read_settings, settings_path, write_json_atomic
 from stratxplore.data.r2r import Episode
 from stratxplore.eval.runner import run_agent
-from stratxplore.experiments.forks import ForkConfig, collect_forks, perturbation
+from stratxplore.experiments.forks import (
+    ForkConfig,
+    collect_forks,
+    collected_before,
+    forks_made_with,
+    perturbation,
+    save_forks,
+)
 from stratxplore.experiments.switch_fit import fork_frontier_decisions, frontier_pick_rates
+from stratxplore.experiments.switch_study import keep_learned_switch
 from stratxplore.recovery import RecoveryConfig, RecoveryModule
 from stratxplore.recovery.config import LEARNED_FEATURES
 from stratxplore.recovery.frontier_scorer import fit_frontier_weights
 from stratxplore.recovery.learned_switch import (
     LearnedSwitch,
     Tree,
+    load_learned_frontier,
     load_learned_switch,
+    load_operating_point,
     save_learned_switch,
 )
+from stratxplore.recovery.relocation import RelocationConfig
 from stratxplore.recovery.switch_features import FEATURES
 
 
@@ -93,6 +105,25 @@ def test_the_forks_round_trip_through_their_file(branch, tmp_path):
     assert all(np.array_equal(getattr(back, k), getattr(forks, k)) for k in forks.__dataclass_fields__)
 
 
+def test_forks_are_read_again_only_where_they_were_made_with_the_same_weights_and_options(branch, tmp_path):
+    """An interrupted switch study reads the forks it collected instead of collecting them again: only those
+    of the same weights (by digest), task, sample and fork options."""
+    graphs, ep = branch
+    forks = collect_forks(WrongBranch(), NoObjects(), [ep], graphs, ForkConfig(perturb=0.0), progress=False)
+    weights = tmp_path / "a.weights.pt"
+    weights.write_bytes(b"weights")
+    made_with = forks_made_with(weights, "r2r", 10, ForkConfig(perturb=0.0))
+    assert not collected_before(tmp_path / "out", made_with)
+    save_forks(tmp_path / "out", forks, made_with)
+    assert collected_before(tmp_path / "out", made_with)
+    assert not collected_before(tmp_path / "out", forks_made_with(weights, "r2r", 11, ForkConfig(perturb=0.0)))
+    assert not collected_before(tmp_path / "out", forks_made_with(weights, "r2r", 10, ForkConfig(perturb=0.5)))
+    weights.write_bytes(b"other weights")  # the same path, retrained
+    assert not collected_before(tmp_path / "out", forks_made_with(weights, "r2r", 10, ForkConfig(perturb=0.0)))
+    (tmp_path / "out" / "forks.json").write_text("{not json")
+    assert not collected_before(tmp_path / "out", made_with)
+
+
 def test_forks_to_the_top_frontiers_label_the_frontier_whose_fork_ended_best():
     """A star: from v0 the planner turns to v3 and walks on to v4; at v3 the frontiers v1 (toward the goal v2) and
     v5 (a dead end where it stops) are both 4 m away. The fork to v1 ends at the goal, the one to v5 does not."""
@@ -156,6 +187,75 @@ def test_the_learned_switch_round_trips_beside_its_checkpoint(tmp_path):
     probe = np.random.default_rng(2).normal(size=(30, len(FEATURES)))
     assert np.array_equal(back.gain(probe), model.gain(probe))
     assert load_learned_switch(tmp_path / "other.weights.pt") is None
+
+
+def _saved_paper_switch(tmp_path):
+    checkpoint = tmp_path / "default.weights.pt"
+    checkpoint.write_bytes(b"")  # the factory reads no weights for the settings
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.1, switch_candidates="unvisited"),
+                           RelocationConfig(return_steps=1), chosen_on="heldout", relocated_by="kidnaps")
+    return checkpoint
+
+
+def test_a_learned_switch_that_lost_is_kept_beside_the_papers_and_runs_at_its_own_settings(source, graphs,
+                                                                                            tmp_path):
+    checkpoint = _saved_paper_switch(tmp_path)
+    recovery = read_settings(checkpoint)["recovery"]
+    model = _model(np.random.default_rng(1))
+    chosen = RecoveryConfig(switch="learned", gain_threshold=0.09, max_explorations=2)
+    assert load_learned_frontier(checkpoint) is None
+    weights = [0.5] * len(LEARNED_FEATURES)
+    keep_learned_switch(checkpoint, model, chosen, False, "heldout", "SR", "forks",
+                        {"weights": weights, "ranks": 3, "chosen": "score"})
+    assert read_settings(checkpoint)["recovery"] == recovery  # the paper's switch stays the one in use
+    assert read_settings(checkpoint)["switch"]["in_use"] is False
+    assert load_learned_switch(checkpoint) is not None
+    assert load_learned_frontier(checkpoint) == tuple(weights)  # kept though the best S was chosen
+    factory = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint))
+    assert factory.recovery_config("neural").switch == "threshold"
+    run = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, switch={"switch": "learned"}))
+    for config in (run.recovery_config("neural"), factory.learned_recovery_config()):
+        assert (config.switch, config.gain_threshold, config.max_explorations) == ("learned", 0.09, 2)
+        assert (config.confidence_threshold, config.switch_candidates) == (0.1, "unvisited")
+    given = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, switch={"switch": "learned",
+                                                                                     "gain_threshold": 0.2}))
+    assert given.recovery_config("neural").gain_threshold == 0.2  # what is given for the run comes last
+    assert run.relocation_config("neural").return_steps == 1
+
+
+def test_a_learned_switch_that_won_becomes_the_switch_in_use_relocation_kept(source, graphs, tmp_path):
+    checkpoint = _saved_paper_switch(tmp_path)
+    chosen = RecoveryConfig(switch="learned", gain_threshold=0.06, max_explorations=1)
+    keep_learned_switch(checkpoint, _model(np.random.default_rng(1)), chosen, True, "heldout", "SR", "forks")
+    saved = read_settings(checkpoint)["recovery"]
+    assert saved["settings"]["switch"] == "learned" and saved["settings"]["gain_threshold"] == 0.06
+    assert saved["settings"]["relocated_return_steps"] == 1 and saved["relocated_by"] == "kidnaps"
+    config = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint)).recovery_config("neural")
+    assert (config.switch, config.gain_threshold, config.max_explorations) == ("learned", 0.06, 1)
+
+
+def test_bad_learned_frontier_weights_are_one_error_naming_the_file(tmp_path):
+    checkpoint = tmp_path / "default.weights.pt"
+    path = save_learned_switch(checkpoint, _model(np.random.default_rng(1)), learned_frontier={"weights": [1.0]})
+    with pytest.raises(DataError) as err:
+        load_learned_frontier(checkpoint)
+    assert str(path) in str(err.value) and "frontier_weights" in str(err.value)
+
+
+@pytest.mark.parametrize("point, words", [({"gain_threshold": "high"}, "gain_threshold"),
+                                          ({"confidence_threshold": 0.2}, "operating_point must be a mapping of"),
+                                          ([0.1], "operating_point must be a mapping of"),
+                                          ({"max_explorations": -1}, "max_explorations")])
+def test_a_bad_operating_point_is_one_error_naming_the_file(tmp_path, point, words):
+    checkpoint = tmp_path / "default.weights.pt"
+    path = save_learned_switch(checkpoint, _model(np.random.default_rng(1)), operating_point={"gain_threshold": 0.1})
+    assert load_operating_point(checkpoint) == {"gain_threshold": 0.1}
+    payload = json.loads(path.read_text())
+    payload["switch"]["operating_point"] = point
+    path.write_text(json.dumps(payload))
+    with pytest.raises(DataError) as err:
+        load_operating_point(checkpoint)
+    assert str(path) in str(err.value) and words in str(err.value)
 
 
 @pytest.mark.parametrize("change, words", [

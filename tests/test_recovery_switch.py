@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from stratxplore.data.io import settings_path
 from stratxplore.eval.runner import run_agent
 from stratxplore.recovery import RecoveryConfig, RecoveryModule, Relocation, RelocationConfig, StepInput
+from stratxplore.recovery.config import LEARNED_FEATURES
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
 
@@ -538,7 +539,7 @@ def test_the_ground_truth_bounds_do_not_hang_on_the_saved_threshold():
 
     for base in (RecoveryConfig(confidence_threshold=0.0, switch_candidates="unvisited"), RecoveryConfig(),
                  RecoveryConfig(switch="learned", gain_threshold=0.1)):
-        rows = {r.name: r for r in ablations(base, learned=True)}
+        rows = {r.name: r for r in ablations(base, learned=_learned(replace(base, switch="learned")))}
         for name in ("ground-truth confidence", "ground-truth confidence and ideal frontier"):
             assert rows[name].true_confidence and rows[name].config.confidence_threshold == 0.5
             assert rows[name].config.switch == "threshold"
@@ -548,6 +549,34 @@ def test_the_ground_truth_bounds_do_not_hang_on_the_saved_threshold():
     assert "learned switch and ideal frontier" not in {r.name for r in ablations(RecoveryConfig())}
 
 
+def _learned(config: RecoveryConfig, frontier_weights=None):
+    from stratxplore.experiments.ablations import Learned
+    from stratxplore.recovery.learned_switch import LearnedSwitch
+    from stratxplore.recovery.switch_features import FEATURES
+
+    n = len(FEATURES)
+    return Learned(LearnedSwitch("linear", 0.0, mean=np.zeros(n), scale=np.ones(n), weights=np.zeros(n)), config,
+                   frontier_weights)
+
+
+def test_the_learned_rows_run_at_the_learned_switchs_own_settings():
+    """A learned switch kept beside the paper's one runs at the settings it was chosen at, not the paper's; the
+    frontier choice learned from forks is a row around the settings in use."""
+    from stratxplore.experiments.ablations import ablations
+
+    paper = RecoveryConfig(confidence_threshold=0.1, switch_candidates="unvisited")
+    own = replace(paper, switch="learned", gain_threshold=0.09, max_explorations=2)
+    weights = tuple(float(i) for i in range(len(LEARNED_FEATURES)))
+    rows = {r.name: r for r in ablations(paper, learned=_learned(own, weights))}
+    assert rows["learned switch (gain above 0.09)"].config == own
+    ideal = rows["learned switch and ideal frontier"]
+    assert ideal.config == own and ideal.ideal_frontier
+    frontier = rows["learned frontier choice (from forks to the top frontiers)"].config
+    assert frontier == replace(paper, frontier_choice="learned", frontier_weights=weights)
+    assert "learned frontier choice (from forks to the top frontiers)" not in {
+        r.name for r in ablations(paper, learned=_learned(own))}
+
+
 def test_the_ablation_groups_are_the_studys_choices():
     import typing
 
@@ -555,4 +584,5 @@ def test_the_ablation_groups_are_the_studys_choices():
     from stratxplore.experiments.studies import AblationGroup
 
     assert typing.get_args(AblationGroup) == GROUPS
-    assert {r.group for r in ablations(RecoveryConfig(), whole_map=True, learned=True)} == set(GROUPS)
+    assert {r.group for r in ablations(RecoveryConfig(), whole_map=True,
+                                       learned=_learned(RecoveryConfig(switch="learned")))} == set(GROUPS)

@@ -119,12 +119,18 @@ class AgentFactory:
         the checkpoint; "heuristic": ``HEURISTIC_SWITCH`` of the task; None: none), then the overrides."""
         return replace(self.options.recovery_config, **self._switch(policy)[0])
 
+    def learned_recovery_config(self) -> RecoveryConfig:
+        """What the neural planner's learned switch runs with: as ``--switch switch=learned`` gives it (the saved
+        settings, the learned switch's own where the paper's switch is the one saved), then the overrides."""
+        return replace(self.options.recovery_config, **self._switch("neural", learned=True)[0])
+
     def relocation_config(self, policy: str | None) -> RelocationConfig:
         """What the agent of ``policy`` does once relocated: as chosen for it (as ``recovery_config``), then the
         overrides."""
         return self._switch(policy)[1]
 
-    def _switch(self, policy: str | None) -> tuple[dict, RelocationConfig]:
+    def _switch(self, policy: str | None, learned: bool = False) -> tuple[dict, RelocationConfig]:
+        from ..recovery.learned_switch import load_operating_point
         from .heuristic import HEURISTIC_SWITCH
         from .recovery_agent import load_recovery_settings, split_settings
 
@@ -134,9 +140,13 @@ class AgentFactory:
         settings = {}
         if opts.chosen_switch and policy == "neural":
             settings = load_recovery_settings(opts.checkpoint)
+            learned = learned or opts.switch.get("switch") == "learned"
+            if learned and settings.get("switch") != "learned":
+                # The paper's switch won, and the learned one was kept beside it with the settings it was chosen at.
+                settings = {**settings, **load_operating_point(opts.checkpoint), "switch": "learned"}
         elif opts.chosen_switch and policy == "heuristic":
             settings = HEURISTIC_SWITCH[opts.dataset]
-        return split_settings({**settings, **opts.switch})
+        return split_settings({**settings, **opts.switch, **({"switch": "learned"} if learned else {})})
 
     def learned_switch(self):
         """The learned switch saved beside the checkpoint (``switch="learned"``), checked when read."""

@@ -43,10 +43,20 @@ class Ablation:
     ideal_frontier: bool = False  # the target is the candidate frontier closest to the goal
 
 
-def ablations(base: RecoveryConfig, whole_map: bool = False, learned: bool = False) -> list[Ablation]:
+@dataclass(frozen=True)
+class Learned:
+    """What ``study switch`` saved beside a checkpoint: the switch's model and the settings it runs with (``base``
+    itself where it is the switch in use), and the frontier choice learned from forks to the top frontiers (its
+    weights; None where the forks went to the best ``S`` only)."""
+    switch: LearnedSwitch
+    config: RecoveryConfig
+    frontier_weights: tuple[float, ...] | None = None
+
+
+def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | None = None) -> list[Ablation]:
     """The rows, around ``base`` (the settings the agent runs with); ``whole_map``: the policy scores every node of
-    its map (``PolicyOutput.node_scores``), so the planner's own choice of frontier is a row too; ``learned``: a
-    learned switch is at hand, and its rows are added (``base`` may itself be the learned switch)."""
+    its map (``PolicyOutput.node_scores``), so the planner's own choice of frontier is a row too; ``learned``: what
+    the learned switch's study saved, whose rows are added."""
     r = replace
     paper = r(base, switch="threshold")
     # The truth is 0 or 1, so any c_thresh in (0, 1] reads it alike: the bound does not hang on the saved one (at
@@ -59,10 +69,13 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: bool = Fal
             Ablation("own confidence (c_thresh 0.5)", "switch", r(paper, confidence_threshold=0.5))]
     if paper.confidence_threshold != 0.5:
         rows.append(Ablation(f"own confidence (c_thresh {paper.confidence_threshold})", "switch", paper))
-    if learned:
-        chosen = base if base.switch == "learned" else r(base, switch="learned")
-        rows += [Ablation(f"learned switch (gain above {chosen.gain_threshold:g})", "switch", chosen),
-                 Ablation("learned switch and ideal frontier", "choice", chosen, ideal_frontier=True)]
+    if learned is not None:
+        switch = learned.config
+        rows += [Ablation(f"learned switch (gain above {switch.gain_threshold:g})", "switch", switch),
+                 Ablation("learned switch and ideal frontier", "choice", switch, ideal_frontier=True)]
+        if learned.frontier_weights is not None:
+            rows.append(Ablation("learned frontier choice (from forks to the top frontiers)", "choice",
+                                 r(base, frontier_choice="learned", frontier_weights=learned.frontier_weights)))
     rows += [Ablation(f"without {SYMBOLS[s]}", "scores", scored(base, dropped=(s,))) for s in SCORES]
     rows += [Ablation("random frontier", "choice", r(base, frontier_choice="random")),
              Ablation("nearest frontier", "choice", r(base, frontier_choice="nearest")),
@@ -131,27 +144,27 @@ def closest_to_goal(graphs: Mapping[str, NavGraph]):
 
 def run_ablations(policy: Policy, observations: ObjectObservations, base: RecoveryConfig,
                   episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                  progress: bool = True, whole_map: bool = False, learned: LearnedSwitch | None = None,
+                  progress: bool = True, whole_map: bool = False, learned: Learned | None = None,
                   groups: Sequence[str] | None = None) -> list[dict]:
-    """One row per ablation on ``episodes`` (``whole_map`` as in ``ablations``; ``learned``: the learned switch,
-    for its rows; ``groups``: only the rows of these groups, and the policy alone); rows with the same settings
-    are run once."""
+    """One row per ablation on ``episodes`` (``whole_map`` and ``learned`` as in ``ablations``; ``groups``: only
+    the rows of these groups, and the policy alone); rows with the same settings are run once."""
     auc = confidence_study(greedy_steps(policy, episodes, graphs, max_steps, progress=progress))["auc_on_course"]
     learned_auc = None
     if learned is not None:  # the learned switch reads its gain: high where the agent is off course
         steps = step_records(policy, observations, episodes, graphs, ForkConfig(perturb=0.0, max_steps=max_steps),
                              progress=progress)
-        learned_auc = round(roc_auc(learned.gain(steps["features"]), steps["off_course"]), 4)
+        learned_auc = round(roc_auc(learned.switch.gain(steps["features"]), steps["off_course"]), 4)
     done: dict[tuple, dict] = {}
     baseline: dict[str, float] | None = None
     out = []
-    rows = ablations(base, whole_map, learned is not None)
+    rows = ablations(base, whole_map, learned)
     for row in [r for i, r in enumerate(rows) if i == 0 or groups is None or r.group in groups]:
         key = (row.config, row.true_confidence, row.ideal_frontier)
         if key not in done:
             wrapped = TrueConfidence(policy, graphs) if row.true_confidence else policy
             agent = RecoveryAgent(wrapped, observations, row.config,
-                                  closest_to_goal(graphs) if row.ideal_frontier else None, learned=learned)
+                                  closest_to_goal(graphs) if row.ideal_frontier else None,
+                                  learned=None if learned is None else learned.switch)
             result = evaluate(run_agent(agent, episodes, graphs, max_steps=max_steps, progress=progress), episodes,
                               graphs)
             sr = dict(zip(result.instr_ids, result.metrics["sr"]))

@@ -10,16 +10,19 @@ switch off. "Going on" needs no fork: the planner is deterministic, so it is the
 labelled by its success and final distance to the goal, next to the episode's own.
 """
 
+import hashlib
+import json
 import zlib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from ..agents.policy import Policy
 from ..agents.recovery_agent import RecoveryAgent
-from ..data.io import atomic_write
+from ..data.io import atomic_write, write_json_atomic
 from ..data.r2r import Episode
 from ..env.batch import BatchEnv, Observation
 from ..env.graph import NavGraph
@@ -79,6 +82,31 @@ class Forks:
     def load(cls, path) -> "Forks":
         with np.load(path, allow_pickle=False) as data:
             return cls(**{f.name: data[f.name] for f in fields(cls)})
+
+
+def forks_made_with(checkpoint, dataset: str, train_episodes: int, config: ForkConfig) -> dict:
+    """What a set of forks depends on: the planner's weights (their digest), the task, the sample and ``config``."""
+    digest = hashlib.sha256()
+    with open(checkpoint, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return {"weights_sha256": digest.hexdigest(), "dataset": dataset, "train_episodes": train_episodes,
+            **asdict(config)}
+
+
+def save_forks(folder: Path, forks: Forks, made_with: dict) -> None:
+    """``forks.npz`` in ``folder``, then ``forks.json`` saying what they were made with (each written whole)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    forks.save(folder / "forks.npz")
+    write_json_atomic(folder / "forks.json", made_with, indent=2)
+
+
+def collected_before(folder: Path, made_with: dict) -> bool:
+    """``folder`` holds forks made with ``made_with`` (an interrupted study's, to be read instead of collected)."""
+    try:
+        return (folder / "forks.npz").is_file() and json.loads((folder / "forks.json").read_text()) == made_with
+    except (OSError, ValueError):
+        return False
 
 
 def perturbation(episode: Episode, config: ForkConfig) -> int | None:

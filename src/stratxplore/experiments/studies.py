@@ -415,11 +415,15 @@ class AblationsStudy(Study):
         for name in self.wrapped:
             learned = None
             if name == "neural":
-                from ..recovery.learned_switch import load_learned_switch
+                from ..recovery.learned_switch import load_learned_frontier, load_learned_switch
+                from .ablations import Learned
 
                 policy = factory.neural_policy()
                 observations, base = policy.observations, factory.recovery_config("neural")
-                learned = load_learned_switch(self.agents.checkpoint)
+                model = load_learned_switch(self.agents.checkpoint)
+                if model is not None:
+                    learned = Learned(model, factory.learned_recovery_config(),
+                                      load_learned_frontier(self.agents.checkpoint))
             else:
                 # Around the paper's switch, not HEURISTIC_SWITCH: that one explores only out of dead ends (13% of
                 # the val_seen sample), so every row but never and always ran the same explorations (SR 21.75 to
@@ -504,7 +508,7 @@ class ConfidenceStudy(_PlannerLook):
                                       max_steps=self.max_steps, progress=context.progress)
         learned = load_learned_switch(self.agents.checkpoint)
         if learned is not None:  # what the learned switch reads, at the threshold it was chosen with
-            threshold = context.factory.recovery_config("neural").gain_threshold
+            threshold = context.factory.learned_recovery_config().gain_threshold
             episodes = split_sample(context.source, context.graphs, self.split, self.episodes)
             result["learned_switch"] = {"gain_threshold": threshold, **judge_detector(
                 policy, policy.observations, learned, threshold, episodes, context.graphs, self.max_steps,
@@ -570,29 +574,26 @@ class SwitchStudy(Study):
     def run(self, context: Context) -> dict:
         import numpy as np
 
-        from ..agents.recovery_agent import (
-            load_recovery_settings,
-            relocation_provenance,
-            save_recovery_settings,
-            split_settings,
-        )
+        from ..agents.recovery_agent import load_recovery_settings, split_settings
         from ..recovery import RecoveryConfig
-        from ..recovery.learned_switch import save_learned_switch
-        from .forks import ForkConfig, Forks, collect_forks, perturbation
-        from .switch_study import against_saved, choose_frontier, choose_switch, judge_detector
+        from .forks import ForkConfig, Forks, collect_forks, collected_before, forks_made_with, perturbation, save_forks
+        from .switch_study import against_saved, choose_frontier, choose_switch, judge_detector, keep_learned_switch
 
         graphs, steps = context.graphs, _steps(self)
         policy = context.factory.neural_policy()
         every = load_task(self.dataset, "train", context.source, graphs)
         train = fixed_sample(every, self.train_episodes)
         config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps, ranks=self.frontier_ranks)
+        made_with = forks_made_with(self.agents.checkpoint, self.dataset, self.train_episodes, config)
         if self.forks is not None:
             forks = Forks.load(self.forks)
+        elif context.out is not None and collected_before(context.out, made_with):
+            forks = Forks.load(context.out / "forks.npz")  # an interrupted run's, of these weights and options
+            print(f"read the forks collected before in {context.out} (of the same weights and options)")
         else:
             forks = collect_forks(policy, policy.observations, train, graphs, config, progress=context.progress)
             if context.out is not None:
-                context.out.mkdir(parents=True, exist_ok=True)
-                forks.save(context.out / "forks.npz")
+                save_forks(context.out, forks, made_with)
         scan = {ep.instr_id: ep.scan for ep in every}
         strangers = sorted(set(forks.instr_id.tolist()) - set(scan))
         if strangers:
@@ -634,23 +635,19 @@ class SwitchStudy(Study):
                              "max_explorations": switch.max_explorations, "frontier_choice": switch.frontier_choice},
                   **({"frontier": frontier} if frontier is not None else {})}
         # The paper's switch calibrated for these weights before (``study calibrate``) is the one to beat.
-        own, relocation = split_settings(load_recovery_settings(self.agents.checkpoint))
+        own, _ = split_settings(load_recovery_settings(self.agents.checkpoint))
         if own and own.get("switch", "threshold") == "threshold" and not chosen["off"]:
             best = frontier["runs"][frontier["chosen"]] if frontier is not None else chosen["chosen"]
             result["saved_switch"] = against_saved(policy, policy.observations, RecoveryConfig(**own), best,
                                                    selection, graphs, steps, context.progress)
-        if self.episodes is None and not chosen["off"] and result.get("saved_switch", {}).get("kept") != "saved":
-            saved = save_learned_switch(self.agents.checkpoint, model, kind_chosen_on=self.selection,
-                                        fit_on=f"{len(forks)} forks of {result['forks']['episodes']} train episodes")
-            settings = replace(RecoveryConfig(**own), switch="learned", gain_threshold=switch.gain_threshold,
-                               max_explorations=switch.max_explorations, frontier_choice=switch.frontier_choice,
-                               frontier_weights=switch.frontier_weights)
-            # The settings after a relocation stay as they were chosen, and the file keeps saying how.
-            save_recovery_settings(self.agents.checkpoint, settings, relocation, chosen_on=self.selection,
-                                   by=result["by"], **relocation_provenance(self.agents.checkpoint))
-            print(f"saved the learned switch to {saved}, and switch=learned beside the checkpoint")
-        elif result.get("saved_switch", {}).get("kept") == "saved":
-            print("the paper's switch saved for the checkpoint scores higher on the selection split: kept")
+        if self.episodes is None and not chosen["off"]:
+            in_use = result.get("saved_switch", {}).get("kept") != "saved"
+            saved = keep_learned_switch(self.agents.checkpoint, model, switch, in_use, self.selection, result["by"],
+                                        f"{len(forks)} forks of {result['forks']['episodes']} train episodes",
+                                        frontier)
+            print(f"saved the learned switch to {saved}" + (", and switch=learned beside the checkpoint" if in_use
+                  else "; the paper's switch saved for the checkpoint scores higher on the selection split and "
+                       "stays the one in use (--switch switch=learned runs the learned one)"))
         return result
 
     def render(self, result: dict) -> str:

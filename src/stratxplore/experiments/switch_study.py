@@ -2,17 +2,25 @@
 cross-validation over houses, the kind and the gain threshold chosen on the selection split by full runs (as the
 paper's threshold is calibrated), and the detector judged on the selection split and reported on val_unseen."""
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from ..agents.policy import Policy
+from ..agents.recovery_agent import (
+    load_recovery_settings,
+    relocation_provenance,
+    save_recovery_settings,
+    split_settings,
+)
 from ..data.r2r import Episode
 from ..env.graph import NavGraph
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
-from ..recovery.learned_switch import LearnedSwitch
+from ..recovery.learned_switch import OPERATING_FIELDS, LearnedSwitch, save_learned_switch
 from .confidence_study import roc_auc
 from .forks import ForkConfig, Forks, step_records
 from .recovery_study import calibrate_switch, wrapped_run
@@ -98,6 +106,26 @@ def against_saved(policy: Policy, observations: ObjectObservations, saved: Recov
     wins = (round(learned["sr"], 2), round(learned["spl"], 2)) > (round(run["sr"], 2), round(run["spl"], 2))
     return {"confidence_threshold": saved.confidence_threshold, "switch_candidates": saved.switch_candidates,
             "run": run, "kept": "learned" if wins else "saved"}
+
+
+def keep_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, switch: RecoveryConfig, in_use: bool,
+                        chosen_on: str, by: str, fit_on: str, frontier: Mapping | None = None) -> Path:
+    """Save ``model`` beside ``checkpoint`` with the settings it was chosen at (``switch``'s OPERATING_FIELDS),
+    whichever switch won, so that it can be run (``--switch switch=learned``) and ablated, and the frontier choice
+    learned from forks to the top frontiers (``frontier``, as ``choose_frontier`` gives it) whether or not it was
+    chosen; ``in_use``: the learned switch won, and the recovery settings become ``switch="learned"`` at those
+    settings (what happens after a relocation kept as it was chosen, and the file still saying how). The file it
+    wrote."""
+    point = {name: getattr(switch, name) for name in OPERATING_FIELDS}
+    learned_frontier = {} if frontier is None else {"learned_frontier": {
+        "weights": list(frontier["weights"]), "ranks": frontier["ranks"], "chosen": frontier["chosen"] == "learned"}}
+    saved = save_learned_switch(checkpoint, model, point, kind_chosen_on=chosen_on, in_use=in_use, fit_on=fit_on,
+                                **learned_frontier)
+    if in_use:
+        own, relocation = split_settings(load_recovery_settings(checkpoint))
+        save_recovery_settings(checkpoint, replace(RecoveryConfig(**own), switch="learned", **point), relocation,
+                               chosen_on=chosen_on, by=by, **relocation_provenance(checkpoint))
+    return saved
 
 
 def _rank(result: Mapping) -> tuple:

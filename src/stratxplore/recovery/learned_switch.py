@@ -4,7 +4,8 @@ above ``RecoveryConfig.gain_threshold``.
 
 It is fit on forked episodes (``experiments.forks``: at the agent's own states, one fork explores, the other goes
 on) by gradient-boosted regression trees, and kept in its checkpoint's settings file (``default.settings.json``,
-section ``switch``): each tree as arrays of split feature, threshold, children and leaf value, evaluated here with
+section ``switch``, with the settings it was chosen to run with, whether or not it is the switch in use): each
+tree as arrays of split feature, threshold, children and leaf value, evaluated here with
 numpy, so the recovery module needs no learning library. A linear model is the other kind the file may hold (the
 baseline it was measured against).
 """
@@ -17,8 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from ..data.errors import DataError
-from ..data.io import read_beside, settings_file, write_beside
+from ..data.io import read_beside, read_provenance, settings_file, write_beside
+from .config import RecoveryConfig
 from .switch_features import FEATURES
+
+# The RecoveryConfig fields ``study switch`` chooses with the model: where it fires and where it goes then.
+OPERATING_FIELDS = ("gain_threshold", "max_explorations", "frontier_choice", "frontier_weights")
 
 
 @dataclass(frozen=True)
@@ -136,9 +141,39 @@ def _tree(t, name: str, fail) -> Tree:
     return Tree(ints["feature"], arrays["threshold"], ints["left"], ints["right"], arrays["value"])
 
 
-def save_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, **provenance) -> Path:
-    """Write ``model`` beside ``checkpoint`` (atomically), with how it was fit."""
-    return write_beside(checkpoint, "switch", model.to_json(), **provenance)
+def save_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, operating_point: Mapping | None = None,
+                        **provenance) -> Path:
+    """Write ``model`` beside ``checkpoint`` (atomically), with the settings it was chosen to run with
+    (``operating_point``: OPERATING_FIELDS of a RecoveryConfig) and how it was fit."""
+    point = {} if operating_point is None else {"operating_point": dict(operating_point)}
+    return write_beside(checkpoint, "switch", model.to_json(), **point, **provenance)
+
+
+def load_operating_point(checkpoint: str | os.PathLike | None) -> dict:
+    """The settings the learned switch beside ``checkpoint`` was chosen to run with (OPERATING_FIELDS; {} when
+    none were saved), checked as a RecoveryConfig checks them: a DataError naming the file where they are wrong."""
+    point = read_provenance(checkpoint, "switch").get("operating_point", {})
+    where = str(settings_file(checkpoint, "switch"))
+    if not isinstance(point, Mapping) or set(point) - set(OPERATING_FIELDS):
+        raise DataError(where, "switch", f"operating_point must be a mapping of {', '.join(OPERATING_FIELDS)}")
+    try:
+        RecoveryConfig(switch="learned", **point)
+    except (TypeError, ValueError) as err:
+        raise DataError(where, "switch", f"operating_point: {err}") from None
+    return dict(point)
+
+
+def load_learned_frontier(checkpoint: str | os.PathLike | None) -> tuple[float, ...] | None:
+    """The weights of the frontier choice learned with the switch beside ``checkpoint`` (from forks to the top
+    frontiers; None where none was learned), checked as ``RecoveryConfig.frontier_weights``."""
+    learned = read_provenance(checkpoint, "switch").get("learned_frontier")
+    if learned is None:
+        return None
+    try:
+        return RecoveryConfig(frontier_choice="learned", frontier_weights=learned["weights"]).frontier_weights
+    except (TypeError, ValueError, KeyError) as err:
+        raise DataError(str(settings_file(checkpoint, "switch")), "switch",
+                        f"learned_frontier.weights: {err}") from None
 
 
 def load_learned_switch(checkpoint: str | os.PathLike | None) -> LearnedSwitch | None:
