@@ -65,7 +65,7 @@ stages:
     study: switch
     planner: head
     table: results/default_switch
-    options: {kinds: [linear]}
+    options: {kinds: [linear], frontier_ranks: 3}  # and where to explore, learned from forks to the best 3
   - name: relocation
     description: what stratxplore does once kidnapped (how far it walks back, and where), on held-out kidnaps
     study: relocation
