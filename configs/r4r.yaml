@@ -2,8 +2,9 @@
 # DUET's two-rollout recipe on 3,200 episodes per epoch (each epoch a different draw of the shuffled split), twice;
 # up to 30 actions (R4R paths have 11 moves on average, R2R's 5); validated on fixed 200-episode subsets only (R4R
 # val_unseen has 45,234 episodes: `stratxplore study r4r` scores a larger fixed sample).
-# Run: stratxplore train --config configs/r4r.yaml --out runs/r4r --init results/checkpoints/default.weights.pt (the
-# committed r4r checkpoint; R2R weights without the text layer need --set model.text_adapter_layers=0)
+# The committed R4R checkpoint is this config's fine-tune of the committed R2R planner with the shortest-route
+# teacher, built by `stratxplore pipeline pipelines/r4r.yaml` (R2R weights without the text layer need
+# --set model.text_adapter_layers=0).
 model:
   hidden: 256
   heads: 4

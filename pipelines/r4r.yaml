@@ -1,26 +1,36 @@
-# The R4R planner: the R2R planner fine-tuned on R4R with the nDTW teacher, which follows the reference path
-# (R4R is scored on following it: CLS, nDTW). `stratxplore pipeline pipelines/r4r.yaml` after the default one.
+# The R4R planner: the R2R planner fine-tuned on R4R. R4R paths are not shortest paths and R4R is scored on following
+# them (CLS, nDTW), so both teachers are trained at the same budget (configs/r4r.yaml: 3,200 episodes an epoch,
+# twice) and compared on the held-out split's R4R paths by SR + SPL (table: results/r4r_teacher). The shortest-route
+# teacher won there and is published; the nDTW one follows the paths better (CLS, nDTW) and succeeds less.
+# `stratxplore pipeline pipelines/r4r.yaml` after the default one.
 version: 1
 checkpoint: results/checkpoints/r4r.weights.pt
 stages:
-  - name: r4r
+  - name: shortest
+    description: the teacher that sends the agent to the goal by the shortest route
+    train: configs/r4r.yaml
+    init_weights: results/checkpoints/default.weights.pt
+    set:
+      rollout.teacher: shortest
+  - name: ndtw
+    description: the nDTW teacher, which follows the reference path
     train: configs/r4r.yaml
     init_weights: results/checkpoints/default.weights.pt
     set:
       rollout.teacher: ndtw
-      train_episodes: 12800
-      optim.epochs: 2
-      validation.episodes: 300
   - name: calibrate
     description: the paper's switch, its threshold chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
-    planner: r4r
+    planner: shortest
     options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1}  # as the switch's
     switch: {switch_candidates: unvisited}
+    table: results/r4r_calibration
   - name: switch
     description: the learned switch, fit on forks of R4R train episodes (a quarter of R2R's sample, R4R's being
       three times as long), chosen on R4R's held-out sample
     study: switch
-    planner: r4r
+    planner: shortest
     options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear]}
-publish: r4r
+    table: results/r4r_switch
+table: results/r4r_teacher
+publish: shortest

@@ -8,7 +8,7 @@
 # the pipeline's is).
 default_stages: {title: "The committed planner's training stages, each at its epoch chosen on heldout", status: current,
                  command: "stratxplore pipeline pipelines/default.yaml",
-                 note: "the pipeline writes it each time it runs; rebuilding every stage takes about 4.3 hours"}
+                 note: "the pipeline writes it each time it runs; rebuilding every stage takes about 4.9 hours, 3.4 of them training"}
 default_prior: {title: "The committed planner's opening prior, chosen on heldout", status: current,
                 command: "stratxplore pipeline pipelines/default.yaml", note: "its prior stage"}
 default_calibration: {title: "The committed planner's paper switch, its threshold chosen on heldout", status: current,
@@ -25,6 +25,13 @@ r2r: {title: "R2R, every agent on both val splits (Table I)", status: current,
       command: "stratxplore study r2r --checkpoint results/checkpoints/default.weights.pt"}
 r4r: {title: "R4R, every agent on 1,000-episode samples of both val splits (Table II)", status: current,
       command: "stratxplore study r4r --checkpoint results/checkpoints/r4r.weights.pt"}
+r4r_teacher: {title: "The R4R planner's teacher, shortest route or nDTW, at an equal budget, chosen on heldout",
+              status: current, command: "stratxplore pipeline pipelines/r4r.yaml",
+              note: "its training stages; README.md has the 1,000-episode comparison and its commands"}
+r4r_calibration: {title: "The R4R planner's paper switch, its threshold chosen on R4R heldout", status: current,
+                  command: "stratxplore pipeline pipelines/r4r.yaml", note: "its calibrate stage"}
+r4r_switch: {title: "The R4R planner's learned switch against the paper's, on R4R heldout; the detector",
+             status: current, command: "stratxplore pipeline pipelines/r4r.yaml", note: "its switch stage"}
 kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status: current,
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
 learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
@@ -49,7 +56,8 @@ confidence_val_unseen: {title: "The recovery confidence as a detector, val_unsee
 recovery_calibration_unvisited: {title: "The previous checkpoint's switch, chosen on val_seen (unvisited candidates)",
                                  status: superseded,
                                  command: "stratxplore study calibrate --selection val_seen --checkpoint results/checkpoints/default.weights.pt --switch switch_candidates=unvisited --no-save --out results/recovery_calibration_unvisited"}
-recovery_calibration_r4r: {title: "The R4R planner's switch, chosen on R4R val_seen", status: current,
+recovery_calibration_r4r: {title: "The previous R4R planner's switch, chosen on R4R val_seen", status: superseded,
+                           note: "on the R4R checkpoint of its day, `git show bd17ee7:results/checkpoints/r4r.weights.pt`; r4r_calibration is its rerun on the pipeline's R4R planner, chosen on heldout",
                            command: "stratxplore study calibrate --selection val_seen --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --switch switch_candidates=unvisited --max-steps 30 --unseen-episodes 1000 --no-save --out results/recovery_calibration_r4r"}
 recovery_calibration_heuristic: {title: "The heuristic's switch on R2R (114 switches; HEURISTIC_SWITCH)", status: current,
                                  command: "stratxplore study calibrate --selection val_seen --out results/recovery_calibration_heuristic"}

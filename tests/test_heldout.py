@@ -65,13 +65,13 @@ def test_an_unknown_split_names_the_known_ones(source):
 
 def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
     """A run from scratch holds the selection split's houses out, and its weights say so; a run started from
-    weights that saw them (the R4R checkpoint, fine-tuned from one before the split) does not, so choosing on them is
-    refused; the committed R2R checkpoint, which the pipeline trained without them, says so."""
+    weights that saw them (as weights from before the split) does not, so choosing on them is
+    refused; the committed checkpoints, which the pipelines trained without them, say so."""
     from stratxplore.cli.main import main
     from stratxplore.model.weights import read_state, trained_without_heldout
 
     assert trained_without_heldout(read_state("results/checkpoints/default.weights.pt"))
-    assert not trained_without_heldout(read_state("results/checkpoints/r4r.weights.pt"))
+    assert trained_without_heldout(read_state("results/checkpoints/r4r.weights.pt"))
     tiny = "configs/tiny.yaml"
     fresh, started = tmp_path / "fresh", tmp_path / "started"
     assert main(["train", "--config", tiny, "--out", str(fresh), "--set", "train_episodes=4", "validation.episodes=2",
@@ -88,10 +88,14 @@ def test_weights_record_the_houses_they_never_trained_on(tmp_path, source):
     assert not trained_without_heldout(read_state(tmp_path / "late" / "best.weights.pt"))
 
 
-def test_choosing_on_heldout_for_weights_that_saw_its_houses_is_a_one_line_error(capsys):
+def test_choosing_on_heldout_for_weights_that_saw_its_houses_is_a_one_line_error(tmp_path, capsys):
     from stratxplore.cli.main import main
+    from stratxplore.model.weights import read_state
 
-    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", "results/checkpoints/r4r.weights.pt",
+    exposed = read_state("results/checkpoints/r4r.weights.pt")
+    exposed["held_out"] = []  # as the R4R checkpoint of before the split (commit bd17ee7)
+    torch.save(exposed, tmp_path / "exposed.weights.pt")
+    assert main(["study", "calibrate", "--dataset", "r4r", "--checkpoint", str(tmp_path / "exposed.weights.pt"),
                  "--first", "2", "--quiet"]) == 1
     err = capsys.readouterr().err
     assert "trained on the held-out houses" in err and "--selection val_seen" in err and "Traceback" not in err

@@ -49,16 +49,20 @@ def load_config_text(text: str) -> TrainConfig:
     return from_dict(yaml.safe_load(text))
 
 
-def test_the_committed_checkpoints_settings_load_flat_or_grouped():
-    # r4r.yaml was written in the flat layout of before the groups, default.yaml (the pipeline's) in the groups
-    saved = yaml.safe_load((ROOT / "results" / "checkpoints" / "r4r.yaml").read_text())
-    config = from_dict(saved, saved=True)
-    assert config.optim.lr == saved["lr"]
-    assert config.rollout.recipe == saved["recipe"] and config.loss.action_weight == saved["loss_lambda"]
-    saved = yaml.safe_load((ROOT / "results" / "checkpoints" / "default.yaml").read_text())
-    config = from_dict(saved, saved=True)
-    assert config.optim.lr == saved["optim"]["lr"] and config.rollout.recipe == saved["rollout"]["recipe"]
-    assert config.model.text_adapter_layers == saved["model"]["text_adapter_layers"] == 1
+def test_saved_configs_load_flat_or_grouped():
+    # Runs saved before the groups wrote the flat layout (as the R4R checkpoint of commit bd17ee7 did); the
+    # committed checkpoints' configs are grouped
+    flat = {"model": {"hidden": 256, "max_steps": 20}, "lr": 0.0001, "recipe": "duet", "loss_lambda": 0.4,
+            "max_steps": 30, "val_splits": ["val_seen"], "dataset": "r4r", "train_episodes": 3200}
+    config = from_dict(flat, saved=True)
+    assert config.optim.lr == flat["lr"] and config.rollout.max_steps == 30 and config.dataset == "r4r"
+    assert config.rollout.recipe == flat["recipe"] and config.loss.action_weight == flat["loss_lambda"]
+    assert config.validation.splits == ("val_seen",) and config.train_episodes == 3200
+    for name in ("default", "r4r"):
+        saved = yaml.safe_load((ROOT / "results" / "checkpoints" / f"{name}.yaml").read_text())
+        config = from_dict(saved, saved=True)
+        assert config.optim.lr == saved["optim"]["lr"] and config.rollout.recipe == saved["rollout"]["recipe"]
+        assert config.model.text_adapter_layers == saved["model"]["text_adapter_layers"] == 1
 
 
 def test_a_flat_set_key_names_its_grouped_field():

@@ -8,7 +8,7 @@ model:
   feature_dim: 385
   local_branch: panorama
   bev_cells: 441
-  max_steps: 20
+  step_embeddings: 20
   text: minilm
   text_dim: 384
   text_layers: 6
@@ -21,46 +21,59 @@ model:
   confidence_input: local+global
   revisit: true
 embedding: minilm
-batch_size: 32
-lr: 0.0001
-weight_decay: 0.01
-warmup_steps: 20
-lr_schedule: cosine
-lr_min: 0.05
-epochs: 2
-max_steps: 30
-loss_lambda: 0.4
-d_max: 3.0
-recipe: duet
-sample_weight: 1.0
-first_step_weight: 1.0
-mirror_prob: 0.0
-confidence_target: progress
-trainable: all
-deviation_labels: paper
-batched_forward: true
-forward_buckets: 4
-threads: null
-text_cache: true
-seed: 0
+features: null
+view_objects: annotated
 dataset: r4r
 train_split: train
 train_episodes: 3200
-val_splits:
-- val_seen
-- val_unseen
-val_episodes: 200
-val_full_at_end: false
-select_on: val_seen
-checkpoint_every: 25
-log_every: 10
-bf16: null
-teacher_cache_mb: 4096
-device: cpu
-features: null
-pretrain_tasks:
-  mlm: 1.0
-  sap: 1.0
-  mrc: 1.0
-  dp: 1.0
-pretrain_steps: 1000
+seed: 0
+optim:
+  batch_size: 32
+  lr: 0.0001
+  weight_decay: 0.01
+  warmup_steps: 20
+  lr_schedule: cosine
+  lr_min: 0.05
+  epochs: 2
+  trainable: all
+rollout:
+  recipe: duet
+  max_steps: 30
+  sample_weight: 1.0
+  teacher: shortest
+loss:
+  action_weight: 0.4
+  d_max: 3.0
+  first_step_weight: 1.0
+  branch_weight: 0.0
+  confidence_target: progress
+  deviation_labels: paper
+augment:
+  mirror_prob: 0.0
+  first_view_dropout: 0.0
+  paths: null
+validation:
+  splits:
+  - heldout
+  - val_seen
+  - val_unseen
+  episodes: 200
+  full_at_end: false
+  select_on: null
+runtime:
+  batched_forward: true
+  forward_buckets: 4
+  threads: null
+  text_cache: true
+  bf16: null
+  teacher_cache_mb: 4096
+  device: cpu
+  checkpoint_every: 25
+  log_every: 10
+pretrain:
+  tasks:
+    mlm: 1.0
+    sap: 1.0
+    mrc: 1.0
+    dp: 1.0
+  steps: 1000
