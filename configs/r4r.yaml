@@ -3,8 +3,8 @@
 # up to 30 actions (R4R paths have 11 moves on average, R2R's 5); validated on fixed 200-episode subsets only (R4R
 # val_unseen has 45,234 episodes: `stratxplore study r4r` scores a larger fixed sample).
 # The committed R4R checkpoint is this config's fine-tune of the committed R2R planner with the shortest-route
-# teacher, built by `stratxplore pipeline pipelines/r4r.yaml` (R2R weights without the text layer need
-# --set model.text_adapter_layers=0).
+# teacher for 6 epochs (600 batches), built by `stratxplore pipeline pipelines/r4r.yaml` (R2R weights without the
+# text layer need --set model.text_adapter_layers=0).
 model:
   hidden: 256
   heads: 4

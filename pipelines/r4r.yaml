@@ -1,7 +1,8 @@
 # The R4R planner: the R2R planner fine-tuned on R4R. R4R paths are not shortest paths and R4R is scored on following
 # them (CLS, nDTW), so both teachers are trained at the same budget (configs/r4r.yaml: 3,200 episodes an epoch,
 # twice) and compared on the held-out split's R4R paths by SR + SPL (table: results/r4r_teacher). The shortest-route
-# teacher won there and is published; the nDTW one follows the paths better (CLS, nDTW) and succeeds less.
+# teacher won there (the nDTW one follows the paths better and succeeds less), and the same teacher trained three
+# times as long won again and is published.
 # `stratxplore pipeline pipelines/r4r.yaml` after the default one.
 version: 1
 checkpoint: results/checkpoints/r4r.weights.pt
@@ -18,10 +19,17 @@ stages:
     init_weights: results/checkpoints/default.weights.pt
     set:
       rollout.teacher: ndtw
+  - name: shortest_long
+    description: the teacher that won at that budget, three times as long (6 epochs, 600 batches)
+    train: configs/r4r.yaml
+    init_weights: results/checkpoints/default.weights.pt
+    set:
+      rollout.teacher: shortest
+      optim.epochs: 6
   - name: calibrate
     description: the paper's switch, its threshold chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
-    planner: shortest
+    planner: shortest_long
     options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1}  # as the switch's
     switch: {switch_candidates: unvisited}
     table: results/r4r_calibration
@@ -29,8 +37,8 @@ stages:
     description: the learned switch, fit on forks of R4R train episodes (a quarter of R2R's sample, R4R's being
       three times as long), chosen on R4R's held-out sample
     study: switch
-    planner: shortest
+    planner: shortest_long
     options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear]}
     table: results/r4r_switch
 table: results/r4r_teacher
-publish: shortest
+publish: shortest_long

@@ -25,7 +25,7 @@ r2r: {title: "R2R, every agent on both val splits (Table I)", status: current,
       command: "stratxplore study r2r --checkpoint results/checkpoints/default.weights.pt"}
 r4r: {title: "R4R, every agent on 1,000-episode samples of both val splits (Table II)", status: current,
       command: "stratxplore study r4r --checkpoint results/checkpoints/r4r.weights.pt"}
-r4r_teacher: {title: "The R4R planner's teacher, shortest route or nDTW, at an equal budget, chosen on heldout",
+r4r_teacher: {title: "The R4R planner's teacher, shortest route or nDTW, at an equal budget, then its budget, chosen on heldout",
               status: current, command: "stratxplore pipeline pipelines/r4r.yaml",
               note: "its training stages; README.md has the 1,000-episode comparison and its commands"}
 r4r_calibration: {title: "The R4R planner's paper switch, its threshold chosen on R4R heldout", status: current,

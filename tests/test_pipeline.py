@@ -95,6 +95,37 @@ def test_the_cli_checks_the_file_before_any_stage_runs(tmp_path, capsys):
     assert "betas must each be >= 0" in capsys.readouterr().err and not (out / "first").exists()
 
 
+@pytest.mark.parametrize("args, words", [
+    (["--only", "nowhere"], "--only names no stage: 'nowhere'"),
+    (["--only", "first", "--until", "first"], "--only and --until are two ways"),
+    (["--only", "prior"], "stage 'prior': the planner it studies is missing (stage 'second' has not run)"),
+])
+def test_only_names_stages_whose_inputs_have_run(tmp_path, capsys, args, words):
+    out = tmp_path / "out"
+    assert main(["pipeline", str(_write(tmp_path, _tiny(tmp_path))), "--out", str(out), "--quiet", *args]) == 1
+    err = capsys.readouterr().err
+    assert words in err and len(err.strip().splitlines()) == 1
+    assert not (out / "first").exists() and not (out / "prior").exists()
+
+
+@pytest.mark.slow
+def test_only_runs_some_stages_and_publishes_once_their_sources_have_run(tmp_path, source):
+    path, out = _write(tmp_path, _tiny(tmp_path)), tmp_path / "out"
+    pipeline, said = load_pipeline(path, out), []
+    record = run_pipeline(pipeline, out, source, progress=False, only=["first"], say=said.append)
+    assert list(record) == ["first"] and not (tmp_path / "table").exists() and not (tmp_path / "ckpt").exists()
+    assert f"table {tmp_path / 'table'} not written: stage(s) second have not run" in said
+    assert f"{tmp_path / 'ckpt' / 'tiny.weights.pt'} not published: stage(s) second, prior have not run" in said
+    record = run_pipeline(pipeline, out, source, progress=False, only=["second"], say=said.append)
+    assert list(record) == ["first", "second"] and (tmp_path / "table" / "table.md").is_file()
+    assert not (tmp_path / "ckpt").exists()  # the study that chooses its settings has not run
+    said.clear()
+    record = run_pipeline(pipeline, out, source, progress=False, only=["prior"], say=said.append)
+    assert said[0] == "stage prior: running" and list(record) == ["first", "second", "prior"]
+    assert read_state(tmp_path / "ckpt" / "tiny.weights.pt")["metrics"] == read_state(out / "second" /
+                                                                                       "best.weights.pt")["metrics"]
+
+
 @pytest.mark.slow
 def test_a_pipeline_runs_resumes_and_publishes(tmp_path, source):
     path, out = _write(tmp_path, _tiny(tmp_path)), tmp_path / "out"

@@ -34,7 +34,7 @@ optim:
   warmup_steps: 20
   lr_schedule: cosine
   lr_min: 0.05
-  epochs: 2
+  epochs: 6
   trainable: all
 rollout:
   recipe: duet

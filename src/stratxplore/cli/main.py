@@ -175,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", type=readable_file, help="a pipeline file, e.g. pipelines/default.yaml")
     p.add_argument("--out", type=output_folder, help="where the stages write (default: runs/pipeline/<file name>)")
     p.add_argument("--until", metavar="STAGE", help="stop after this stage (nothing is published)")
+    p.add_argument("--only", metavar="STAGE", nargs="+", default=(),
+                   help="run just these stages, on the finished output of the stages they read; the table and the "
+                        "checkpoint are written if every stage they come from has finished")
     p.add_argument("--no-publish", dest="publish", action="store_false",
                    help="run the stages, leave the checkpoint the file names as it is")
     p.add_argument("--check", action="store_true", help="check the file and print its stages; run nothing")
@@ -414,13 +417,18 @@ def _pipeline(args) -> int:
 
     out = args.out or Path("runs/pipeline") / args.file.stem
     pipeline = load_pipeline(args.file, out)
-    if args.until is not None and args.until not in {s.name for s in pipeline.stages}:
+    names = {s.name for s in pipeline.stages}
+    if args.until is not None and args.until not in names:
         raise DataError(str(args.file), None, f"--until names no stage: {args.until!r}")
+    if unknown := [name for name in args.only if name not in names]:
+        raise DataError(str(args.file), None, f"--only names no stage: {unknown[0]!r}")
+    if args.only and args.until is not None:
+        raise DataError(str(args.file), None, "--only and --until are two ways to choose the stages: give one")
     print(describe(pipeline))
     if args.check:
         return 0
     record = run_pipeline(pipeline, out, DataSource.resolve(args.data_root), progress=not args.quiet,
-                          until=args.until, publish=args.publish and args.until is None)
+                          until=args.until, only=args.only, publish=args.publish and args.until is None)
     # what each stage ran is in its done.json; here, how long the stages took
     print(f"{len(record)} stage(s) done in {sum(r['seconds'] for r in record.values()) / 3600:.2f} h of runs: "
           + ", ".join(f"{name} {r['seconds']} s" for name, r in record.items()))

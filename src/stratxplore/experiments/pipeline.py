@@ -5,9 +5,10 @@ from, or a weights file) or a study of an earlier stage's planner (its options, 
 saves what it chooses beside the weights (the opening prior, the recovery switch). ``publish`` names the stage
 whose weights, configuration and saved settings become the checkpoint. Every stage writes its own folder under the
 pipeline's; a stage that finished is not run again, one that stopped half-way resumes, so the pipeline continues
-across sessions. The file is checked whole before any stage runs: unknown keys, a config that does not load, an
-``init`` that names no earlier training stage, a study's options. A study stage's ``table`` is a results folder its
-table and figures are copied to whenever the pipeline runs, so a rerun with every stage done writes them again.
+across sessions (``only`` runs some stages alone, on the finished output of those they read). The file is checked
+whole before any stage runs: unknown keys, a config that does not load, an ``init`` that names no earlier training
+stage, a study's options. A study stage's ``table`` is a results folder its table and figures are copied to
+whenever the pipeline runs, so a rerun with every stage done writes them again.
 
     version: 1
     checkpoint: results/checkpoints/default.weights.pt
@@ -29,7 +30,7 @@ import dataclasses
 import json
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -191,14 +192,25 @@ def _study_stage(entry: dict, trained: list[str], where: str, record: str, out: 
 
 
 def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, progress: bool = True,
-                 until: str | None = None, publish: bool = True, say: Callable[[str], None] = print) -> dict:
-    """Run every stage not yet done (up to ``until``), then publish the checkpoint; what each stage took."""
+                 until: str | None = None, only: Collection[str] = (), publish: bool = True,
+                 say: Callable[[str], None] = print) -> dict:
+    """Run every stage not yet done (up to ``until``; or just the stages named in ``only``, whose inputs must have
+    finished), then write the table and publish the checkpoint where every stage they read has finished; what
+    each stage took."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     graphs = GraphStore(source)
     record = {}
     for stage in pipeline.stages:
         folder = out / stage.name
+        if only and stage.name not in only:
+            done = _done(stage, folder)
+            if done is not None:
+                record[stage.name] = done
+            continue
+        if isinstance(stage, StudyStage) and not (out / stage.planner / WEIGHTS).is_file():
+            raise DataError(str(out / stage.planner / WEIGHTS), f"stage {stage.name!r}",
+                            f"the planner it studies is missing (stage {stage.planner!r} has not run)")
         done = _done(stage, folder)
         if done is not None:
             say(f"stage {stage.name}: done ({done['seconds']} s), kept")
@@ -219,15 +231,30 @@ def run_pipeline(pipeline: Pipeline, out: str | Path, source: DataSource, *, pro
             say(f"wrote {stage.table / TABLE}")
         if stage.name == until:
             return record
-    if pipeline.table is not None:
-        result = stage_table(pipeline, out, record)
-        write_json_atomic(pipeline.table / "result.json", result, indent=2)
-        atomic_write(pipeline.table / "table.md", lambda f: f.write(stage_markdown(result) + "\n"))
-        say(f"wrote {pipeline.table / 'table.md'}")
-    if publish and pipeline.publish is not None:
-        published = publish_checkpoint(out / pipeline.publish, pipeline.checkpoint)
-        say(f"published {pipeline.publish} to {', '.join(map(str, published))}")
+    _finish(pipeline, out, record, publish, say)
     return record
+
+
+def _finish(pipeline: Pipeline, out: Path, record: dict, publish: bool, say: Callable[[str], None]) -> None:
+    """The table of the training stages and the published checkpoint, each once every stage it reads is done."""
+    trained = [s.name for s in pipeline.stages if isinstance(s, TrainStage) and not s.pretrain]
+    if pipeline.table is not None:
+        if missing := [name for name in trained if name not in record]:
+            say(f"table {pipeline.table} not written: stage(s) {', '.join(missing)} have not run")
+        else:
+            result = stage_table(pipeline, out, record)
+            write_json_atomic(pipeline.table / "result.json", result, indent=2)
+            atomic_write(pipeline.table / "table.md", lambda f: f.write(stage_markdown(result) + "\n"))
+            say(f"wrote {pipeline.table / 'table.md'}")
+    if publish and pipeline.publish is not None:
+        # Its weights with every study of them, or a checkpoint would be published without the settings they chose.
+        feeds = [pipeline.publish] + [s.name for s in pipeline.stages
+                                      if isinstance(s, StudyStage) and s.planner == pipeline.publish]
+        if missing := [name for name in feeds if name not in record]:
+            say(f"{pipeline.checkpoint} not published: stage(s) {', '.join(missing)} have not run")
+        else:
+            published = publish_checkpoint(out / pipeline.publish, pipeline.checkpoint)
+            say(f"published {pipeline.publish} to {', '.join(map(str, published))}")
 
 
 def stage_table(pipeline: Pipeline, out: Path, record: dict) -> dict:
