@@ -54,12 +54,14 @@ stages:
     planner: head
     table: results/default_prior
   - name: calibrate
-    description: the paper's switch, its threshold chosen on the held-out split (kept if the learned one loses)
+    description: the paper's switch, its threshold and stop rule chosen on the held-out split (kept if the learned loses)
     study: calibrate
     planner: head
     table: results/default_calibration
     switch: {switch_candidates: unvisited}
-    options: {spl_tolerance: 1}  # as the learned switch's: the two are compared on one rule
+    # spl_tolerance as the learned switch's: the two are compared on one rule; stop_thresholds: where the switch
+    # fires and the planner's stop probability is at least P, stop (not the paper's; half its misses stop short)
+    options: {spl_tolerance: 1, stop_thresholds: [0.05, 0.1, 0.2]}
   - name: switch
     description: the learned recovery switch, fit on forks of train episodes, chosen on the held-out split
     study: switch

@@ -333,7 +333,8 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
         shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
     checkpoint = tmp_path / "default.weights.pt"
     # The paper's switch calibrated for the weights before: the learned one must beat it on the selection split.
-    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.0, switch_candidates="unvisited"))
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.0, switch_candidates="unvisited",
+                                                      stop_threshold=0.1))
     before = settings_path(checkpoint).read_bytes()
     study = SwitchStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=10,
                         episodes=8, thresholds=(-1.0, 0.0), caps=(1,),
@@ -350,7 +351,8 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert saved["kept"] == ("learned" if (round(frontier["runs"][frontier["chosen"]]["sr"], 2),
                                            round(frontier["runs"][frontier["chosen"]]["spl"], 2))
                              > (round(saved["run"]["sr"], 2), round(saved["run"]["spl"], 2)) else "saved")
-    assert "The paper's switch saved for the checkpoint before (c_thresh 0 over unvisited" in table
+    assert "The paper's switch saved for the checkpoint before (c_thresh 0 over unvisited candidates, the stop rule " \
+           "at 0.1)" in table
     assert set(result["grids"]) == {"trees", "linear"} and result["kind"] in ("trees", "linear")
     assert len(result["grids"]["trees"]["grid"]) == 2
     # A threshold of -1 fires at every decision the cap allows: it explores in some episode.

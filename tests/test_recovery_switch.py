@@ -364,6 +364,28 @@ def test_calibration_on_r4r_reads_r4r_episodes(tmp_path):
 
 
 @pytest.mark.slow
+def test_calibration_with_the_stop_rule_reports_it_on_every_row(tmp_path):
+    from pathlib import Path
+
+    from stratxplore.cli.main import main
+
+    checkpoint = Path(__file__).resolve().parents[1] / "results" / "checkpoints" / "default.weights.pt"
+    out = tmp_path / "calibration"
+    assert main(["study", "calibrate", "--checkpoint", str(checkpoint), "--selection", "val_seen", "--first", "4",
+                 "--unseen-episodes", "2", "--thresholds", "0.3", "--stop-thresholds", "0.05", "--max-steps", "6",
+                 "--switch", "switch_candidates=unvisited", "--out", str(out), "--quiet"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert [(r["confidence_threshold"], r["stop_threshold"]) for r in result["grid"]] == [(0.3, None), (0.3, 0.05)]
+    alone, chosen = result["report"]
+    assert alone["stop_threshold"] is None and alone["fired_pct"] == 0
+    assert chosen["stop_threshold"] == result["chosen_stop"] == result["switch"]["stop_threshold"]
+    table = (out / "table.md").read_text()
+    assert "| c_thresh | stop at |" in table and "(2 switches; " in table
+    assert f"| val_unseen, chosen | {result['chosen']} | {'off' if chosen['stop_threshold'] is None else '0.05'} |" \
+        in table
+
+
+@pytest.mark.slow
 def test_threshold_zero_is_the_planner_alone(source, graphs, val_seen):
     """c_thresh = 0 never fires: the wrapped planner walks exactly as the planner does."""
     from stratxplore.agents.factory import AgentFactory, AgentOptions
@@ -507,6 +529,42 @@ def test_calibration_chooses_by_sr_among_thresholds_within_the_spl_tolerance(mon
         assert off["off"] and off["chosen"] == 0.0 and off["alone"]["sr"] == 42.0
 
 
+def test_calibration_crossed_with_the_stop_rule_chooses_a_pair_and_prefers_the_rule_off(monkeypatch):
+    from stratxplore.experiments import recovery_study
+
+    # (c_thresh, stop_threshold) -> (SR, SPL); the planner alone (c 0, every candidate) 40 / 35.
+    metrics = {(0.0, None): (40.0, 35.0), (0.2, None): (41.0, 35.0), (0.2, 0.05): (41.0, 35.0),
+               (0.2, 0.1): (41.0, 34.0), (0.3, None): (41.5, 32.0), (0.3, 0.05): (43.0, 34.5), (0.3, 0.1): (43.0, 34.5)}
+
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress, learned=None):
+        never = config.confidence_threshold == 0 and config.switch_candidates == "all"  # the planner alone
+        sr, spl = metrics[(0.0, None) if never else (config.confidence_threshold, config.stop_threshold)]
+        return {"sr": sr, "spl": spl, "tl": 0.0, "ne": 0.0, "ndtw": 0.0, "fired_pct": 0.0,
+                "explorations_per_episode": 0.0}
+
+    monkeypatch.setattr(recovery_study, "wrapped_run", fake_run)
+    config = RecoveryConfig(switch_candidates="unvisited")
+    calibrate = recovery_study.calibrate_threshold
+    result = calibrate(None, None, config, [], {}, (0.3, 0.2), spl_tolerance=1, stops=(0.1, 0.05))
+    assert [(r["confidence_threshold"], r["stop_threshold"]) for r in result["grid"]] == [
+        (0.2, None), (0.2, 0.05), (0.2, 0.1), (0.3, None), (0.3, 0.05), (0.3, 0.1)]
+    assert (result["chosen"], result["chosen_stop"]) == (0.3, 0.05)  # 0.3 without the rule loses 3 SPL; 0.05 < 0.1
+    assert "then the stop rule off, then the lower stop probability" in result["by"]
+    metrics[0.3, 0.05] = metrics[0.3, 0.1] = (41.0, 35.0)  # equal to 0.2 alone: the lower threshold, the rule off
+    assert calibrate(None, None, config, [], {}, (0.2, 0.3), stops=(0.05, 0.1))["chosen_stop"] is None
+    without = calibrate(None, None, replace(config, stop_threshold=0.05), [], {}, (0.2, 0.3))
+    assert "stop_threshold" not in without["grid"][0] and without["chosen_stop"] == 0.05  # the config's rule kept
+    metrics[0.0, None] = (45.0, 35.0)  # the planner alone wins: off, and no stop rule
+    off = calibrate(None, None, config, [], {}, (0.2, 0.3), stops=(0.05,))
+    assert off["off"] and (off["chosen"], off["chosen_stop"]) == (0.0, None)
+    table = recovery_study.calibration_markdown({**result, "dataset": "r2r", "chosen_on": "heldout",
+                                                 "reported_on": "val_unseen", "unseen_episodes": 9, "switch": {},
+                                                 "report": []})
+    assert "(6 switches; " in table and "`c_thresh = 0.3`, the stop rule 0.05." in table
+    assert "| heldout | 0.2 | off | 0.00 |" in table and "| heldout | 0.3 | 0.05 | 0.00 |" in table
+    assert "| heldout, the planner alone | 0.0 | off |" in table
+
+
 def test_a_switch_calibration_over_several_fields_chooses_a_row_and_keeps_its_order(monkeypatch):
     from stratxplore.experiments import recovery_study
 
@@ -547,6 +605,20 @@ def test_the_ground_truth_bounds_do_not_hang_on_the_saved_threshold():
         assert rows["learned switch (gain above 0.1)" if base.switch == "learned" else
                     "learned switch (gain above 0)"].config.switch == "learned"
     assert "learned switch and ideal frontier" not in {r.name for r in ablations(RecoveryConfig())}
+
+
+def test_the_ablations_around_a_stop_rule_name_it_and_the_bounds_do_not_read_it():
+    from stratxplore.experiments.ablations import ablations
+
+    base = RecoveryConfig(confidence_threshold=0.2, switch_candidates="unvisited", stop_threshold=0.05)
+    rows = {r.name: r for r in ablations(base)}
+    assert rows["own confidence (c_thresh 0.2, stop at 0.05)"].config == base
+    assert rows["own confidence (c_thresh 0.5, stop at 0.05)"].config.stop_threshold == 0.05
+    assert rows["without the stop rule"].config == replace(base, stop_threshold=None)
+    for name in ("ground-truth confidence", "ground-truth confidence and ideal frontier", "always (c_thresh 1)"):
+        assert rows[name].config.stop_threshold is None  # explores where the truth (or c_thresh 1) says so
+    assert rows["ideal frontier (closest to the goal)"].config.stop_threshold == 0.05  # around the base
+    assert "without the stop rule" not in {r.name for r in ablations(replace(base, stop_threshold=None))}
 
 
 def _learned(config: RecoveryConfig, frontier_weights=None):

@@ -60,15 +60,15 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
     r = replace
     paper = r(base, switch="threshold")
     # The truth is 0 or 1, so any c_thresh in (0, 1] reads it alike: the bound does not hang on the saved one (at
-    # c_thresh 0 it could never fire).
-    truth = r(paper, confidence_threshold=0.5)
+    # c_thresh 0 it could never fire), nor on a saved stop rule, which would stop where the truth says explore.
+    truth = r(paper, confidence_threshold=0.5, stop_threshold=None)
     # c_thresh 0 over every candidate never fires (over the unvisited ones it still would, once all are visited).
     rows = [Ablation("never (the policy alone)", "switch", r(paper, confidence_threshold=0.0, switch_candidates="all")),
-            Ablation("always (c_thresh 1)", "switch", r(paper, confidence_threshold=1.0)),
+            Ablation("always (c_thresh 1)", "switch", r(paper, confidence_threshold=1.0, stop_threshold=None)),
             Ablation("ground-truth confidence", "switch", truth, true_confidence=True),
-            Ablation("own confidence (c_thresh 0.5)", "switch", r(paper, confidence_threshold=0.5))]
+            Ablation(_own(r(paper, confidence_threshold=0.5)), "switch", r(paper, confidence_threshold=0.5))]
     if paper.confidence_threshold != 0.5:
-        rows.append(Ablation(f"own confidence (c_thresh {paper.confidence_threshold})", "switch", paper))
+        rows.append(Ablation(_own(paper), "switch", paper))
     if learned is not None:
         switch = learned.config
         rows += [Ablation(f"learned switch (gain above {switch.gain_threshold:g})", "switch", switch),
@@ -88,6 +88,8 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
     rows += [Ablation(f"S_act gate {g}", "S_act gate", scored(base, alignment_min_action=g)) for g in (0.1, 0.3, 0.5)]
     rows += [Ablation(f"cap {c}", "cap", r(base, max_explorations=c)) for c in (1, 2, None)]
     rows += [Ablation("reads unvisited candidates only", "switch options", r(base, switch_candidates="unvisited")),
+             *([Ablation("without the stop rule", "switch options", r(base, stop_threshold=None))]
+               if base.stop_threshold is not None else []),
              Ablation("cooldown 2", "switch options", r(base, cooldown=2)),
              Ablation("free routes", "switch options", r(base, free_routes=True)),
              Ablation("free routes, cap 1", "switch options", r(base, free_routes=True, max_explorations=1))]
@@ -100,6 +102,11 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
              Ablation("released code", "variant", RecoveryConfig.released(**switch))]
     return rows
 
+
+
+def _own(config: RecoveryConfig) -> str:
+    stop = "" if config.stop_threshold is None else f", stop at {config.stop_threshold:g}"
+    return f"own confidence (c_thresh {config.confidence_threshold}{stop})"
 
 
 def scored(config: RecoveryConfig, **changes) -> RecoveryConfig:

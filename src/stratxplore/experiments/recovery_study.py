@@ -83,14 +83,20 @@ def wrapped_run(policy: Policy, observations: ObjectObservations, config: Recove
 def calibrate_threshold(policy: Policy, observations: ObjectObservations, config: RecoveryConfig,
                         episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
                         grid: Sequence[float] = CALIBRATION_GRID, max_steps: int = 15, progress: bool = True,
-                        spl_tolerance: float | None = 2.0) -> dict:
-    """``calibrate_switch`` over ``c_thresh`` alone: ``config`` at each threshold of ``grid``, the lower threshold
-    (the switch that fires less) winning ties; ``"chosen"`` is the threshold (0 when the switch is off)."""
-    grid = sorted(grid)
-    result = calibrate_switch(policy, observations,
-                              [({"confidence_threshold": c}, replace(config, confidence_threshold=c)) for c in grid],
-                              episodes, graphs, max_steps, progress, spl_tolerance, ties="the lower threshold")
-    return {**result, "chosen": 0.0 if result["off"] else grid[result["chosen"]]}
+                        spl_tolerance: float | None = 2.0, stops: Sequence[float] = ()) -> dict:
+    """``calibrate_switch`` over ``c_thresh``: ``config`` at each threshold of ``grid``, the lower threshold (the
+    switch that fires less) winning ties; ``"chosen"`` is the threshold (0 when the switch is off). With ``stops``,
+    each threshold is also crossed with the stop rule at each of these stop probabilities (``stop_threshold``), the
+    rule off first, so that equals keep the switch without it, then the lower probability; ``"chosen_stop"`` is the
+    chosen row's (None when the switch is off)."""
+    grid, rules = sorted(grid), [None, *sorted(stops)] if stops else [config.stop_threshold]
+    labels = [{"confidence_threshold": c, **({"stop_threshold": p} if stops else {})} for c in grid for p in rules]
+    ties = "the lower threshold" + (", then the stop rule off, then the lower stop probability" if stops else "")
+    result = calibrate_switch(policy, observations, [(label, replace(config, **label)) for label in labels],
+                              episodes, graphs, max_steps, progress, spl_tolerance, ties=ties)
+    row = labels[result["chosen"]]
+    return {**result, "chosen": 0.0 if result["off"] else row["confidence_threshold"],
+            "chosen_stop": None if result["off"] else row.get("stop_threshold", config.stop_threshold)}
 
 
 def calibrate_switch(policy: Policy, observations: ObjectObservations,
@@ -187,21 +193,31 @@ def switch_calibration_markdown(result: Mapping) -> str:
 
 def calibration_markdown(result: Mapping) -> str:
     task = result["dataset"].upper()
-    chosen = "the switch off (the planner alone)" if result["off"] else f"`c_thresh = {result['chosen']}`"
-    lines = [f"Chosen on {task} {result['chosen_on']} ({len(result['grid'])} thresholds; {result['by']}): "
+    stops = any("stop_threshold" in r for r in result["grid"])  # the grid crossed c_thresh with the stop rule
+    chosen = "the switch off (the planner alone)" if result["off"] else f"`c_thresh = {result['chosen']}`" + (
+        f", the stop rule {_stop(result['chosen_stop'])}" if stops else "")
+    grid = f"{len(result['grid'])} " + ("switches" if stops else "thresholds")
+    lines = [f"Chosen on {task} {result['chosen_on']} ({grid}; {result['by']}): "
              f"{chosen}. Switch settings: {result['switch']}. Reported on {task} "
              f"{result['reported_on']} ({result['unseen_episodes']} episodes).", "",
-             "| split | c_thresh | TL | NE | SR | SPL | nDTW | switch fired (episodes) | explorations per episode |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| split | c_thresh |" + (" stop at |" if stops else "") + " TL | NE | SR | SPL | nDTW | "
+             "switch fired (episodes) | explorations per episode |",
+             "|---|---:|" + ("---:|" if stops else "") + "---:|---:|---:|---:|---:|---:|---:|"]
     rows = [(result["chosen_on"], r) for r in result["grid"]]
     rows.append((f"{result['chosen_on']}, the planner alone", {"confidence_threshold": 0.0, **result["alone"]}))
     rows += [(f"{result['reported_on']}, {r['row']}", r) for r in result["report"]]
     for split, r in rows:
-        lines.append(f"| {split} | {r['confidence_threshold']} | {r['tl']:.2f} | {r['ne']:.2f} | {r['sr']:.2f} | "
-                     f"{r['spl']:.2f} | {r['ndtw']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+        stop = f" {_stop(r.get('stop_threshold'))} |" if stops else ""
+        lines.append(f"| {split} | {r['confidence_threshold']} |{stop} {r['tl']:.2f} | {r['ne']:.2f} | "
+                     f"{r['sr']:.2f} | {r['spl']:.2f} | {r['ndtw']:.2f} | {r['fired_pct']:.2f}% | "
+                     f"{r['explorations_per_episode']} |")
     if "frontier_scorer" in result:
         lines += ["", _scorer_markdown(result["frontier_scorer"])]
     return "\n".join(lines)
+
+
+def _stop(threshold: float | None) -> str:
+    return "off" if threshold is None else f"{threshold:g}"
 
 
 def _scorer_markdown(scorer: Mapping) -> str:

@@ -90,6 +90,9 @@ class CalibrationStudy(Study):
     dataset: Dataset = option("r2r", "the task")
     selection: Selection = option("heldout", SELECTION_HELP)
     thresholds: tuple[float, ...] | None = option(None, "the calibration grid (default: 0, 0.1, ..., 0.9)")
+    stop_thresholds: tuple[float, ...] | None = option(
+        None, "cross the grid with the stop rule (--switch stop_threshold=P, not the paper's) at each P given, and "
+              "the rule off (default: the stop rule as --switch sets it, off unless set)", metavar="P")
     spl_tolerance: float | None = option(2.0, "choose only among thresholds whose selection SPL is at most X below "
                                               "the planner alone's (none: by SR alone)", metavar="X|none")
     first: int | None = option(None, "calibrate on the first N selection episodes only, and report the first N of "
@@ -103,9 +106,13 @@ class CalibrationStudy(Study):
     def __post_init__(self):
         _checked(self, at_least_1=("first", "unseen_episodes", "max_steps"),
                  at_least_0=("spl_tolerance",))
-        bad = [t for t in self.thresholds or () if not 0 <= t <= 1]
-        if bad:
-            raise ValueError(f"thresholds must each be in [0, 1], got {bad[0]!r}")
+        for name in ("thresholds", "stop_thresholds"):
+            bad = [t for t in getattr(self, name) or () if not 0 <= t <= 1]
+            if bad:
+                raise ValueError(f"{name} must each be in [0, 1], got {bad[0]!r}")
+        if self.stop_thresholds and self.agents.checkpoint is None:
+            raise ValueError("stop_thresholds need a planner (--checkpoint): the stop rule reads its stop probability, "
+                             "which the heuristic does not give")
 
     def out(self, given):
         if given is not None:
@@ -155,12 +162,13 @@ class CalibrationStudy(Study):
             base, scorer = self._fit_frontier(context, policy, base, seen)
         result = calibrate_threshold(policy, policy.observations, base, seen, graphs,
                                      self.thresholds or CALIBRATION_GRID, steps, progress=context.progress,
-                                     spl_tolerance=self.spl_tolerance)
-        chosen = replace(base, confidence_threshold=result["chosen"])
+                                     spl_tolerance=self.spl_tolerance, stops=self.stop_thresholds or ())
+        chosen = replace(base, confidence_threshold=result["chosen"], stop_threshold=result["chosen_stop"])
         if result["off"]:
             chosen = replace(chosen, switch_candidates="all")  # c_thresh 0 over every candidate never fires
-        alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all")  # never fires
+        alone = replace(chosen, confidence_threshold=0.0, switch_candidates="all", stop_threshold=None)  # never fires
         report = [{"row": label, "confidence_threshold": config.confidence_threshold,
+                   "stop_threshold": config.stop_threshold,
                    **wrapped_run(policy, policy.observations, config, unseen, graphs, steps,
                                  progress=context.progress)}
                   for label, config in (("the planner alone", alone), ("chosen", chosen))]

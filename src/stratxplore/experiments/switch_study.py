@@ -105,7 +105,7 @@ def against_saved(policy: Policy, observations: ObjectObservations, saved: Recov
     run = wrapped_run(policy, observations, saved, selection, graphs, max_steps, progress)
     wins = (round(learned["sr"], 2), round(learned["spl"], 2)) > (round(run["sr"], 2), round(run["spl"], 2))
     return {"confidence_threshold": saved.confidence_threshold, "switch_candidates": saved.switch_candidates,
-            "run": run, "kept": "learned" if wins else "saved"}
+            "stop_threshold": saved.stop_threshold, "run": run, "kept": "learned" if wins else "saved"}
 
 
 def keep_learned_switch(checkpoint: str | os.PathLike, model: LearnedSwitch, switch: RecoveryConfig, in_use: bool,
@@ -185,9 +185,10 @@ def switch_markdown(result: Mapping) -> str:
     saved = result.get("saved_switch")
     if saved:
         r = saved["run"]
+        stop = "" if saved.get("stop_threshold") is None else f", the stop rule at {saved['stop_threshold']:g}"
         lines += ["", f"The paper's switch saved for the checkpoint before (c_thresh {saved['confidence_threshold']:g} "
-                      f"over {saved['switch_candidates']} candidates), on the same episodes: SR {r['sr']:.2f}, SPL "
-                      f"{r['spl']:.2f}, TL {r['tl']:.2f}, fired in {r['fired_pct']:.2f}% of episodes; kept: "
+                      f"over {saved['switch_candidates']} candidates{stop}), on the same episodes: SR {r['sr']:.2f}, "
+                      f"SPL {r['spl']:.2f}, TL {r['tl']:.2f}, fired in {r['fired_pct']:.2f}% of episodes; kept: "
                       f"**{saved['kept']}**."]
     frontier = result.get("frontier")
     if frontier:
