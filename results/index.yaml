@@ -8,10 +8,10 @@
 # the pipeline's is).
 default_stages: {title: "The committed planner's training stages, each at its epoch chosen on heldout", status: current,
                  command: "stratxplore pipeline pipelines/default.yaml",
-                 note: "the pipeline writes it each time it runs; rebuilding every stage takes about 4.9 hours, 3.4 of them training"}
+                 note: "the pipeline writes it each time it runs; rebuilding every stage took 4.9 hours, 3.4 of them training, before the calibrate stage's grid grew to 40 switches (22 min alone)"}
 default_prior: {title: "The committed planner's opening prior, chosen on heldout", status: current,
                 command: "stratxplore pipeline pipelines/default.yaml", note: "its prior stage"}
-default_calibration: {title: "The committed planner's paper switch, its threshold chosen on heldout", status: current,
+default_calibration: {title: "The committed planner's paper switch, its threshold and stop rule chosen on heldout", status: current,
                       command: "stratxplore pipeline pipelines/default.yaml", note: "its calibrate stage"}
 default_switch: {title: "The committed planner's learned switch against the paper's, on heldout; the detector",
                  status: current, command: "stratxplore pipeline pipelines/default.yaml", note: "its switch stage"}
