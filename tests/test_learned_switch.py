@@ -192,7 +192,8 @@ def test_the_learned_switch_round_trips_beside_its_checkpoint(tmp_path):
 def _saved_paper_switch(tmp_path):
     checkpoint = tmp_path / "default.weights.pt"
     checkpoint.write_bytes(b"")  # the factory reads no weights for the settings
-    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.1, switch_candidates="unvisited"),
+    save_recovery_settings(checkpoint, RecoveryConfig(confidence_threshold=0.1, switch_candidates="unvisited",
+                                                      stop_threshold=0.05),
                            RelocationConfig(return_steps=1), chosen_on="heldout", relocated_by="kidnaps")
     return checkpoint
 
@@ -217,6 +218,15 @@ def test_a_learned_switch_that_lost_is_kept_beside_the_papers_and_runs_at_its_ow
     for config in (run.recovery_config("neural"), factory.learned_recovery_config()):
         assert (config.switch, config.gain_threshold, config.max_explorations) == ("learned", 0.09, 2)
         assert (config.confidence_threshold, config.switch_candidates) == (0.1, "unvisited")
+        assert config.stop_threshold is None  # chosen without the paper's switch's stop rule, so run without it
+    # A switch saved before the operating point held the stop rule was chosen without it too.
+    before = read_settings(checkpoint)
+    del before["switch"]["operating_point"]["stop_threshold"]
+    settings_path(checkpoint).write_text(json.dumps(before))
+    assert factory.learned_recovery_config().stop_threshold is None
+    stops = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, switch={"switch": "learned",
+                                                                                     "stop_threshold": 0.1}))
+    assert stops.recovery_config("neural").stop_threshold == 0.1
     given = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint, switch={"switch": "learned",
                                                                                      "gain_threshold": 0.2}))
     assert given.recovery_config("neural").gain_threshold == 0.2  # what is given for the run comes last
@@ -232,6 +242,7 @@ def test_a_learned_switch_that_won_becomes_the_switch_in_use_relocation_kept(sou
     assert saved["settings"]["relocated_return_steps"] == 1 and saved["relocated_by"] == "kidnaps"
     config = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint)).recovery_config("neural")
     assert (config.switch, config.gain_threshold, config.max_explorations) == ("learned", 0.06, 1)
+    assert config.stop_threshold is None  # the learned switch in use, as it was chosen
 
 
 def test_bad_learned_frontier_weights_are_one_error_naming_the_file(tmp_path):
@@ -249,7 +260,7 @@ def test_bad_learned_frontier_weights_are_one_error_naming_the_file(tmp_path):
 def test_a_bad_operating_point_is_one_error_naming_the_file(tmp_path, point, words):
     checkpoint = tmp_path / "default.weights.pt"
     path = save_learned_switch(checkpoint, _model(np.random.default_rng(1)), operating_point={"gain_threshold": 0.1})
-    assert load_operating_point(checkpoint) == {"gain_threshold": 0.1}
+    assert load_operating_point(checkpoint) == {"gain_threshold": 0.1, "stop_threshold": None}  # chosen without it
     payload = json.loads(path.read_text())
     payload["switch"]["operating_point"] = point
     path.write_text(json.dumps(payload))

@@ -23,7 +23,7 @@ from .config import RecoveryConfig
 from .switch_features import FEATURES
 
 # The RecoveryConfig fields ``study switch`` chooses with the model: where it fires and where it goes then.
-OPERATING_FIELDS = ("gain_threshold", "max_explorations", "frontier_choice", "frontier_weights")
+OPERATING_FIELDS = ("gain_threshold", "max_explorations", "frontier_choice", "frontier_weights", "stop_threshold")
 
 
 @dataclass(frozen=True)
@@ -160,7 +160,9 @@ def load_operating_point(checkpoint: str | os.PathLike | None) -> dict:
         RecoveryConfig(switch="learned", **point)
     except (TypeError, ValueError) as err:
         raise DataError(where, "switch", f"operating_point: {err}") from None
-    return dict(point)
+    # A switch saved before the point held the stop rule was chosen without it, as every learned switch is: it must
+    # not take the stop rule of the paper's switch saved beside it.
+    return {"stop_threshold": None, **point} if point else {}
 
 
 def load_learned_frontier(checkpoint: str | os.PathLike | None) -> tuple[float, ...] | None:
