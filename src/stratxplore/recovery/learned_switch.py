@@ -22,7 +22,8 @@ from ..data.io import read_beside, read_provenance, settings_file, write_beside
 from .config import RecoveryConfig
 from .switch_features import FEATURES
 
-# The RecoveryConfig fields ``study switch`` chooses with the model: where it fires and where it goes then.
+# The RecoveryConfig fields ``study switch`` chooses with the model: where it fires, where it goes then, and the stop
+# rule, which it is chosen without.
 OPERATING_FIELDS = ("gain_threshold", "max_explorations", "frontier_choice", "frontier_weights", "stop_threshold")
 
 
