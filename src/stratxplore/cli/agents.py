@@ -22,7 +22,10 @@ def _planner_value(name: str, value):
     return value
 
 
-def add_agent_args(p: argparse.ArgumentParser, uses=("planner", "heuristic", "switch")) -> None:
+def add_agent_args(p: argparse.ArgumentParser, uses=("planner", "heuristic", "switch"),
+                   saved_switch: bool = True) -> None:
+    """The flags of the agents a command ``uses``; ``saved_switch`` False: it never runs a switch chosen before, so
+    there is no ``--paper-switch`` to start from the paper's instead."""
     if "planner" in uses:
         g = p.add_argument_group("planner")
         g.add_argument("--checkpoint", type=readable_file, help="trained planner of the neural and stratxplore "
@@ -49,8 +52,10 @@ def add_agent_args(p: argparse.ArgumentParser, uses=("planner", "heuristic", "sw
         g = p.add_argument_group("recovery switch", "default: the one chosen by `study calibrate` and `study switch` "
                                                     "(stratxplore: saved beside its checkpoint; "
                                                     "heuristic+recovery: HEURISTIC_SWITCH)")
-        g.add_argument("--paper-switch", action="store_true",
-                       help="start from the paper's switch (c_thresh 0.5 over every candidate, the best S) instead")
+        if saved_switch:
+            g.add_argument("--paper-switch", action="store_true",
+                           help="start from the paper's switch (c_thresh 0.5 over every candidate, the best S) "
+                                "instead")
         g.add_argument("--switch", type=key_values(SWITCH_FIELDS, switch_value), nargs="+", action="extend",
                        default=[], metavar="KEY=VALUE",
                        help="override a switch setting, typed as RecoveryConfig and RelocationConfig hold it "

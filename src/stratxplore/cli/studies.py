@@ -27,7 +27,7 @@ def add_studies(sub, common: argparse.ArgumentParser) -> None:
         p.add_argument("--out", type=output_folder,
                        help="writes OUT/table.md and OUT/result.json" + (f" (default: {cls.default_out})"
                                                                          if cls.default_out else ""))
-        add_agent_args(p, cls.uses)
+        add_agent_args(p, cls.uses, cls.reads_saved_switch)
         p.set_defaults(func=_run, study=cls, parser=p)
 
 

@@ -87,6 +87,9 @@ class CalibrationStudy(Study):
            "a planner's (--checkpoint) is saved beside its checkpoint for `run`, the heuristic's is checked " \
            "against HEURISTIC_SWITCH"
 
+    # It chooses a switch from the paper's (with --switch's settings), never from one saved: no --paper-switch.
+    reads_saved_switch = False
+
     dataset: Dataset = option("r2r", "the task")
     selection: Selection = option("heldout", SELECTION_HELP)
     thresholds: tuple[float, ...] | None = option(None, "the calibration grid (default: 0, 0.1, ..., 0.9)")

@@ -37,6 +37,7 @@ class Study:
     name: ClassVar[str]
     help: ClassVar[str]
     uses: ClassVar[tuple[str, ...]] = ("planner", "heuristic", "switch")
+    reads_saved_switch: ClassVar[bool] = True  # runs the switch chosen for a checkpoint (else ``--paper-switch``)
     default_out: ClassVar[str | None] = None  # where it writes unless told (None: it prints only)
 
     agents: AgentOptions = AgentOptions()
