@@ -60,14 +60,17 @@ stages:
     table: results/default_calibration
     switch: {switch_candidates: unvisited}
     # spl_tolerance as the learned switch's: the two are compared on one rule; stop_thresholds: where the switch
-    # fires and the planner's stop probability is at least P, stop (not the paper's; half its misses stop short)
-    options: {spl_tolerance: 1, stop_thresholds: [0.05, 0.1, 0.2]}
+    # fires and the planner's stop probability is at least P, stop (not the paper's; half its misses stop short).
+    # The grid is finest where the held-out optimum lies; above 0.5 every switch loses SR to the planner alone.
+    options: {spl_tolerance: 1, thresholds: [0.0, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5],
+              stop_thresholds: [0.01, 0.02, 0.05, 0.1]}
   - name: switch
     description: the learned recovery switch, fit on forks of train episodes, chosen on the held-out split
     study: switch
     planner: head
     table: results/default_switch
-    options: {kinds: [linear], frontier_ranks: 3}  # and where to explore, learned from forks to the best 3
+    # where to explore learned from forks to the best 3; the stop rule crossed as in the calibrate stage
+    options: {kinds: [linear], frontier_ranks: 3, stop_thresholds: [0.01, 0.02, 0.05, 0.1]}
   - name: relocation
     description: what stratxplore does once kidnapped (how far it walks back, and where), on held-out kidnaps
     study: relocation

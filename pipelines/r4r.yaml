@@ -27,10 +27,13 @@ stages:
       rollout.teacher: shortest
       optim.epochs: 6
   - name: calibrate
-    description: the paper's switch, its threshold chosen on R4R's held-out sample (kept if the learned one loses)
+    description: the paper's switch, its threshold and stop rule chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
     planner: shortest_long
-    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1}  # as the switch's
+    # spl_tolerance as the switch's; the stop rule as on R2R (a quarter of R4R's misses pass the goal). Above 0.3
+    # every threshold lost 7 SR or more to the planner alone with the rule off.
+    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1, thresholds: [0.0, 0.1, 0.2, 0.3],
+              stop_thresholds: [0.02, 0.05, 0.1]}
     switch: {switch_candidates: unvisited}
     table: results/r4r_calibration
   - name: switch
@@ -38,7 +41,9 @@ stages:
       three times as long), chosen on R4R's held-out sample
     study: switch
     planner: shortest_long
-    options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear]}
+    # the stop rule crossed as in the calibrate stage; one exploration an episode (the forks explore once)
+    options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear], caps: [1],
+              stop_thresholds: [0.02, 0.05, 0.1]}
     table: results/r4r_switch
 table: results/r4r_teacher
 publish: shortest_long

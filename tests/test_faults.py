@@ -366,6 +366,8 @@ CASES = [  # (argv, words the line must hold); {tmp} is a fresh folder, {file} a
       "--stop-thresholds", "1.5"], "--stop-thresholds: must each be in"),
     (["study", "calibrate", "--stop-thresholds", "0.05"], "--stop-thresholds: need a planner"),
     (["study", "calibrate", "--first", "0"], "--first"),
+    (["study", "switch", "--checkpoint", "{root}/results/checkpoints/default.weights.pt",
+      "--stop-thresholds", "-0.1"], "--stop-thresholds: must each be in"),
     (["study", "ablations"], "--checkpoint"),
     (["study", "confidence", "--checkpoint", "{tmp}", "--split", "val_seen"], "is a folder"),
     ([*TRAIN, "--set", "optim.epochs=-1"], "optim.epochs must be >= 1"),

@@ -2,6 +2,7 @@
 a switch that never fires leaving the planner's trajectories as they are."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -325,6 +326,49 @@ def test_a_switch_that_always_says_continue_gives_the_planners_trajectories(sour
     assert any(t["recovery"] for t in run_agent(agent, episodes, graphs, max_steps=15, progress=False))
 
 
+def test_the_learned_switch_crossed_with_the_stop_rule_chooses_a_triple_and_prefers_the_rule_off(monkeypatch):
+    """``study switch --stop-thresholds``: every (gain threshold, cap) run with the stop rule off and at each P, the
+    best by SR then SPL; at equal runs the rule off, then the lower P; the chosen config carries the rule."""
+    from stratxplore.experiments import recovery_study, switch_study
+
+    model = LearnedSwitch("linear", 0.0, mean=np.zeros(len(FEATURES)), scale=np.ones(len(FEATURES)),
+                          weights=np.zeros(len(FEATURES)))
+    monkeypatch.setattr(switch_study, "fit", lambda kind, forks, seed: model)  # the runs are faked: no forks
+    monkeypatch.setattr(switch_study, "cross_validate", lambda *a, **k: {})
+    monkeypatch.setattr(switch_study, "feature_table", lambda forks: {})
+    forks = scans = None
+    # (gain threshold, stop_threshold) -> (SR, SPL); the planner alone (the paper's switch at 0) 40 / 35.
+    metrics = {(0.0, None): (41.0, 35.0), (0.0, 0.05): (42.0, 33.0), (0.0, 0.1): (41.0, 35.0),
+               (0.1, None): (40.5, 35.0), (0.1, 0.05): (43.0, 34.5), (0.1, 0.1): (43.0, 34.5)}
+
+    def fake_run(policy, observations, config, episodes, graphs, max_steps, progress, learned=None):
+        if config.switch == "threshold":  # the planner alone
+            return {"sr": 40.0, "spl": 35.0, "tl": 0.0, "fired_pct": 0.0, "explorations_per_episode": 0.0}
+        sr, spl = metrics[config.gain_threshold, config.stop_threshold]
+        return {"sr": sr, "spl": spl, "tl": 0.0, "fired_pct": 1.0, "explorations_per_episode": 0.1}
+
+    monkeypatch.setattr(recovery_study, "wrapped_run", fake_run)
+    choose = switch_study.choose_switch
+    result = choose(None, None, forks, scans, [], {}, ("linear",), (0.1, 0.0), (1,), stops=(0.1, 0.05))
+    grid = result["grids"]["linear"]["grid"]
+    assert [(r["gain_threshold"], r["stop_threshold"]) for r in grid] == [
+        (0.0, None), (0.0, 0.05), (0.0, 0.1), (0.1, None), (0.1, 0.05), (0.1, 0.1)]
+    # 0.0 at 0.05 loses 2 SPL (the tolerance is 1); 0.1 at 0.05 and at 0.1 tie: the lower P.
+    assert (result["chosen"]["gain_threshold"], result["config"].stop_threshold) == (0.1, 0.05)
+    assert "then the stop rule off" in result["grids"]["linear"]["by"]
+    metrics[0.1, 0.05] = metrics[0.1, 0.1] = (41.0, 35.0)  # equal to 0.0 with the rule off: the rule off wins
+    tie = choose(None, None, forks, scans, [], {}, ("linear",), (0.0, 0.1), (1,), stops=(0.05, 0.1))
+    assert (tie["config"].gain_threshold, tie["config"].stop_threshold) == (0.0, None)
+    without = choose(None, None, forks, scans, [], {}, ("linear",), (0.0, 0.1), (1,))
+    assert [r["stop_threshold"] for r in without["grids"]["linear"]["grid"]] == [None, None]
+    table = switch_study.switch_markdown({**result, "checkpoint": "c", "chosen_on": "heldout",
+                                          "selection_episodes": 9, "by": "rule", "detector": {}, "forks": {
+                                              "rows": 1, "episodes": 1, "perturb": 0.0, "wins": 0, "loses": 0,
+                                              "same": 1, "shift": {}}})
+    assert "linear, gain above 0.1, cap 1, stop at 0.05" in table
+    assert "| kind | gain above | cap | stop at | SR |" in table and "| linear | 0 | 1 | off | 41.00 |" in table
+
+
 def test_the_learned_switch_needs_its_model():
     with pytest.raises(ValueError, match="switch='learned' needs the learned switch"):
         RecoveryModule(np.zeros((0, 4)), 4, RecoveryConfig(switch="learned"))
@@ -373,11 +417,18 @@ def test_the_switch_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert "### The learned switch as a detector" in table
     assert (tmp_path / "out" / "forks.npz").is_file() and (tmp_path / "out" / "table.md").is_file()
     assert settings_path(checkpoint).read_bytes() == before  # chosen on a sample: nothing saved
-    again, _ = run_study(SwitchStudy(agents=study.agents, selection="val_seen",
-                                     forks=str(tmp_path / "out" / "forks.npz"), episodes=8,
-                                     thresholds=(-1.0, 0.0), caps=(1,)),
-                         source, graphs, tmp_path / "again", progress=False)
-    assert again["chosen"] == result["chosen"] and again["kind"] == result["kind"]
+    # Again in the same folder, the grid crossed with the stop rule: the forks are read, not collected again, so the
+    # runs with the rule off are the first study's.
+    forks_file = (tmp_path / "out" / "forks.npz").read_bytes()
+    again, table = run_study(replace(study, stop_thresholds=(0.1,)), source, graphs, tmp_path / "out",
+                             progress=False)
+    assert (tmp_path / "out" / "forks.npz").read_bytes() == forks_file
+    for kind, grid in again["grids"].items():
+        assert [r["stop_threshold"] for r in grid["grid"]] == [None, 0.1, None, 0.1]
+        assert [r["sr"] for r in grid["grid"] if r["stop_threshold"] is None] == [
+            r["sr"] for r in result["grids"][kind]["grid"]]
+    assert again["config"]["stop_threshold"] == again["chosen"]["stop_threshold"]
+    assert "| kind | gain above | cap | stop at |" in table
 
 
 @pytest.mark.slow

@@ -16,6 +16,7 @@ from ..eval.runner import run_agent
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
 from ..recovery.learned_switch import LearnedSwitch
+from .tables import stop_cell
 
 
 def recovery_study(episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], observations: ObjectObservations,
@@ -195,7 +196,7 @@ def calibration_markdown(result: Mapping) -> str:
     task = result["dataset"].upper()
     stops = any("stop_threshold" in r for r in result["grid"])  # the grid crossed c_thresh with the stop rule
     chosen = "the switch off (the planner alone)" if result["off"] else f"`c_thresh = {result['chosen']}`" + (
-        f", the stop rule {_stop(result['chosen_stop'])}" if stops else "")
+        f", the stop rule {stop_cell(result['chosen_stop'])}" if stops else "")
     grid = f"{len(result['grid'])} " + ("switches" if stops else "thresholds")
     lines = [f"Chosen on {task} {result['chosen_on']} ({grid}; {result['by']}): "
              f"{chosen}. Switch settings: {result['switch']}. Reported on {task} "
@@ -207,17 +208,13 @@ def calibration_markdown(result: Mapping) -> str:
     rows.append((f"{result['chosen_on']}, the planner alone", {"confidence_threshold": 0.0, **result["alone"]}))
     rows += [(f"{result['reported_on']}, {r['row']}", r) for r in result["report"]]
     for split, r in rows:
-        stop = f" {_stop(r.get('stop_threshold'))} |" if stops else ""
+        stop = f" {stop_cell(r.get('stop_threshold'))} |" if stops else ""
         lines.append(f"| {split} | {r['confidence_threshold']} |{stop} {r['tl']:.2f} | {r['ne']:.2f} | "
                      f"{r['sr']:.2f} | {r['spl']:.2f} | {r['ndtw']:.2f} | {r['fired_pct']:.2f}% | "
                      f"{r['explorations_per_episode']} |")
     if "frontier_scorer" in result:
         lines += ["", _scorer_markdown(result["frontier_scorer"])]
     return "\n".join(lines)
-
-
-def _stop(threshold: float | None) -> str:
-    return "off" if threshold is None else f"{threshold:g}"
 
 
 def _scorer_markdown(scorer: Mapping) -> str:

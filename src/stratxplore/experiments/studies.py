@@ -558,12 +558,13 @@ class SwitchStudy(Study):
     train_episodes: int = option(4000, "fork a fixed random sample of N train instructions", metavar="N")
     perturb: float = option(0.5, "the share of train episodes given one random move before their forks, so that "
                                  "their states look like unseen houses'")
-    forks: str | None = option(None, "read the forks from this file (forks.npz of an earlier run) instead of "
-                                     "collecting them", metavar="FILE")
     kinds: tuple[Literal["trees", "linear"], ...] = option(("trees", "linear"), "the kinds of model compared",
                                                            distinct=True)
     thresholds: tuple[float, ...] = option((0.0, 0.03, 0.06, 0.09, 0.12, 0.15), "the gain thresholds tried")
     caps: tuple[int, ...] = option((1, 2), "the exploration caps tried (the forks explore once)")
+    stop_thresholds: tuple[float, ...] = option((), "cross the grid with the stop rule (stop_threshold=P, not the "
+                                                    "paper's) at each P given, and the rule off (default: off)",
+                                                metavar="P")
     frontier_ranks: int = option(1, "fork to each of the best K frontiers and learn the frontier choice from what "
                                     "they led to (1: the best S only)", metavar="K")
     spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
@@ -581,6 +582,9 @@ class SwitchStudy(Study):
             raise ValueError("study switch needs --checkpoint (the planner whose switch it fits)")
         if any(c < 1 for c in self.caps):
             raise ValueError(f"caps must each be >= 1, got {min(self.caps)!r}")
+        bad = [p for p in self.stop_thresholds if not 0 <= p <= 1]
+        if bad:
+            raise ValueError(f"stop_thresholds must each be in [0, 1], got {bad[0]!r}")
 
     def run(self, context: Context) -> dict:
         import numpy as np
@@ -596,9 +600,7 @@ class SwitchStudy(Study):
         train = fixed_sample(every, self.train_episodes)
         config = ForkConfig(perturb=self.perturb, seed=self.seed, max_steps=steps, ranks=self.frontier_ranks)
         made_with = forks_made_with(self.agents.checkpoint, self.dataset, self.train_episodes, config)
-        if self.forks is not None:
-            forks = Forks.load(self.forks)
-        elif context.out is not None and collected_before(context.out, made_with):
+        if context.out is not None and collected_before(context.out, made_with):
             forks = Forks.load(context.out / "forks.npz")  # an interrupted run's, of these weights and options
             print(f"read the forks collected before in {context.out} (of the same weights and options)")
         else:
@@ -610,14 +612,16 @@ class SwitchStudy(Study):
         if strangers:
             from ..data.errors import DataError
 
-            raise DataError(str(self.forks), f"episode {strangers[0]}", f"{len(strangers)} forked episodes are not "
-                            f"in {self.dataset} train (forks of the held-out houses, from before the split?)")
+            raise DataError(str(context.out / "forks.npz"), f"episode {strangers[0]}", f"{len(strangers)} forked "
+                            f"episodes are not in {self.dataset} train (forks of the held-out houses, from before "
+                            "the split?)")
         scans = np.array([scan[i] for i in forks.instr_id])
         selection = fixed_sample(_selection(self, context), self.episodes)
         unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs),
                               self.episodes or (R4R_SELECTION if self.dataset == "r4r" else None))
         chosen = choose_switch(policy, policy.observations, forks, scans, selection, graphs, self.kinds,
-                               self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress)
+                               self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress,
+                               self.stop_thresholds)
         frontier = choose_frontier(policy, policy.observations, forks, scans, chosen, selection, graphs, steps,
                                    self.spl_tolerance, context.progress) if forks.rank.max(initial=0) > 0 else None
         model, switch = chosen.pop("model"), chosen.pop("config")
@@ -638,12 +642,13 @@ class SwitchStudy(Study):
         result = {**chosen, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection,
                   "selection_episodes": len(selection), "by": chosen["grids"][chosen["kind"]]["by"],
                   "detector": detector, "forks": {
-                      "file": self.forks, "episodes": len(set(forks.instr_id.tolist())), "rows": len(forks),
+                      "episodes": len(set(forks.instr_id.tolist())), "rows": len(forks),
                       "perturb": self.perturb,
                       "wins": int((forks.gain[explored] > 0).sum()), "loses": int((forks.gain[explored] < 0).sum()),
                       "same": int((forks.gain[explored] == 0).sum()), "shift": shift},
                   "config": {"switch": switch.switch, "gain_threshold": switch.gain_threshold,
-                             "max_explorations": switch.max_explorations, "frontier_choice": switch.frontier_choice},
+                             "max_explorations": switch.max_explorations, "frontier_choice": switch.frontier_choice,
+                             "stop_threshold": switch.stop_threshold},
                   **({"frontier": frontier} if frontier is not None else {})}
         # The paper's switch calibrated for these weights before (``study calibrate``) is the one to beat.
         own, _ = split_settings(load_recovery_settings(self.agents.checkpoint))

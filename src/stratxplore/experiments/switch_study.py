@@ -32,25 +32,34 @@ from .switch_fit import (
     fork_frontier_decisions,
     frontier_pick_rates,
 )
+from .tables import stop_cell
 
 
 def choose_switch(policy: Policy, observations: ObjectObservations, forks: Forks, scans: np.ndarray,
                   selection: Sequence[Episode], graphs: Mapping[str, NavGraph], kinds: Sequence[str],
                   thresholds: Sequence[float], caps: Sequence[int | None], max_steps: int = 15,
-                  spl_tolerance: float | None = 1.0, seed: int = 0, progress: bool = True) -> dict:
-    """Each kind fit on every fork, run on ``selection`` at each (gain threshold, exploration cap); the best run
-    by ``calibrate_switch``'s rule (SR, then SPL, within ``spl_tolerance`` of the planner alone's SPL)."""
+                  spl_tolerance: float | None = 1.0, seed: int = 0, progress: bool = True,
+                  stops: Sequence[float] = ()) -> dict:
+    """Each kind fit on every fork, run on ``selection`` at each (gain threshold, exploration cap) and, with
+    ``stops``, each crossed with the stop rule off and at each of these stop probabilities (``stop_threshold``, as
+    ``calibrate_threshold`` crosses the paper's switch with it); the best run by ``calibrate_switch``'s rule (SR,
+    then SPL, within ``spl_tolerance`` of the planner alone's SPL; ties: the lower threshold, then the rule off,
+    then the lower probability)."""
     base = RecoveryConfig(switch="learned")
     models = {kind: fit(kind, forks, seed) for kind in kinds}
+    rules = [None, *sorted(stops)]
+    ties = "the lower threshold" + (", then the stop rule off, then the lower stop probability" if stops else "")
     results = {}
     for kind, model in models.items():
-        rows = [({"kind": kind, "gain_threshold": g, "max_explorations": cap},
-                 replace(base, gain_threshold=g, max_explorations=cap)) for cap in caps for g in sorted(thresholds)]
+        labels = [{"kind": kind, "gain_threshold": g, "max_explorations": cap, "stop_threshold": p}
+                  for cap in caps for g in sorted(thresholds) for p in rules]
+        rows = [(label, replace(base, **{k: v for k, v in label.items() if k != "kind"})) for label in labels]
         results[kind] = calibrate_switch(policy, observations, rows, selection, graphs, max_steps, progress,
-                                         spl_tolerance, ties="the lower threshold", learned=model)
+                                         spl_tolerance, ties=ties, learned=model)
     best = max(kinds, key=lambda k: _rank(results[k]))
     chosen = results[best]["grid"][results[best]["chosen"]]
-    config = replace(base, gain_threshold=chosen["gain_threshold"], max_explorations=chosen["max_explorations"])
+    config = replace(base, gain_threshold=chosen["gain_threshold"], max_explorations=chosen["max_explorations"],
+                     stop_threshold=chosen["stop_threshold"])
     return {"cross_validation": cross_validate(forks, scans, kinds, seed=seed), "features": feature_table(forks),
             "grids": results, "kind": best, "off": results[best]["off"], "model": models[best],
             "config": config, "chosen": chosen, "alone": results[best]["alone"]}
@@ -171,17 +180,23 @@ def switch_markdown(result: Mapping) -> str:
         lines.append(f"| {kind} | {s['auc_wins']:.3f} | {s['auc_loses']:.3f} | {s['gain_at_0.05']:+.3f} | "
                      f"{s['gain_at_0.1']:+.3f} | {s['gain_at_0.2']:+.3f} | {s['gain_at_0.3']:+.3f} |")
     alone = result["alone"]
+    chosen = result["chosen"]
+    # A table saved before the learned switch could take the stop rule has none in its rows.
+    stops = any(r.get("stop_threshold") is not None for g in result["grids"].values() for r in g["grid"])
+    stop_at = f", stop at {stop_cell(chosen.get('stop_threshold'))}" if stops else ""
     lines += ["", f"### Chosen on {result['chosen_on']} ({result['selection_episodes']} episodes): "
-                  f"{result['kind']}, gain above {result['chosen']['gain_threshold']:g}, cap "
-                  f"{result['chosen']['max_explorations']}" + (" (off: the planner alone is better)"
-                                                                if result["off"] else ""), "",
+                  f"{result['kind']}, gain above {chosen['gain_threshold']:g}, cap {chosen['max_explorations']}"
+                  f"{stop_at}" + (" (off: the planner alone is better)" if result["off"] else ""), "",
               f"The planner alone: SR {alone['sr']:.2f}, SPL {alone['spl']:.2f}. {result['by']}.", "",
-              "| kind | gain above | cap | SR | SPL | TL | fired (episodes) | explorations / episode |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+              "| kind | gain above | cap |" + (" stop at |" if stops else "")
+              + " SR | SPL | TL | fired (episodes) | explorations / episode |",
+              "|---|---:|---:|" + ("---:|" if stops else "") + "---:|---:|---:|---:|---:|"]
     for kind, grid in result["grids"].items():
         for r in grid["grid"]:
-            lines.append(f"| {kind} | {r['gain_threshold']:g} | {r['max_explorations']} | {r['sr']:.2f} | "
-                         f"{r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% | {r['explorations_per_episode']} |")
+            lines.append(f"| {kind} | {r['gain_threshold']:g} | {r['max_explorations']} |"
+                         + (f" {stop_cell(r.get('stop_threshold'))} |" if stops else "")
+                         + f" {r['sr']:.2f} | {r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% | "
+                         f"{r['explorations_per_episode']} |")
     saved = result.get("saved_switch")
     if saved:
         r = saved["run"]

@@ -59,3 +59,8 @@ def task_markdown(dataset: str, results: Mapping[str, Mapping[str, Mapping[str, 
     out.append("`shortest` follows the start-goal geodesic (an upper bound, not an agent); TL and NE in metres, the "
                "rest in percent.")
     return "\n".join(out)
+
+
+def stop_cell(threshold: float | None) -> str:
+    """A table's cell for the stop rule (``RecoveryConfig.stop_threshold``)."""
+    return "off" if threshold is None else f"{threshold:g}"

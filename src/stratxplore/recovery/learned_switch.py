@@ -23,7 +23,7 @@ from .config import RecoveryConfig
 from .switch_features import FEATURES
 
 # The RecoveryConfig fields ``study switch`` chooses with the model: where it fires, where it goes then, and the stop
-# rule, which it is chosen without.
+# rule (off unless its grid crosses the stop rule, ``--stop-thresholds``).
 OPERATING_FIELDS = ("gain_threshold", "max_explorations", "frontier_choice", "frontier_weights", "stop_threshold")
 
 
@@ -161,8 +161,8 @@ def load_operating_point(checkpoint: str | os.PathLike | None) -> dict:
         RecoveryConfig(switch="learned", **point)
     except (TypeError, ValueError) as err:
         raise DataError(where, "switch", f"operating_point: {err}") from None
-    # A switch saved before the point held the stop rule was chosen without it, as every learned switch is: it must
-    # not take the stop rule of the paper's switch saved beside it.
+    # A switch saved before the point held the stop rule was chosen without it: it must not take the stop rule of
+    # the paper's switch saved beside it.
     return {"stop_threshold": None, **point} if point else {}
 
 
