@@ -30,9 +30,9 @@ stages:
     description: the paper's switch, its threshold and stop rule chosen on R4R's held-out sample (kept if the learned one loses)
     study: calibrate
     planner: shortest_long
-    # spl_tolerance as the switch's; the stop rule as on R2R (a quarter of R4R's misses pass the goal). Above 0.3
-    # every threshold lost 7 SR or more to the planner alone with the rule off.
-    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1, thresholds: [0.0, 0.1, 0.2, 0.3],
+    # spl_tolerance as the switch's; the stop rule as on R2R (a quarter of R4R's misses pass the goal). Above 0.2
+    # every threshold lost 4 SR or more to the planner alone with the rule off.
+    options: {dataset: r4r, max_steps: 30, unseen_episodes: 1000, spl_tolerance: 1, thresholds: [0.0, 0.1, 0.2],
               stop_thresholds: [0.02, 0.05, 0.1]}
     switch: {switch_candidates: unvisited}
     table: results/r4r_calibration
@@ -41,9 +41,10 @@ stages:
       three times as long), chosen on R4R's held-out sample
     study: switch
     planner: shortest_long
-    # the stop rule crossed as in the calibrate stage; one exploration an episode (the forks explore once)
+    # the stop rule crossed as in the calibrate stage; one exploration an episode (the forks explore once); gain
+    # thresholds where it fires in 3% to 52% of episodes (at 0 it fired in 76% and lost 1.5 SPL, at 0.15 in 0.6%)
     options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear], caps: [1],
-              stop_thresholds: [0.02, 0.05, 0.1]}
+              thresholds: [0.03, 0.06, 0.09, 0.12], stop_thresholds: [0.02, 0.05, 0.1]}
     table: results/r4r_switch
 table: results/r4r_teacher
 publish: shortest_long
