@@ -15,7 +15,7 @@ default_calibration: {title: "The committed planner's paper switch, its threshol
                       command: "stratxplore pipeline pipelines/default.yaml", note: "its calibrate stage"}
 default_switch: {title: "The committed planner's learned switch against the paper's, on heldout; the detector",
                  status: current, command: "stratxplore pipeline pipelines/default.yaml",
-                 note: "its switch stage; it ran before the calibrate stage added the stop rule, so it compares the learned switch with c_thresh 0.1 alone (46.40 / 37.09 on heldout); the switch saved now scores 47.46 / 37.47 there, and the learned one (46.26 / 37.01) loses to both"}
+                 note: "its switch stage; it ran before the calibrate and switch stages crossed their grids with the stop rule, so it compares the learned switch without the rule with c_thresh 0.1 alone (46.40 / 37.09 on heldout); the switch saved now scores 47.88 / 36.41 there, and the learned one (46.26 / 37.01) loses to both"}
 default_relocation: {title: "What the committed planner's stratxplore does once kidnapped, chosen on heldout kidnaps",
                      status: current, command: "stratxplore pipeline pipelines/default.yaml",
                      note: "its relocation stage"}
