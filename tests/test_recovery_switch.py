@@ -619,6 +619,10 @@ def test_the_ablations_around_a_stop_rule_name_it_and_the_bounds_do_not_read_it(
         assert rows[name].config.stop_threshold is None  # explores where the truth (or c_thresh 1) says so
     assert rows["ideal frontier (closest to the goal)"].config.stop_threshold == 0.05  # around the base
     assert "without the stop rule" not in {r.name for r in ablations(replace(base, stop_threshold=None))}
+    # A learned switch chosen with its own stop rule (study switch --stop-thresholds) names it too.
+    learned = RecoveryConfig(switch="learned", gain_threshold=0.06, stop_threshold=0.1)
+    rows = {r.name: r for r in ablations(base, learned=_learned(learned))}
+    assert rows["learned switch (gain above 0.06, stop at 0.1)"].config == learned
 
 
 def _learned(config: RecoveryConfig, frontier_weights=None):

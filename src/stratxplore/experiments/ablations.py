@@ -71,7 +71,7 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
         rows.append(Ablation(_own(paper), "switch", paper))
     if learned is not None:
         switch = learned.config
-        rows += [Ablation(f"learned switch (gain above {switch.gain_threshold:g})", "switch", switch),
+        rows += [Ablation(f"learned switch (gain above {switch.gain_threshold:g}{_stop(switch)})", "switch", switch),
                  Ablation("learned switch and ideal frontier", "choice", switch, ideal_frontier=True)]
         if learned.frontier_weights is not None:
             rows.append(Ablation("learned frontier choice (from forks to the top frontiers)", "choice",
@@ -105,8 +105,11 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
 
 
 def _own(config: RecoveryConfig) -> str:
-    stop = "" if config.stop_threshold is None else f", stop at {config.stop_threshold:g}"
-    return f"own confidence (c_thresh {config.confidence_threshold}{stop})"
+    return f"own confidence (c_thresh {config.confidence_threshold}{_stop(config)})"
+
+
+def _stop(config: RecoveryConfig) -> str:
+    return "" if config.stop_threshold is None else f", stop at {config.stop_threshold:g}"
 
 
 def scored(config: RecoveryConfig, **changes) -> RecoveryConfig:
