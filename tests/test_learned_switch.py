@@ -359,6 +359,9 @@ def test_the_learned_switch_crossed_with_the_stop_rule_chooses_a_triple_and_pref
     metrics[0.1, 0.05] = metrics[0.1, 0.1] = (41.0, 35.0)  # equal to 0.0 with the rule off: the rule off wins
     tie = choose(None, None, forks, scans, [], {}, ("linear",), (0.0, 0.1), (1,), stops=(0.05, 0.1))
     assert (tie["config"].gain_threshold, tie["config"].stop_threshold) == (0.0, None)
+    assert "linear, gain above 0, cap 1, the stop rule off" in switch_study.switch_markdown({**tie, **{
+        "checkpoint": "c", "chosen_on": "heldout", "selection_episodes": 9, "by": "rule", "detector": {}, "forks": {
+            "rows": 1, "episodes": 1, "perturb": 0.0, "wins": 0, "loses": 0, "same": 1, "shift": {}}}})
     without = choose(None, None, forks, scans, [], {}, ("linear",), (0.0, 0.1), (1,))
     assert [r["stop_threshold"] for r in without["grids"]["linear"]["grid"]] == [None, None]
     table = switch_study.switch_markdown({**result, "checkpoint": "c", "chosen_on": "heldout",

@@ -183,7 +183,8 @@ def switch_markdown(result: Mapping) -> str:
     chosen = result["chosen"]
     # A table saved before the learned switch could take the stop rule has none in its rows.
     stops = any(r.get("stop_threshold") is not None for g in result["grids"].values() for r in g["grid"])
-    stop_at = f", stop at {stop_cell(chosen.get('stop_threshold'))}" if stops else ""
+    stop_at = "" if not stops else (", the stop rule off" if chosen.get("stop_threshold") is None
+                                    else f", stop at {chosen['stop_threshold']:g}")
     lines += ["", f"### Chosen on {result['chosen_on']} ({result['selection_episodes']} episodes): "
                   f"{result['kind']}, gain above {chosen['gain_threshold']:g}, cap {chosen['max_explorations']}"
                   f"{stop_at}" + (" (off: the planner alone is better)" if result["off"] else ""), "",
