@@ -372,6 +372,27 @@ def test_the_learned_switch_crossed_with_the_stop_rule_chooses_a_triple_and_pref
     assert "| kind | gain above | cap | stop at | SR |" in table and "| linear | 0 | 1 | off | 41.00 |" in table
 
 
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.floats(0, 1), st.booleans()), max_size=5), st.sampled_from([0.0, 0.25, 0.5, 1.0]),
+       st.sampled_from(["all", "unvisited"]))
+def test_the_papers_switch_read_from_the_features_fires_where_it_fires(candidates, threshold, tested):
+    """``paper_switch_fires`` (the paper's switch judged as a detector from the recorded features) agrees with the
+    switch's own test, ``should_explore`` over the candidates it reads, dead ends and c_thresh 0 included."""
+    from stratxplore.experiments.switch_study import paper_switch_fires
+    from stratxplore.recovery.switch import should_explore
+
+    confidences = np.array([c for c, _ in candidates])
+    unvisited = np.array([not v for _, v in candidates], dtype=bool)
+    x = np.zeros((1, len(FEATURES)))
+    x[0, FEATURES.index("candidates")] = len(candidates)
+    x[0, FEATURES.index("unvisited candidates")] = unvisited.sum()
+    x[0, FEATURES.index("max S_conf")] = confidences.max() if len(candidates) else 0.0
+    x[0, FEATURES.index("max S_conf unvisited")] = confidences[unvisited].max() if unvisited.any() else 0.0
+    config = RecoveryConfig(confidence_threshold=threshold, switch_candidates=tested)
+    read = confidences[unvisited] if tested == "unvisited" else confidences
+    assert bool(paper_switch_fires(x, config)[0]) == should_explore(read, threshold)
+
+
 def test_the_learned_switch_needs_its_model():
     with pytest.raises(ValueError, match="switch='learned' needs the learned switch"):
         RecoveryModule(np.zeros((0, 4)), 4, RecoveryConfig(switch="learned"))
@@ -449,6 +470,11 @@ def test_study_confidence_judges_a_saved_learned_switch_as_a_detector(source, gr
     study = ConfidenceStudy(agents=AgentOptions(checkpoint=checkpoint), split="val_seen", episodes=12)
     result, table = run_study(study, source, graphs, None, progress=False)
     assert "learned_switch" not in result and "learned switch" not in table
+    # The paper's switch in use, at its saved operating point, is judged as a detector on the same steps.
+    paper = result["paper_switch"]
+    assert paper["confidence_threshold"] == chosen["recovery"]["settings"]["confidence_threshold"]
+    assert paper["steps"] > 0 and 0 <= paper["paper"]["fired_pct"] <= 100
+    assert f"### The paper's switch as a detector (c_thresh {paper['confidence_threshold']:g} over" in table
     # A switch whose gain is 1 - max S_conf: as a detector it is the confidence itself.
     weights = np.zeros(len(FEATURES))
     weights[FEATURES.index("max S_conf")] = -1.0

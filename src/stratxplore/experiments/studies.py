@@ -518,19 +518,30 @@ class ConfidenceStudy(_PlannerLook):
         result = run_confidence_study(policy, self.split, context.source, context.graphs, episodes=self.episodes,
                                       max_steps=self.max_steps, progress=context.progress)
         learned = load_learned_switch(self.agents.checkpoint)
-        if learned is not None:  # what the learned switch reads, at the threshold it was chosen with
-            threshold = context.factory.learned_recovery_config().gain_threshold
-            episodes = split_sample(context.source, context.graphs, self.split, self.episodes)
-            result["learned_switch"] = {"gain_threshold": threshold, **judge_detector(
-                policy, policy.observations, learned, threshold, episodes, context.graphs, self.max_steps,
-                context.progress)}
+        in_use = context.factory.recovery_config("neural")
+        paper = in_use if in_use.switch == "threshold" else None  # the paper's switch, where it is the one in use
+        if learned is None and paper is None:
+            return result
+        # What the learned switch reads, at the threshold it was chosen with, and the paper's switch at its own.
+        threshold = context.factory.learned_recovery_config().gain_threshold if learned is not None else None
+        episodes = split_sample(context.source, context.graphs, self.split, self.episodes)
+        judged = judge_detector(policy, policy.observations, learned, threshold, episodes, context.graphs,
+                                self.max_steps, context.progress, paper)
+        common = {k: judged[k] for k in ("confidence_auc", "off_course_share", "steps")}
+        if learned is not None:
+            result["learned_switch"] = {"gain_threshold": threshold, "learned": judged["learned"], **common}
+        if paper is not None:
+            result["paper_switch"] = {"confidence_threshold": paper.confidence_threshold,
+                                      "switch_candidates": paper.switch_candidates, "paper": judged["paper"], **common}
         return result
 
     def render(self, result: dict) -> str:
         from .confidence_study import confidence_summary
-        from .switch_study import detector_markdown
+        from .switch_study import detector_markdown, paper_detector_markdown
 
         table = confidence_summary(result, self.title)
+        if "paper_switch" in result:
+            table += "\n\n" + paper_detector_markdown({self.split: result["paper_switch"]}, result["paper_switch"])
         if "learned_switch" in result:
             table += "\n\n" + detector_markdown({self.split: result["learned_switch"]})
         return table

@@ -84,12 +84,13 @@ def cross_validate(forks: Forks, scans: np.ndarray, kinds: Sequence[str] = KINDS
     return out
 
 
-def detector(score: np.ndarray, off: np.ndarray, threshold: float, episodes: np.ndarray | None = None,
-             steps: np.ndarray | None = None) -> dict:
+def detector(score: np.ndarray, off: np.ndarray, threshold: float | None, episodes: np.ndarray | None = None,
+             steps: np.ndarray | None = None, fires: np.ndarray | None = None) -> dict:
     """``score`` (high: off course) as a detector of ``off`` over all steps: ROC AUC, precision and recall where it
-    is above ``threshold``, and, given each step's episode and step, how many steps after
-    an episode first went off course the detector first fired there (the mean over the episodes it caught)."""
-    fires = score > threshold
+    is above ``threshold`` (or where ``fires``, a switch's own test), and, given each step's episode and step, how
+    many steps after an episode first went off course the detector first fired there (the mean over the episodes it
+    caught)."""
+    fires = score > threshold if fires is None else np.asarray(fires, dtype=bool)
     auc = roc_auc(score, off)
     # None where a figure is not defined (it never fired; no step was off course): JSON has no NaN.
     out = {"auc": None if np.isnan(auc) else auc, "fired_pct": 100 * float(fires.mean()),

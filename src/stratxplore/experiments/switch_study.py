@@ -21,6 +21,7 @@ from ..env.graph import NavGraph
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
 from ..recovery.learned_switch import OPERATING_FIELDS, LearnedSwitch, save_learned_switch
+from ..recovery.switch_features import FEATURES
 from .confidence_study import roc_auc
 from .forks import ForkConfig, Forks, step_records
 from .recovery_study import calibrate_switch, wrapped_run
@@ -142,20 +143,33 @@ def _rank(result: Mapping) -> tuple:
     return (not result["off"], round(row["sr"], 2), round(row["spl"], 2))
 
 
-def judge_detector(policy: Policy, observations: ObjectObservations, model: LearnedSwitch, threshold: float,
-                   episodes: Sequence[Episode], graphs: Mapping[str, NavGraph], max_steps: int = 15,
-                   progress: bool = True) -> dict:
-    """The learned gain, and the planner's largest confidence beside it, as detectors of "off course" at every
-    step of the planner's greedy rollouts on ``episodes``."""
+def judge_detector(policy: Policy, observations: ObjectObservations, model: LearnedSwitch | None,
+                   threshold: float | None, episodes: Sequence[Episode], graphs: Mapping[str, NavGraph],
+                   max_steps: int = 15, progress: bool = True, paper: RecoveryConfig | None = None) -> dict:
+    """The learned gain (above ``threshold``; where ``model`` is given), the planner's largest confidence beside it,
+    and the paper's switch at ``paper``'s operating point (where given), as detectors of "off course" at every step
+    of the planner's greedy rollouts on ``episodes``."""
     steps = step_records(policy, observations, episodes, graphs, ForkConfig(perturb=0.0, max_steps=max_steps),
                          progress=progress)
-    off, x = steps["off_course"], steps["features"]
-    gain = model.gain(x)
-    learned = detector(gain, off, threshold, steps["instr_id"], steps["step"])
+    off, x, ids, at = steps["off_course"], steps["features"], steps["instr_id"], steps["step"]
     confidence = 1 - x[:, 0]  # high where the planner is unsure of every candidate
     auc = roc_auc(confidence, off)
-    return {"learned": learned, "confidence_auc": None if np.isnan(auc) else auc, "off_course_share": float(off.mean()),
-            "steps": int(len(off))}
+    out = {"confidence_auc": None if np.isnan(auc) else auc, "off_course_share": float(off.mean()),
+           "steps": int(len(off))}
+    if model is not None:
+        out["learned"] = detector(model.gain(x), off, threshold, ids, at)
+    if paper is not None:
+        out["paper"] = detector(confidence, off, None, ids, at, fires=paper_switch_fires(x, paper))
+    return out
+
+
+def paper_switch_fires(x: np.ndarray, config: RecoveryConfig) -> np.ndarray:
+    """Where the paper's switch at ``config`` fires, from the learned switch's features (n, len(FEATURES)): every
+    candidate it tests below c_thresh (``switch.should_explore``), which holds where it tests none."""
+    unvisited = config.switch_candidates == "unvisited"
+    tested = x[:, FEATURES.index("unvisited candidates" if unvisited else "candidates")]
+    top = x[:, FEATURES.index("max S_conf unvisited" if unvisited else "max S_conf")]
+    return (tested == 0) | (top < config.confidence_threshold)
 
 
 def switch_markdown(result: Mapping) -> str:
@@ -218,6 +232,21 @@ def switch_markdown(result: Mapping) -> str:
         for name, r in frontier["runs"].items():
             lines.append(f"| {name} | {r['sr']:.2f} | {r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.2f}% |")
     return "\n".join(lines) + "\n\n" + detector_markdown(result["detector"])
+
+
+def paper_detector_markdown(detectors: Mapping[str, Mapping], config: Mapping) -> str:
+    """The paper's switch at its operating point (``config``: its c_thresh and candidates) as a detector of "off
+    course", per split."""
+    lines = [f"### The paper's switch as a detector (c_thresh {config['confidence_threshold']:g} over "
+             f"{config['switch_candidates']} candidates; off course, every step of the planner's greedy rollouts)",
+             "", "| split | steps | off course | AUC, 1 - max S_conf | fired (steps) | precision | recall | "
+             "steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for split, d in detectors.items():
+        m = d["paper"]
+        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(d['confidence_auc'], 3)} | "
+                     f"{m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | {_f(m['recall'], 3)} | "
+                     f"{_f(m.get('steps_late'), 2)} |")
+    return "\n".join(lines)
 
 
 def detector_markdown(detectors: Mapping[str, Mapping]) -> str:
