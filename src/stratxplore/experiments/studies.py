@@ -502,7 +502,7 @@ class PlannerStudy(_PlannerLook):
 class ConfidenceStudy(_PlannerLook):
     name = "confidence"
     help = "the recovery confidence as a detector of being on course: ROC AUC, reliability, shares below " \
-           "thresholds, the F1-best threshold"
+           "thresholds, the F1-best threshold; the switches saved beside the checkpoint at their operating points"
 
     @property
     def title(self) -> str:
