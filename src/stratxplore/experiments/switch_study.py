@@ -242,10 +242,8 @@ def paper_detector_markdown(detectors: Mapping[str, Mapping], config: Mapping) -
              "", "| split | steps | off course | AUC, 1 - max S_conf | fired (steps) | precision | recall | "
              "steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for split, d in detectors.items():
-        m = d["paper"]
         lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(d['confidence_auc'], 3)} | "
-                     f"{m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | {_f(m['recall'], 3)} | "
-                     f"{_f(m.get('steps_late'), 2)} |")
+                     f"{_where_it_fires(d['paper'])} |")
     return "\n".join(lines)
 
 
@@ -255,11 +253,15 @@ def detector_markdown(detectors: Mapping[str, Mapping]) -> str:
              "| split | steps | off course | AUC, learned gain | AUC, 1 - max S_conf | fired (steps) | precision | "
              "recall | steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for split, d in detectors.items():
-        m = d["learned"]
-        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(m['auc'], 3)} | "
-                     f"{_f(d['confidence_auc'], 3)} | {m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | "
-                     f"{_f(m['recall'], 3)} | {_f(m.get('steps_late'), 2)} |")
+        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(d['learned']['auc'], 3)} | "
+                     f"{_f(d['confidence_auc'], 3)} | {_where_it_fires(d['learned'])} |")
     return "\n".join(lines)
+
+
+def _where_it_fires(m: Mapping) -> str:
+    """A detector's cells where it fires (``switch_fit.detector``): fired share, precision, recall, steps late."""
+    return (f"{m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | {_f(m['recall'], 3)} | "
+            f"{_f(m.get('steps_late'), 2)}")
 
 
 def _pct(value: float | None) -> str:
