@@ -103,7 +103,6 @@ def ablations(base: RecoveryConfig, whole_map: bool = False, learned: Learned | 
     return rows
 
 
-
 def _own(config: RecoveryConfig) -> str:
     return f"own confidence (c_thresh {config.confidence_threshold}{_stop(config)})"
 

@@ -541,7 +541,7 @@ class ConfidenceStudy(_PlannerLook):
 
         table = confidence_summary(result, self.title)
         if "paper_switch" in result:
-            table += "\n\n" + paper_detector_markdown({self.split: result["paper_switch"]}, result["paper_switch"])
+            table += "\n\n" + paper_detector_markdown({self.split: result["paper_switch"]})
         if "learned_switch" in result:
             table += "\n\n" + detector_markdown({self.split: result["learned_switch"]})
         return table

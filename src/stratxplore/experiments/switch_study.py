@@ -234,11 +234,12 @@ def switch_markdown(result: Mapping) -> str:
     return "\n".join(lines) + "\n\n" + detector_markdown(result["detector"])
 
 
-def paper_detector_markdown(detectors: Mapping[str, Mapping], config: Mapping) -> str:
-    """The paper's switch at its operating point (``config``: its c_thresh and candidates) as a detector of "off
-    course", per split."""
-    lines = [f"### The paper's switch as a detector (c_thresh {config['confidence_threshold']:g} over "
-             f"{config['switch_candidates']} candidates; off course, every step of the planner's greedy rollouts)",
+def paper_detector_markdown(detectors: Mapping[str, Mapping]) -> str:
+    """The paper's switch at its operating point (each split's entry holds its c_thresh and candidates) as a
+    detector of "off course", per split."""
+    point = next(iter(detectors.values()))
+    lines = [f"### The paper's switch as a detector (c_thresh {point['confidence_threshold']:g} over "
+             f"{point['switch_candidates']} candidates; off course, every step of the planner's greedy rollouts)",
              "", "| split | steps | off course | AUC, 1 - max S_conf | fired (steps) | precision | recall | "
              "steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for split, d in detectors.items():
