@@ -35,6 +35,10 @@ r4r_switch: {title: "The R4R planner's learned switch against the paper's, on R4
              status: current, command: "stratxplore pipeline pipelines/r4r.yaml", note: "its switch stage"}
 kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status: current,
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
+progress_detector: {title: "A progress detector (the chance of being lost) fit on the planner's train rollouts, as a detector and as the switch; chosen on heldout",
+                    status: not adopted,
+                    command: "stratxplore study detector --checkpoint results/checkpoints/default.weights.pt",
+                    note: "19 min; its best switch (46.75 / 37.29 on heldout) loses to the paper's switch in use (47.88 / 36.41), so nothing is saved"}
 learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
                  status: superseded,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",

@@ -31,7 +31,7 @@ from ..eval.runner import SavedEpisode, resume_agent, run_agent, snapshot
 from ..features.provider import ObjectObservations
 from ..recovery import RecoveryConfig
 from ..recovery.switch_features import FEATURES
-from ..recovery.targets import off_course, remaining_reference
+from ..recovery.targets import is_lost, off_course, remaining_reference
 
 NEVER = RecoveryConfig(confidence_threshold=0.0, switch_candidates="all")  # c_thresh 0 over all: never fires
 FRONTIER_FIELDS = ("score", "probability", "action", "recency", "novelty", "alignment", "distance", "confidence",
@@ -160,12 +160,14 @@ def _outcomes(trajectories, episodes, graphs) -> dict[str, tuple[float, float]]:
 
 
 def _walk(policy, observations, episodes, graphs, config, keep: bool):
-    """The episodes as the planner walks them (one move of each perturbed one random), with the switch's features
-    and whether the agent stood off course at every step where it moved; ``keep``: each such state saved too."""
+    """The episodes as the planner walks them (one move of each perturbed one random), with the switch's features,
+    whether the agent stood off course and whether it was lost (``targets.is_lost``) at every step where it moved;
+    ``keep``: each such state saved too."""
     steps = {ep.instr_id: perturbation(ep, config) for ep in episodes}
     base = RecoveryAgent(policy, observations, NEVER, record=True)
     saved: dict[str, dict[int, SavedEpisode]] = {ep.instr_id: {} for ep in episodes}
     where: dict[tuple[str, int], bool] = {}  # (instr_id, step) -> off course there
+    lost: dict[tuple[str, int], bool] = {}  # (instr_id, step) -> no unvisited candidate on course there
 
     def look(env: BatchEnv, obs: list[Observation]) -> list[Observation]:
         trajectories = None
@@ -179,32 +181,37 @@ def _walk(policy, observations, episodes, graphs, config, keep: bool):
                 walked = {graph.node(v) for v, _, _ in trajectories[i]["trajectory"]}
                 remaining = remaining_reference([graph.node(v) for v in o.episode.path], walked)
                 where[o.instr_id, o.step] = off_course(float(graph.distances[o.node, remaining].min()))
+                candidates = [c.ix for c in o.candidates]
+                to_remaining = graph.distances[np.ix_(candidates, remaining)].min(1, initial=np.inf)
+                lost[o.instr_id, o.step] = is_lost(to_remaining, np.array([c in walked for c in candidates], bool))
         return obs
 
     own = _outcomes(run_agent(_Perturbed(base, steps, config.seed), episodes, graphs, max_steps=config.max_steps,
                               progress=False, intervene=look), episodes, graphs)
     # Where the module decided (the planner moved there); where it stopped, there is nothing to fork.
     decided = {(iid, t): base.module(iid).features[t] for iid, t in where if t in base.module(iid).features}
-    return own, saved, where, decided
+    return own, saved, where, lost, decided
 
 
 def step_records(policy: Policy, observations: ObjectObservations, episodes: Sequence[Episode],
                  graphs: Mapping[str, NavGraph], config: ForkConfig = ForkConfig(perturb=0.0),
                  progress: bool = True) -> dict[str, np.ndarray]:
     """At every step where the planner moves (greedily, unless ``config.perturb``): the episode, the step, the
-    switch's features and whether the agent is off course; the detector is judged on these."""
+    switch's features, whether the agent is off course and whether it is lost (``targets.is_lost``); the detectors
+    are judged on these, and the progress detector fit on them."""
     rows = []
     for first in tqdm(range(0, len(episodes), config.chunk), desc="steps", unit="chunk", disable=not progress):
-        _, _, where, decided = _walk(policy, observations, episodes[first:first + config.chunk], graphs, config,
-                                     keep=False)
-        rows += [(iid, t, x, where[iid, t]) for (iid, t), x in decided.items()]
+        _, _, where, lost, decided = _walk(policy, observations, episodes[first:first + config.chunk], graphs,
+                                           config, keep=False)
+        rows += [(iid, t, x, where[iid, t], lost[iid, t]) for (iid, t), x in decided.items()]
     return {"instr_id": np.array([r[0] for r in rows], dtype=str), "step": np.array([r[1] for r in rows], dtype=int),
             "features": np.array([r[2] for r in rows], dtype=float).reshape(len(rows), len(FEATURES)),
-            "off_course": np.array([r[3] for r in rows], dtype=bool)}
+            "off_course": np.array([r[3] for r in rows], dtype=bool),
+            "lost": np.array([r[4] for r in rows], dtype=bool)}
 
 
 def _fork_chunk(policy, observations, episodes, graphs, config) -> list[dict]:
-    own, saved, where, features = _walk(policy, observations, episodes, graphs, config, keep=True)
+    own, saved, where, _, features = _walk(policy, observations, episodes, graphs, config, keep=True)
     todo = {iid: sorted(t for t in states if (iid, t) in features) for iid, states in saved.items()}
     rows = []
     for rank in range(config.ranks):

@@ -685,6 +685,60 @@ class SwitchStudy(Study):
 
 @register
 @dataclass(frozen=True)
+class DetectorStudy(Study):
+    """The progress detector of a planner (``experiments.detector_study``); nothing is saved."""
+
+    name = "detector"
+    help = "fit a progress detector (the chance of being lost) on the planner's own rollouts of train episodes, " \
+           "judge it beside the confidence, and run it as the switch on the selection split and val_unseen"
+    uses = ("planner",)
+    default_out = "results/progress_detector"
+
+    dataset: Dataset = option("r2r", "the task")
+    selection: Selection = option("heldout", SELECTION_HELP)
+    train_episodes: int = option(5000, "roll out a fixed random sample of N train instructions", metavar="N")
+    perturb: float = option(0.5, "the share of train episodes given one random move, so that their states look "
+                                 "like unseen houses'")
+    thresholds: tuple[float, ...] = option((0.5, 0.6, 0.7, 0.8, 0.9), "the chances of being lost above which the "
+                                                                "switch fires, tried", distinct=True)
+    spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
+                                              "planner alone's (none: by SR alone)", metavar="X|none")
+    episodes: int | None = option(None, "a fixed random sample of N episodes of the selection split and of "
+                                        "val_unseen (default: as study switch)", metavar="N")
+    seed: int = option(0, "of the perturbations and the model")
+    max_steps: int | None = option(None, STEP_HELP)
+
+    def __post_init__(self):
+        _checked(self, at_least_1=("train_episodes", "episodes", "max_steps"), at_least_0=("spl_tolerance", "seed"),
+                 fractions=("perturb",))
+        if self.agents.checkpoint is None:
+            raise ValueError("study detector needs --checkpoint (the planner whose rollouts it learns from)")
+        bad = [t for t in self.thresholds if not 0 <= t <= 1]
+        if bad:
+            raise ValueError(f"thresholds must each be in [0, 1], got {bad[0]!r}")
+
+    def run(self, context: Context) -> dict:
+        from .detector_study import run_detector_study
+
+        graphs = context.graphs
+        policy = context.factory.neural_policy()
+        train = fixed_sample(load_task(self.dataset, "train", context.source, graphs), self.train_episodes)
+        selection = fixed_sample(_selection(self, context), self.episodes)
+        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs),
+                              self.episodes or (R4R_SELECTION if self.dataset == "r4r" else None))
+        result = run_detector_study(policy, policy.observations, context.factory.recovery_config("neural"), train,
+                                    selection, unseen, graphs, self.thresholds, _steps(self), self.perturb,
+                                    self.spl_tolerance, self.seed, context.progress)
+        return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection}
+
+    def render(self, result: dict) -> str:
+        from .detector_study import detector_study_markdown
+
+        return detector_study_markdown(result, self.selection)
+
+
+@register
+@dataclass(frozen=True)
 class OpeningPriorStudy(Study):
     """The opening prior of a planner (``experiments.opening_prior_study``), saved beside its checkpoint."""
 

@@ -7,7 +7,7 @@ rows would gain, and the AUC of its score for "exploring wins". The one kept is 
 ``recovery.learned_switch.LearnedSwitch``.
 """
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -23,10 +23,10 @@ TREES = {"max_iter": 200, "learning_rate": 0.03, "max_leaf_nodes": 7, "min_sampl
          "l2_regularization": 1.0}
 
 
-def fit_trees(x: np.ndarray, y: np.ndarray, seed: int = 0) -> LearnedSwitch:
+def fit_trees(x: np.ndarray, y: np.ndarray, seed: int = 0, params: Mapping = TREES) -> LearnedSwitch:
     from sklearn.ensemble import HistGradientBoostingRegressor
 
-    model = HistGradientBoostingRegressor(**TREES, random_state=seed, early_stopping=False).fit(x, y)
+    model = HistGradientBoostingRegressor(**params, random_state=seed, early_stopping=False).fit(x, y)
     trees = []
     for (predictor,) in model._predictors:  # one tree per boosting round (a regression has one output)
         nodes = predictor.nodes

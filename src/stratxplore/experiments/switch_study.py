@@ -243,8 +243,8 @@ def paper_detector_markdown(detectors: Mapping[str, Mapping]) -> str:
              "", "| split | steps | off course | AUC, 1 - max S_conf | fired (steps) | precision | recall | "
              "steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for split, d in detectors.items():
-        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(d['confidence_auc'], 3)} | "
-                     f"{_where_it_fires(d['paper'])} |")
+        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | "
+                     f"{cell(d['confidence_auc'], 3)} | {where_it_fires(d['paper'])} |")
     return "\n".join(lines)
 
 
@@ -254,20 +254,21 @@ def detector_markdown(detectors: Mapping[str, Mapping]) -> str:
              "| split | steps | off course | AUC, learned gain | AUC, 1 - max S_conf | fired (steps) | precision | "
              "recall | steps late |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for split, d in detectors.items():
-        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | {_f(d['learned']['auc'], 3)} | "
-                     f"{_f(d['confidence_auc'], 3)} | {_where_it_fires(d['learned'])} |")
+        lines.append(f"| {split} | {d['steps']} | {100 * d['off_course_share']:.1f}% | "
+                     f"{cell(d['learned']['auc'], 3)} | {cell(d['confidence_auc'], 3)} | "
+                     f"{where_it_fires(d['learned'])} |")
     return "\n".join(lines)
 
 
-def _where_it_fires(m: Mapping) -> str:
+def where_it_fires(m: Mapping) -> str:
     """A detector's cells where it fires (``switch_fit.detector``): fired share, precision, recall, steps late."""
-    return (f"{m['fired_pct']:.1f}% | {_f(m['precision'], 3)} | {_f(m['recall'], 3)} | "
-            f"{_f(m.get('steps_late'), 2)}")
+    return (f"{m['fired_pct']:.1f}% | {cell(m['precision'], 3)} | {cell(m['recall'], 3)} | "
+            f"{cell(m.get('steps_late'), 2)}")
 
 
 def _pct(value: float | None) -> str:
     return "-" if value is None else f"{100 * value:.1f}%"
 
 
-def _f(value: float | None, digits: int) -> str:
+def cell(value: float | None, digits: int) -> str:
     return "-" if value is None else f"{value:.{digits}f}"

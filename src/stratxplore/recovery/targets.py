@@ -64,3 +64,11 @@ def remaining_targets(candidate_to_remaining: np.ndarray, d_max: float = 3.0) ->
 def off_course(here_to_remaining: float, threshold: float = 3.0) -> bool:
     """Off course: more than ``threshold`` metres (geodesic) from every reference node not yet passed."""
     return here_to_remaining > threshold
+
+
+def is_lost(candidate_to_remaining: np.ndarray, visited: np.ndarray, threshold: float = 3.0) -> bool:
+    """Lost: no candidate the agent has not stood on is within ``threshold`` metres (geodesic) of the reference not
+    yet passed, so that no move from here is on course (true at a dead end). It is where the ground-truth switch of
+    ``study ablations`` fires, and what the progress detector (``study detector``) learns to predict."""
+    d, visited = np.asarray(candidate_to_remaining, dtype=float), np.asarray(visited, dtype=bool)
+    return not bool(np.any((d <= threshold) & ~visited))

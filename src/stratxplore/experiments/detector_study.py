@@ -1,0 +1,133 @@
+"""The progress detector: what the anchors did for "when to recover" (the self-monitoring agent's progress monitor,
+the regretful agent's progress value), on the learned switch's features.
+
+A model of being lost (``targets.is_lost``: no move from here is on course, which is where the ground-truth switch of
+``study ablations`` fires) is regressed on the planner's own rollouts of train episodes, a share of them given one
+random move so that their states look like unseen houses'. It is judged as a detector of being lost beside the
+planner's own confidence (as the paper's switch in use reads it), and run as the switch (``switch="learned"``: it
+fires where the predicted chance of being lost is above a threshold; everything else as the switch in use) on the
+selection split, against the switch in use; the threshold chosen there is run on val_unseen. Nothing is saved beside
+the checkpoint: the table says whether it beats the switch in use.
+"""
+
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+
+import numpy as np
+
+from ..agents.policy import Policy
+from ..data.r2r import Episode
+from ..env.graph import NavGraph
+from ..features.provider import ObjectObservations
+from ..recovery import RecoveryConfig
+from ..recovery.learned_switch import LearnedSwitch
+from ..recovery.switch_features import FEATURES
+from .confidence_study import roc_auc
+from .forks import ForkConfig, step_records
+from .recovery_study import calibrate_switch, wrapped_run
+from .switch_fit import detector, fit_trees
+from .switch_study import cell, paper_switch_fires, where_it_fires
+from .tables import stop_cell
+
+# Larger trees than the learned switch's: being lost is a strong signal in these features, where exploring's gain
+# is a weak one (fit on R2R train's rollouts: ROC AUC 0.846 on val_unseen, 0.81 with the switch's trees).
+TREES = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 15, "min_samples_leaf": 100,
+         "l2_regularization": 1.0}
+
+
+def fit_detector(steps: Mapping[str, np.ndarray], seed: int = 0) -> LearnedSwitch:
+    """The chance of being lost given the switch's features, from ``step_records``' rows."""
+    if not len(steps["lost"]):
+        raise ValueError("no step recorded: nothing to fit the progress detector on")
+    return fit_trees(steps["features"], steps["lost"].astype(float), seed, TREES)
+
+
+def judge(model: LearnedSwitch, threshold: float, in_use: RecoveryConfig, steps: Mapping[str, np.ndarray]) -> dict:
+    """Both detectors of being lost on ``steps``: the planner's confidence (its largest S_conf over the candidates
+    the switch in use tests; firing where that switch does) and the progress detector above ``threshold``; with
+    each one's ROC AUC for being off course (``study confidence``'s label) beside."""
+    x, lost, ids, at = steps["features"], steps["lost"], steps["instr_id"], steps["step"]
+    tested = "max S_conf unvisited" if in_use.switch_candidates == "unvisited" else "max S_conf"
+    scores = {"confidence": 1 - x[:, FEATURES.index(tested)], "progress": model.gain(x)}
+    fires = paper_switch_fires(x, in_use) if in_use.switch == "threshold" else None
+    out = {"steps": int(len(lost)), "lost_share": float(lost.mean()) if len(lost) else None,
+           "confidence": detector(scores["confidence"], lost, 1 - in_use.confidence_threshold, ids, at, fires=fires),
+           "progress": detector(scores["progress"], lost, threshold, ids, at)}
+    for name, score in scores.items():
+        auc = roc_auc(score, steps["off_course"])
+        out[name]["off_course_auc"] = None if np.isnan(auc) else auc
+    return out
+
+
+def run_detector_study(policy: Policy, observations: ObjectObservations, in_use: RecoveryConfig,
+                       train: Sequence[Episode], selection: Sequence[Episode], unseen: Sequence[Episode],
+                       graphs: Mapping[str, NavGraph], thresholds: Sequence[float], max_steps: int = 15,
+                       perturb: float = 0.5, spl_tolerance: float | None = 1.0, seed: int = 0,
+                       progress: bool = True) -> dict:
+    """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with."""
+    rollouts = step_records(policy, observations, train, graphs, ForkConfig(perturb=perturb, seed=seed,
+                                                                             max_steps=max_steps), progress)
+    model = fit_detector(rollouts, seed)
+    rows = [({"gain_threshold": t}, replace(in_use, switch="learned", gain_threshold=t)) for t in sorted(thresholds)]
+    grid = calibrate_switch(policy, observations, rows, selection, graphs, max_steps, progress, spl_tolerance,
+                            ties="the lower threshold", learned=model)
+    chosen = grid["grid"][grid["chosen"]]
+    switch = replace(in_use, switch="learned", gain_threshold=chosen["gain_threshold"])
+    in_use_run = wrapped_run(policy, observations, in_use, selection, graphs, max_steps, progress)
+    never = replace(in_use, switch="threshold", confidence_threshold=0.0, switch_candidates="all")
+    unseen_runs = {"alone": wrapped_run(policy, observations, never, unseen, graphs, max_steps, progress),
+                   "in use": wrapped_run(policy, observations, in_use, unseen, graphs, max_steps, progress),
+                   "detector": wrapped_run(policy, observations, switch, unseen, graphs, max_steps, progress,
+                                           model)}
+    greedy = ForkConfig(perturb=0.0, max_steps=max_steps)
+    judged = {name: judge(model, chosen["gain_threshold"], in_use,
+                          step_records(policy, observations, eps, graphs, greedy, progress))
+              for name, eps in (("selection", selection), ("val_unseen", unseen))}
+    wins = (round(chosen["sr"], 2), round(chosen["spl"], 2)) > (round(in_use_run["sr"], 2),
+                                                                 round(in_use_run["spl"], 2))
+    return {"fit_on": {"episodes": len(train), "steps": int(len(rollouts["lost"])), "perturb": perturb,
+                       "lost_share": float(rollouts["lost"].mean())},
+            "in_use": {"switch": in_use.switch, "confidence_threshold": in_use.confidence_threshold,
+                       "switch_candidates": in_use.switch_candidates, "stop_threshold": in_use.stop_threshold},
+            "grid": grid, "in_use_run": in_use_run, "beats_in_use": bool(wins and not grid["off"]),
+            "val_unseen": unseen_runs, "detector": judged}
+
+
+def detector_study_markdown(result: Mapping, selection: str) -> str:
+    fit, use = result["fit_on"], result["in_use"]
+    grid, chosen = result["grid"], result["grid"]["grid"][result["grid"]["chosen"]]
+    paper = (f"the switch in use (c_thresh {use['confidence_threshold']:g} over {use['switch_candidates']} "
+             f"candidates, stop {stop_cell(use['stop_threshold'])})")
+    lines = [f"Fit on {fit['steps']} steps of {fit['episodes']} train episodes' own rollouts "
+             f"({100 * fit['perturb']:g}% of them given one random move; {100 * fit['lost_share']:.1f}% of the steps "
+             f"lost). Threshold chosen on {selection} by {grid['by']}: {chosen['gain_threshold']:g}"
+             + (" (off: the planner alone is better)" if grid["off"] else "") + ".", "",
+             "### As a detector of being lost (no move from here on course)", "",
+             "| split | detector | ROC AUC | fires (steps) | precision | recall | steps late | ROC AUC for off "
+             "course |",
+             "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for split, judged in result["detector"].items():
+        name = selection if split == "selection" else split
+        for label, key in ((f"the planner's confidence, as {paper} reads it", "confidence"),
+                           (f"the progress detector above {chosen['gain_threshold']:g}", "progress")):
+            m = judged[key]
+            lines.append(f"| {name} | {label} | {cell(m['auc'], 4)} | {where_it_fires(m)} | "
+                         f"{cell(m.get('off_course_auc'), 4)} |")
+    lines += ["", "### As the switch", "", "| split | switch | SR | SPL | TL | fired (episodes) |",
+              "|---|---|---:|---:|---:|---:|"]
+    lines.append(_run_row(selection, "the planner alone", grid["alone"]))
+    lines.append(_run_row(selection, paper, result["in_use_run"]))
+    for i, row in enumerate(grid["grid"]):
+        mark = " (chosen)" if i == grid["chosen"] else ""
+        lines.append(_run_row(selection, f"the progress detector above {row['gain_threshold']:g}{mark}", row))
+    for key, label in (("alone", "the planner alone"), ("in use", paper),
+                       ("detector", f"the progress detector above {chosen['gain_threshold']:g}")):
+        lines.append(_run_row("val_unseen", label, result["val_unseen"][key]))
+    lines += ["", f"The progress detector's switch {'beats' if result['beats_in_use'] else 'does not beat'} the "
+                  f"switch in use on {selection}."]
+    return "\n".join(lines)
+
+
+def _run_row(split: str, name: str, r: Mapping) -> str:
+    return f"| {split} | {name} | {r['sr']:.2f} | {r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.1f}% |"
+

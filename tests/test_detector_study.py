@@ -1,0 +1,76 @@
+"""The progress detector: its label (being lost) on hand-made distances and on real rollouts, and the study on a
+few real episodes."""
+
+import shutil
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from stratxplore.agents.factory import AgentFactory, AgentOptions
+from stratxplore.data.io import settings_path
+from stratxplore.env.tasks import fixed_sample, load_task
+from stratxplore.experiments.forks import ForkConfig, step_records
+from stratxplore.recovery.targets import is_lost
+
+CHECKPOINT = "results/checkpoints/default.weights.pt"
+
+
+def test_lost_where_no_unvisited_candidate_is_within_3_m():
+    assert is_lost(np.array([]), np.array([], dtype=bool))  # a dead end
+    assert is_lost(np.array([0.0, 1.0]), np.array([True, True]))  # the way on is stood on already
+    assert not is_lost(np.array([5.0, 3.0]), np.array([False, False]))  # 3 m is still on course
+    assert is_lost(np.array([5.0, 3.01]), np.array([False, False]))
+
+
+@given(st.lists(st.tuples(st.floats(0, 20), st.booleans()), max_size=8))
+def test_lost_is_every_candidate_off_course_or_visited(candidates):
+    d = np.array([c[0] for c in candidates], dtype=float)
+    visited = np.array([c[1] for c in candidates], dtype=bool)
+    assert is_lost(d, visited) == all(far > 3.0 or seen for far, seen in candidates)
+
+
+@pytest.fixture(scope="module")
+def policy(source, graphs):
+    return AgentFactory(source, graphs, AgentOptions(checkpoint=CHECKPOINT)).neural_policy()
+
+
+def test_the_rollouts_label_lost_and_off_course_on_real_episodes(source, graphs, policy):
+    """At the first step the agent stands at the path's start with the path's next node a candidate: not lost
+    (though it may be off course, more than 3 m from that node); and being lost goes with being off course."""
+    episodes = fixed_sample(load_task("r2r", "val_seen", source, graphs), 16)
+    steps = step_records(policy, policy.observations, episodes, graphs, ForkConfig(perturb=0.0), progress=False)
+    first = steps["step"] == 0
+    assert first.sum() > 8  # most episodes move at their first step
+    assert not steps["lost"][first].any()
+    assert steps["lost"].dtype == bool and len(steps["lost"]) == len(steps["off_course"]) > first.sum()
+    assert steps["lost"][steps["off_course"]].mean() > steps["lost"][~steps["off_course"]].mean()
+
+
+@pytest.mark.slow
+def test_the_detector_study_on_a_few_real_episodes(source, graphs, tmp_path):
+    from stratxplore.experiments.studies import DetectorStudy
+    from stratxplore.experiments.study import run_study
+
+    for name in ("default.weights.pt", "default.settings.json"):
+        shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
+    checkpoint = tmp_path / "default.weights.pt"
+    before = settings_path(checkpoint).read_bytes()
+    study = DetectorStudy(agents=AgentOptions(checkpoint=checkpoint), selection="val_seen", train_episodes=30,
+                          episodes=8, thresholds=(0.0, 0.9))
+    result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
+    assert result["fit_on"]["episodes"] == 30 and result["fit_on"]["steps"] > 30
+    grid = result["grid"]
+    assert [r["gain_threshold"] for r in grid["grid"]] == [0.0, 0.9] and grid["alone"]["episodes"] == 8
+    assert grid["grid"][0]["fired_pct"] > 0  # some step has a chance of being lost above 0
+    assert result["in_use_run"]["episodes"] == 8 and set(result["val_unseen"]) == {"alone", "in use", "detector"}
+    for judged in result["detector"].values():
+        for m in (judged["progress"], judged["confidence"]):
+            assert 0 <= m["auc"] <= 1 and 0 <= m["off_course_auc"] <= 1 and m["steps"] == judged["steps"] > 0
+    chosen = grid["grid"][grid["chosen"]]
+    assert result["beats_in_use"] == (not grid["off"] and (round(chosen["sr"], 2), round(chosen["spl"], 2))
+                                      > (round(result["in_use_run"]["sr"], 2), round(result["in_use_run"]["spl"], 2)))
+    assert "### As a detector of being lost" in table and "| val_seen | the progress detector above 0.9" in table
+    assert (tmp_path / "out" / "table.md").is_file()
+    assert settings_path(checkpoint).read_bytes() == before  # the study saves nothing beside the checkpoint
