@@ -74,3 +74,19 @@ def test_the_detector_study_on_a_few_real_episodes(source, graphs, tmp_path):
     assert "### As a detector of being lost" in table and "| val_seen | the progress detector above 0.9" in table
     assert (tmp_path / "out" / "table.md").is_file()
     assert settings_path(checkpoint).read_bytes() == before  # the study saves nothing beside the checkpoint
+
+
+@pytest.mark.slow
+def test_the_detector_study_runs_against_a_learned_switch_in_use(source, graphs, tmp_path):
+    """The R4R checkpoint runs the learned switch: the study runs it with its own model, and judges it as a detector
+    beside the confidence and the progress detector."""
+    from stratxplore.experiments.studies import DetectorStudy
+    from stratxplore.experiments.study import run_study
+
+    study = DetectorStudy(agents=AgentOptions(checkpoint="results/checkpoints/r4r.weights.pt"), dataset="r4r",
+                          selection="heldout", train_episodes=10, episodes=4, thresholds=(0.9,), max_steps=10)
+    result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
+    assert result["in_use"]["switch"] == "learned" and result["in_use_run"]["episodes"] == 4
+    for judged in result["detector"].values():
+        assert set(judged) >= {"confidence", "progress", "in_use"}
+    assert "| the switch in use (learned, gain above 0.06, at most 1 exploration" in table

@@ -42,17 +42,21 @@ def fit_detector(steps: Mapping[str, np.ndarray], seed: int = 0) -> LearnedSwitc
     return fit_trees(steps["features"], steps["lost"].astype(float), seed, TREES)
 
 
-def judge(model: LearnedSwitch, threshold: float, in_use: RecoveryConfig, steps: Mapping[str, np.ndarray]) -> dict:
-    """Both detectors of being lost on ``steps``: the planner's confidence (its largest S_conf over the candidates
-    the switch in use tests; firing where that switch does) and the progress detector above ``threshold``; with
+def judge(model: LearnedSwitch, threshold: float, in_use: RecoveryConfig, steps: Mapping[str, np.ndarray],
+          in_use_model: LearnedSwitch | None = None) -> dict:
+    """The detectors of being lost on ``steps``: the planner's confidence (its largest S_conf over the candidates
+    the paper's test at ``in_use``'s c_thresh reads, firing where that test does), the switch in use where it is a
+    learned one (``in_use_model`` above its gain threshold), and the progress detector above ``threshold``; with
     each one's ROC AUC for being off course (``study confidence``'s label) beside."""
     x, lost, ids, at = steps["features"], steps["lost"], steps["instr_id"], steps["step"]
     tested = "max S_conf unvisited" if in_use.switch_candidates == "unvisited" else "max S_conf"
     scores = {"confidence": 1 - x[:, FEATURES.index(tested)], "progress": model.gain(x)}
-    fires = paper_switch_fires(x, in_use) if in_use.switch == "threshold" else None
     out = {"steps": int(len(lost)), "lost_share": float(lost.mean()) if len(lost) else None,
-           "confidence": detector(scores["confidence"], lost, 1 - in_use.confidence_threshold, ids, at, fires=fires),
+           "confidence": detector(scores["confidence"], lost, None, ids, at, fires=paper_switch_fires(x, in_use)),
            "progress": detector(scores["progress"], lost, threshold, ids, at)}
+    if in_use_model is not None:
+        scores["in_use"] = in_use_model.gain(x)
+        out["in_use"] = detector(scores["in_use"], lost, in_use.gain_threshold, ids, at)
     for name, score in scores.items():
         auc = roc_auc(score, steps["off_course"])
         out[name]["off_course_auc"] = None if np.isnan(auc) else auc
@@ -63,8 +67,9 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                        train: Sequence[Episode], selection: Sequence[Episode], unseen: Sequence[Episode],
                        graphs: Mapping[str, NavGraph], thresholds: Sequence[float], max_steps: int = 15,
                        perturb: float = 0.5, spl_tolerance: float | None = 1.0, seed: int = 0,
-                       progress: bool = True) -> dict:
-    """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with."""
+                       progress: bool = True, in_use_model: LearnedSwitch | None = None) -> dict:
+    """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with (``in_use_model``:
+    its model, where it is a learned one)."""
     rollouts = step_records(policy, observations, train, graphs, ForkConfig(perturb=perturb, seed=seed,
                                                                              max_steps=max_steps), progress)
     model = fit_detector(rollouts, seed)
@@ -73,22 +78,24 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                             ties="the lower threshold", learned=model)
     chosen = grid["grid"][grid["chosen"]]
     switch = replace(in_use, switch="learned", gain_threshold=chosen["gain_threshold"])
-    in_use_run = wrapped_run(policy, observations, in_use, selection, graphs, max_steps, progress)
+    in_use_run = wrapped_run(policy, observations, in_use, selection, graphs, max_steps, progress, in_use_model)
     never = replace(in_use, switch="threshold", confidence_threshold=0.0, switch_candidates="all")
     unseen_runs = {"alone": wrapped_run(policy, observations, never, unseen, graphs, max_steps, progress),
-                   "in use": wrapped_run(policy, observations, in_use, unseen, graphs, max_steps, progress),
+                   "in use": wrapped_run(policy, observations, in_use, unseen, graphs, max_steps, progress,
+                                         in_use_model),
                    "detector": wrapped_run(policy, observations, switch, unseen, graphs, max_steps, progress,
                                            model)}
     greedy = ForkConfig(perturb=0.0, max_steps=max_steps)
     judged = {name: judge(model, chosen["gain_threshold"], in_use,
-                          step_records(policy, observations, eps, graphs, greedy, progress))
+                          step_records(policy, observations, eps, graphs, greedy, progress), in_use_model)
               for name, eps in (("selection", selection), ("val_unseen", unseen))}
     wins = (round(chosen["sr"], 2), round(chosen["spl"], 2)) > (round(in_use_run["sr"], 2),
                                                                  round(in_use_run["spl"], 2))
     return {"fit_on": {"episodes": len(train), "steps": int(len(rollouts["lost"])), "perturb": perturb,
                        "lost_share": float(rollouts["lost"].mean())},
             "in_use": {"switch": in_use.switch, "confidence_threshold": in_use.confidence_threshold,
-                       "switch_candidates": in_use.switch_candidates, "stop_threshold": in_use.stop_threshold},
+                       "switch_candidates": in_use.switch_candidates, "gain_threshold": in_use.gain_threshold,
+                       "max_explorations": in_use.max_explorations, "stop_threshold": in_use.stop_threshold},
             "grid": grid, "in_use_run": in_use_run, "beats_in_use": bool(wins and not grid["off"]),
             "val_unseen": unseen_runs, "detector": judged}
 
@@ -96,8 +103,14 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
 def detector_study_markdown(result: Mapping, selection: str) -> str:
     fit, use = result["fit_on"], result["in_use"]
     grid, chosen = result["grid"], result["grid"]["grid"][result["grid"]["chosen"]]
-    paper = (f"the switch in use (c_thresh {use['confidence_threshold']:g} over {use['switch_candidates']} "
-             f"candidates, stop {stop_cell(use['stop_threshold'])})")
+    test = f"c_thresh {use['confidence_threshold']:g} over {use['switch_candidates']} candidates"
+    stop = f"stop {stop_cell(use['stop_threshold'])}"
+    if use["switch"] == "learned":
+        cap = use["max_explorations"]
+        paper = (f"the switch in use (learned, gain above {use['gain_threshold']:g}, "
+                 f"{'no cap' if cap is None else f'at most {cap} exploration' + ('s' if cap > 1 else '')}, {stop})")
+    else:
+        paper = f"the switch in use ({test}, {stop})"
     lines = [f"Fit on {fit['steps']} steps of {fit['episodes']} train episodes' own rollouts "
              f"({100 * fit['perturb']:g}% of them given one random move; {100 * fit['lost_share']:.1f}% of the steps "
              f"lost). Threshold chosen on {selection} by {grid['by']}: {chosen['gain_threshold']:g}"
@@ -108,8 +121,11 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
              "|---|---|---:|---:|---:|---:|---:|---:|"]
     for split, judged in result["detector"].items():
         name = selection if split == "selection" else split
-        for label, key in ((f"the planner's confidence, as {paper} reads it", "confidence"),
+        for label, key in ((f"the planner's confidence, as the paper's test at {test} reads it", "confidence"),
+                           (paper, "in_use"),
                            (f"the progress detector above {chosen['gain_threshold']:g}", "progress")):
+            if key not in judged:
+                continue
             m = judged[key]
             lines.append(f"| {name} | {label} | {cell(m['auc'], 4)} | {where_it_fires(m)} | "
                          f"{cell(m.get('off_course_auc'), 4)} |")

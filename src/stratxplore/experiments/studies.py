@@ -627,9 +627,7 @@ class SwitchStudy(Study):
                             f"episodes are not in {self.dataset} train (forks of the held-out houses, from before "
                             "the split?)")
         scans = np.array([scan[i] for i in forks.instr_id])
-        selection = fixed_sample(_selection(self, context), self.episodes)
-        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs),
-                              self.episodes or (R4R_SELECTION if self.dataset == "r4r" else None))
+        selection, unseen = _chosen_and_reported(self, context)
         chosen = choose_switch(policy, policy.observations, forks, scans, selection, graphs, self.kinds,
                                self.thresholds, self.caps, steps, self.spl_tolerance, self.seed, context.progress,
                                self.stop_thresholds)
@@ -723,12 +721,12 @@ class DetectorStudy(Study):
         graphs = context.graphs
         policy = context.factory.neural_policy()
         train = fixed_sample(load_task(self.dataset, "train", context.source, graphs), self.train_episodes)
-        selection = fixed_sample(_selection(self, context), self.episodes)
-        unseen = fixed_sample(load_task(self.dataset, "val_unseen", context.source, graphs),
-                              self.episodes or (R4R_SELECTION if self.dataset == "r4r" else None))
-        result = run_detector_study(policy, policy.observations, context.factory.recovery_config("neural"), train,
-                                    selection, unseen, graphs, self.thresholds, _steps(self), self.perturb,
-                                    self.spl_tolerance, self.seed, context.progress)
+        selection, unseen = _chosen_and_reported(self, context)
+        in_use = context.factory.recovery_config("neural")
+        model = context.factory.learned_switch() if in_use.switch == "learned" else None
+        result = run_detector_study(policy, policy.observations, in_use, train, selection, unseen, graphs,
+                                    self.thresholds, _steps(self), self.perturb, self.spl_tolerance, self.seed,
+                                    context.progress, model)
         return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection}
 
     def render(self, result: dict) -> str:
@@ -820,6 +818,14 @@ class StoppingStudy(Study):
         from .stopping import stopping_markdown
 
         return stopping_markdown(result)
+
+
+def _chosen_and_reported(study, context: Context) -> tuple[list, list]:
+    """The episodes a learned switch or detector is chosen on and reported on: the selection split's and
+    val_unseen's, each whole (R4R's fixed samples) or a fixed sample of ``study.episodes``."""
+    unseen = load_task(study.dataset, "val_unseen", context.source, context.graphs)
+    return (fixed_sample(_selection(study, context), study.episodes),
+            fixed_sample(unseen, study.episodes or (R4R_SELECTION if study.dataset == "r4r" else None)))
 
 
 def _selection(study, context: Context) -> list:
