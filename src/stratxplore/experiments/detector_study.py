@@ -4,10 +4,10 @@ the regretful agent's progress value), on the learned switch's features.
 A model of being lost (``targets.is_lost``: no move from here is on course, which is where the ground-truth switch of
 ``study ablations`` fires) is regressed on the planner's own rollouts of train episodes, a share of them given one
 random move so that their states look like unseen houses'. It is judged as a detector of being lost beside the
-planner's own confidence (as the paper's switch in use reads it), and run as the switch (``switch="learned"``: it
-fires where the predicted chance of being lost is above a threshold; everything else as the switch in use) on the
-selection split, against the switch in use; the threshold chosen there is run on val_unseen. Nothing is saved beside
-the checkpoint: the table says whether it beats the switch in use.
+planner's own confidence (as the paper's test reads it) and a learned switch in use, and run as the switch
+(``switch="learned"``: it fires where the predicted chance of being lost is above a threshold; everything else as
+the switch in use) on the selection split, against the switch in use; the threshold chosen there is run on
+val_unseen. Nothing is saved beside the checkpoint: the table says whether it beats the switch in use.
 """
 
 from collections.abc import Mapping, Sequence
@@ -30,7 +30,7 @@ from .switch_study import cell, paper_switch_fires, where_it_fires
 from .tables import stop_cell
 
 # Larger trees than the learned switch's: being lost is a strong signal in these features, where exploring's gain
-# is a weak one (fit on R2R train's rollouts: ROC AUC 0.846 on val_unseen, 0.81 with the switch's trees).
+# is a weak one that larger trees overfit.
 TREES = {"max_iter": 300, "learning_rate": 0.05, "max_leaf_nodes": 15, "min_samples_leaf": 100,
          "l2_regularization": 1.0}
 
