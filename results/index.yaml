@@ -39,6 +39,10 @@ progress_detector: {title: "A progress detector (the chance of being lost) fit o
                     status: not adopted,
                     command: "stratxplore study detector --checkpoint results/checkpoints/default.weights.pt",
                     note: "19 min; its best switch (46.75 / 37.29 on heldout) loses to the paper's switch in use (47.88 / 36.41), so nothing is saved"}
+r4r_progress_detector: {title: "The progress detector on the R4R planner, as a detector and as the switch; chosen on R4R heldout's fixed 1,000 episodes",
+                        status: not adopted,
+                        command: "stratxplore study detector --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --out results/r4r_progress_detector",
+                        note: "26 min; its switch (above 0.7, at most 1 exploration) beats the learned switch in use on heldout (27.20 / 10.76 against 26.40 / 9.90) and scores 25.80 on val_unseen against the planner's 24.10, but the study saves nothing, so R4R still runs the switch in use"}
 learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
                  status: superseded,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
