@@ -73,7 +73,7 @@ def test_the_detector_study_on_a_few_real_episodes(source, graphs, tmp_path):
                                       > (round(result["in_use_run"]["sr"], 2), round(result["in_use_run"]["spl"], 2)))
     assert "### As a detector of being lost" in table and "| val_seen | the progress detector above 0.9" in table
     assert (tmp_path / "out" / "table.md").is_file()
-    assert settings_path(checkpoint).read_bytes() == before  # the study saves nothing beside the checkpoint
+    assert settings_path(checkpoint).read_bytes() == before and not result["saved"]  # a sample saves nothing
 
 
 @pytest.mark.slow
@@ -90,3 +90,38 @@ def test_the_detector_study_runs_against_a_learned_switch_in_use(source, graphs,
     for judged in result["detector"].values():
         assert set(judged) >= {"confidence", "progress", "in_use"}
     assert "| the switch in use (learned, gain above 0.06, at most 1 exploration" in table
+
+
+def test_the_detector_is_saved_as_the_switch_in_use(source, graphs, tmp_path):
+    """What ``study detector`` saves where the detector beats the switch in use: its model beside the checkpoint,
+    run as switch=learned above the threshold chosen, with the in-use switch's cap kept; and only for a run on the
+    whole selection split that beat it."""
+    from stratxplore.experiments.detector_study import fit_detector, save_detector
+    from stratxplore.experiments.studies import DetectorStudy
+    from stratxplore.recovery.switch_features import FEATURES
+
+    for name in ("r4r.weights.pt", "r4r.settings.json"):
+        shutil.copy(f"results/checkpoints/{name}", tmp_path / name)
+    checkpoint = tmp_path / "r4r.weights.pt"
+    factory = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint))
+    in_use = factory.recovery_config("neural")
+    assert in_use.switch == "learned" and in_use.max_explorations == 1 and in_use.gain_threshold != 0.8
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(600, len(FEATURES)))
+    model = fit_detector({"features": x, "lost": x[:, 0] > 0})
+    result = {"grid": {"grid": [{"gain_threshold": 0.6}, {"gain_threshold": 0.8}], "chosen": 1, "by": "SR"},
+              "fit_on": {"steps": 600, "episodes": 40}}
+    save_detector(checkpoint, model, result, in_use, "heldout")
+
+    after = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint))
+    config = after.recovery_config("neural")
+    assert config.switch == "learned" and config.gain_threshold == 0.8 and config.max_explorations == 1
+    assert config.stop_threshold == in_use.stop_threshold and config.frontier_choice == in_use.frontier_choice
+    np.testing.assert_allclose(after.learned_switch().gain(x), model.gain(x))
+
+    whole = DetectorStudy(agents=AgentOptions(checkpoint=checkpoint), dataset="r4r")
+    assert whole.saves({"beats_in_use": True}) and not whole.saves({"beats_in_use": False})
+    assert not DetectorStudy(agents=AgentOptions(checkpoint=checkpoint), dataset="r4r",
+                             episodes=100).saves({"beats_in_use": True})
+    assert not DetectorStudy(agents=AgentOptions(checkpoint=checkpoint), dataset="r4r",
+                             save=False).saves({"beats_in_use": True})

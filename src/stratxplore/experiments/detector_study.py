@@ -7,11 +7,14 @@ random move so that their states look like unseen houses'. It is judged as a det
 planner's own confidence (as the paper's test reads it) and a learned switch in use, and run as the switch
 (``switch="learned"``: it fires where the predicted chance of being lost is above a threshold; everything else as
 the switch in use) on the selection split, against the switch in use; the threshold chosen there is run on
-val_unseen. Nothing is saved beside the checkpoint: the table says whether it beats the switch in use.
+val_unseen. Where it beats the switch in use on the whole selection split it is saved beside the checkpoint as the
+learned switch in use (``save_detector``), at the threshold chosen and the in-use switch's other settings.
 """
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -26,7 +29,7 @@ from .confidence_study import roc_auc
 from .forks import ForkConfig, step_records
 from .recovery_study import calibrate_switch, wrapped_run
 from .switch_fit import detector, fit_trees
-from .switch_study import cell, paper_switch_fires, where_it_fires
+from .switch_study import cell, keep_learned_switch, paper_switch_fires, where_it_fires
 from .tables import stop_cell
 
 # Larger trees than the learned switch's: being lost is a strong signal in these features, where exploring's gain
@@ -69,7 +72,8 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                        perturb: float = 0.5, spl_tolerance: float | None = 1.0, seed: int = 0,
                        progress: bool = True, in_use_model: LearnedSwitch | None = None) -> dict:
     """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with (``in_use_model``:
-    its model, where it is a learned one)."""
+    its model, where it is a learned one). The result holds the fitted detector under "model" (for ``save_detector``;
+    not a table's field)."""
     rollouts = step_records(policy, observations, train, graphs, ForkConfig(perturb=perturb, seed=seed,
                                                                              max_steps=max_steps), progress)
     model = fit_detector(rollouts, seed)
@@ -97,7 +101,20 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                        "switch_candidates": in_use.switch_candidates, "gain_threshold": in_use.gain_threshold,
                        "max_explorations": in_use.max_explorations, "stop_threshold": in_use.stop_threshold},
             "grid": grid, "in_use_run": in_use_run, "beats_in_use": bool(wins and not grid["off"]),
-            "val_unseen": unseen_runs, "detector": judged}
+            "val_unseen": unseen_runs, "detector": judged, "model": model}
+
+
+def save_detector(checkpoint: str | os.PathLike, model: LearnedSwitch, result: Mapping, in_use: RecoveryConfig,
+                  chosen_on: str) -> Path:
+    """Save the progress detector beside ``checkpoint`` as its learned switch in use: firing above the threshold
+    chosen in ``result`` (``run_detector_study``'s), everything else as ``in_use``. The file it wrote."""
+    chosen = result["grid"]["grid"][result["grid"]["chosen"]]
+    switch = replace(in_use, switch="learned", gain_threshold=chosen["gain_threshold"])
+    fit = result["fit_on"]
+    return keep_learned_switch(checkpoint, model, switch, True, chosen_on, f"{result['grid']['by']}; against the "
+                               "switch in use, by SR, then SPL",
+                               f"a progress detector (the chance of being lost) fit on {fit['steps']} steps of "
+                               f"{fit['episodes']} train episodes' own rollouts")
 
 
 def detector_study_markdown(result: Mapping, selection: str) -> str:
@@ -140,7 +157,8 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
                        ("detector", f"the progress detector above {chosen['gain_threshold']:g}")):
         lines.append(_run_row("val_unseen", label, result["val_unseen"][key]))
     lines += ["", f"The progress detector's switch {'beats' if result['beats_in_use'] else 'does not beat'} the "
-                  f"switch in use on {selection}."]
+                  f"switch in use on {selection}" + ("; it is saved beside the checkpoint as the switch in use."
+                                                    if result.get("saved") else ".")]
     return "\n".join(lines)
 
 

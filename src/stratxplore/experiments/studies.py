@@ -684,11 +684,13 @@ class SwitchStudy(Study):
 @register
 @dataclass(frozen=True)
 class DetectorStudy(Study):
-    """The progress detector of a planner (``experiments.detector_study``); nothing is saved."""
+    """The progress detector of a planner (``experiments.detector_study``), saved beside its checkpoint as the
+    learned switch in use where it beats the switch in use."""
 
     name = "detector"
     help = "fit a progress detector (the chance of being lost) on the planner's own rollouts of train episodes, " \
-           "judge it beside the confidence, and run it as the switch on the selection split and val_unseen"
+           "judge it beside the confidence, and run it as the switch on the selection split and val_unseen; " \
+           "saved as the switch in use where it beats it"
     uses = ("planner",)
     default_out = "results/progress_detector"
 
@@ -702,7 +704,9 @@ class DetectorStudy(Study):
     spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
                                               "planner alone's (none: by SR alone)", metavar="X|none")
     episodes: int | None = option(None, "a fixed random sample of N episodes of the selection split and of "
-                                        "val_unseen (default: as study switch)", metavar="N")
+                                        "val_unseen (default: as study switch; nothing is saved)", metavar="N")
+    save: bool = option(True, "save the detector beside the checkpoint as its learned switch in use where it beats "
+                              "the switch in use on the whole selection split (--no-save: the report only)")
     seed: int = option(0, "of the perturbations and the model")
     max_steps: int | None = option(None, STEP_HELP)
 
@@ -727,7 +731,19 @@ class DetectorStudy(Study):
         result = run_detector_study(policy, policy.observations, in_use, train, selection, unseen, graphs,
                                     self.thresholds, _steps(self), self.perturb, self.spl_tolerance, self.seed,
                                     context.progress, model)
-        return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection}
+        detector = result.pop("model")
+        if self.saves(result):
+            from .detector_study import save_detector
+
+            saved = save_detector(self.agents.checkpoint, detector, result, in_use, self.selection)
+            print(f"saved the progress detector to {saved}, and switch=learned beside the checkpoint")
+        return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection,
+                "saved": self.saves(result)}
+
+    def saves(self, result: dict) -> bool:
+        """Whether the detector is saved as the switch in use: it beat the switch in use on the whole selection
+        split (not a sample of ``episodes``), and the study was not told ``save=False``."""
+        return self.save and self.episodes is None and result["beats_in_use"]
 
     def render(self, result: dict) -> str:
         from .detector_study import detector_study_markdown
