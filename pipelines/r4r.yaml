@@ -46,5 +46,14 @@ stages:
     options: {dataset: r4r, max_steps: 30, train_episodes: 1000, kinds: [linear], caps: [1],
               thresholds: [0.03, 0.06, 0.09, 0.12], stop_thresholds: [0.02, 0.05, 0.1]}
     table: results/r4r_switch
+  - name: detector
+    description: the progress detector (the chance of being lost, fit on the planner's own rollouts of R4R train
+      episodes) as the switch, in use where it beats the switch the stages before chose on R4R's held-out sample
+    study: detector
+    planner: shortest_long
+    # after the switch stage, which it is judged against: it reads the switch in use that stage saved; a detector
+    # that fires when lost may be lost again after exploring, so a second exploration is tried
+    options: {dataset: r4r, caps: [1, 2]}
+    table: results/r4r_progress_detector
 table: results/r4r_teacher
 publish: shortest_long

@@ -372,6 +372,8 @@ CASES = [  # (argv, words the line must hold); {tmp} is a fresh folder, {file} a
     (["study", "detector"], "--checkpoint"),
     (["study", "detector", "--checkpoint", "{root}/results/checkpoints/default.weights.pt", "--thresholds", "1.5"],
      "--thresholds: must each be in"),
+    (["study", "detector", "--checkpoint", "{root}/results/checkpoints/default.weights.pt", "--caps", "0"],
+     "--caps: must each be >= 1"),
     (["study", "confidence", "--checkpoint", "{tmp}", "--split", "val_seen"], "is a folder"),
     ([*TRAIN, "--set", "optim.epochs=-1"], "optim.epochs must be >= 1"),
     ([*TRAIN, "--set", "optim.lr=abc"], "optim.lr must be a number"),

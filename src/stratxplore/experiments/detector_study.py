@@ -70,18 +70,22 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                        train: Sequence[Episode], selection: Sequence[Episode], unseen: Sequence[Episode],
                        graphs: Mapping[str, NavGraph], thresholds: Sequence[float], max_steps: int = 15,
                        perturb: float = 0.5, spl_tolerance: float | None = 1.0, seed: int = 0,
-                       progress: bool = True, in_use_model: LearnedSwitch | None = None) -> dict:
+                       progress: bool = True, in_use_model: LearnedSwitch | None = None,
+                       caps: Sequence[int | None] | None = None) -> dict:
     """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with (``in_use_model``:
-    its model, where it is a learned one). The result holds the fitted detector under "model" (for ``save_detector``;
-    not a table's field)."""
+    its model, where it is a learned one); ``caps``: the exploration caps crossed with ``thresholds`` (default: the
+    switch in use's). The result holds the fitted detector under "model" (for ``save_detector``; not a table's
+    field)."""
     rollouts = step_records(policy, observations, train, graphs, ForkConfig(perturb=perturb, seed=seed,
                                                                              max_steps=max_steps), progress)
     model = fit_detector(rollouts, seed)
-    rows = [({"gain_threshold": t}, replace(in_use, switch="learned", gain_threshold=t)) for t in sorted(thresholds)]
+    caps = (in_use.max_explorations,) if caps is None else caps
+    labels = [{"gain_threshold": t, "max_explorations": c} for t in sorted(thresholds) for c in caps]
+    rows = [(label, chosen_switch(in_use, label)) for label in labels]
     grid = calibrate_switch(policy, observations, rows, selection, graphs, max_steps, progress, spl_tolerance,
-                            ties="the lower threshold", learned=model)
+                            ties="the lower threshold, then the earlier cap", learned=model)
     chosen = grid["grid"][grid["chosen"]]
-    switch = replace(in_use, switch="learned", gain_threshold=chosen["gain_threshold"])
+    switch = chosen_switch(in_use, chosen)
     in_use_run = wrapped_run(policy, observations, in_use, selection, graphs, max_steps, progress, in_use_model)
     never = replace(in_use, switch="threshold", confidence_threshold=0.0, switch_candidates="all")
     unseen_runs = {"alone": wrapped_run(policy, observations, never, unseen, graphs, max_steps, progress),
@@ -104,12 +108,18 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
             "val_unseen": unseen_runs, "detector": judged, "model": model}
 
 
+def chosen_switch(in_use: RecoveryConfig, row: Mapping) -> RecoveryConfig:
+    """The progress detector's switch at a row of the study's grid: everything else as the switch in use."""
+    return replace(in_use, switch="learned", gain_threshold=row["gain_threshold"],
+                   max_explorations=row["max_explorations"])
+
+
 def save_detector(checkpoint: str | os.PathLike, model: LearnedSwitch, result: Mapping, in_use: RecoveryConfig,
                   chosen_on: str) -> Path:
     """Save the progress detector beside ``checkpoint`` as its learned switch in use: firing above the threshold
-    chosen in ``result`` (``run_detector_study``'s), everything else as ``in_use``. The file it wrote."""
-    chosen = result["grid"]["grid"][result["grid"]["chosen"]]
-    switch = replace(in_use, switch="learned", gain_threshold=chosen["gain_threshold"])
+    chosen in ``result`` (``run_detector_study``'s), at most as often as the cap chosen, everything else as
+    ``in_use``. The file it wrote."""
+    switch = chosen_switch(in_use, result["grid"]["grid"][result["grid"]["chosen"]])
     fit = result["fit_on"]
     return keep_learned_switch(checkpoint, model, switch, True, chosen_on, f"{result['grid']['by']}; against the "
                                "switch in use, by SR, then SPL",
@@ -123,14 +133,13 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
     test = f"c_thresh {use['confidence_threshold']:g} over {use['switch_candidates']} candidates"
     stop = f"stop {stop_cell(use['stop_threshold'])}"
     if use["switch"] == "learned":
-        cap = use["max_explorations"]
-        paper = (f"the switch in use (learned, gain above {use['gain_threshold']:g}, "
-                 f"{'no cap' if cap is None else f'at most {cap} exploration' + ('s' if cap > 1 else '')}, {stop})")
+        paper = f"the switch in use (learned, gain above {use['gain_threshold']:g}, {_cap(use['max_explorations'])}, " \
+                f"{stop})"
     else:
         paper = f"the switch in use ({test}, {stop})"
     lines = [f"Fit on {fit['steps']} steps of {fit['episodes']} train episodes' own rollouts "
              f"({100 * fit['perturb']:g}% of them given one random move; {100 * fit['lost_share']:.1f}% of the steps "
-             f"lost). Threshold chosen on {selection} by {grid['by']}: {chosen['gain_threshold']:g}"
+             f"lost). Threshold and cap chosen on {selection} by {grid['by']}: {_detector(chosen)}"
              + (" (off: the planner alone is better)" if grid["off"] else "") + ".", "",
              "### As a detector of being lost (no move from here on course)", "",
              "| split | detector | ROC AUC | fires (steps) | precision | recall | steps late | ROC AUC for off "
@@ -152,9 +161,9 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
     lines.append(_run_row(selection, paper, result["in_use_run"]))
     for i, row in enumerate(grid["grid"]):
         mark = " (chosen)" if i == grid["chosen"] else ""
-        lines.append(_run_row(selection, f"the progress detector above {row['gain_threshold']:g}{mark}", row))
+        lines.append(_run_row(selection, f"the progress detector {_detector(row)}{mark}", row))
     for key, label in (("alone", "the planner alone"), ("in use", paper),
-                       ("detector", f"the progress detector above {chosen['gain_threshold']:g}")):
+                       ("detector", f"the progress detector {_detector(chosen)}")):
         lines.append(_run_row("val_unseen", label, result["val_unseen"][key]))
     lines += ["", f"The progress detector's switch {'beats' if result['beats_in_use'] else 'does not beat'} the "
                   f"switch in use on {selection}" + ("; it is saved beside the checkpoint as the switch in use."
@@ -165,3 +174,10 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
 def _run_row(split: str, name: str, r: Mapping) -> str:
     return f"| {split} | {name} | {r['sr']:.2f} | {r['spl']:.2f} | {r['tl']:.2f} | {r['fired_pct']:.1f}% |"
 
+
+def _cap(cap: int | None) -> str:
+    return "no cap" if cap is None else f"at most {cap} exploration" + ("s" if cap > 1 else "")
+
+
+def _detector(row: Mapping) -> str:
+    return f"above {row['gain_threshold']:g}, {_cap(row['max_explorations'])}"

@@ -701,6 +701,8 @@ class DetectorStudy(Study):
                                  "like unseen houses'")
     thresholds: tuple[float, ...] = option((0.5, 0.6, 0.7, 0.8, 0.9), "the chances of being lost above which the "
                                                                 "switch fires, tried", distinct=True)
+    caps: tuple[int, ...] | None = option(None, "the exploration caps crossed with the thresholds (default: the "
+                                                "switch in use's)", distinct=True)
     spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
                                               "planner alone's (none: by SR alone)", metavar="X|none")
     episodes: int | None = option(None, "a fixed random sample of N episodes of the selection split and of "
@@ -718,6 +720,8 @@ class DetectorStudy(Study):
         bad = [t for t in self.thresholds if not 0 <= t <= 1]
         if bad:
             raise ValueError(f"thresholds must each be in [0, 1], got {bad[0]!r}")
+        if any(c < 1 for c in self.caps or ()):
+            raise ValueError(f"caps must each be >= 1, got {min(self.caps)!r}")
 
     def run(self, context: Context) -> dict:
         from .detector_study import run_detector_study
@@ -730,7 +734,7 @@ class DetectorStudy(Study):
         model = context.factory.learned_switch() if in_use.switch == "learned" else None
         result = run_detector_study(policy, policy.observations, in_use, train, selection, unseen, graphs,
                                     self.thresholds, _steps(self), self.perturb, self.spl_tolerance, self.seed,
-                                    context.progress, model)
+                                    context.progress, model, self.caps)
         detector = result.pop("model")
         if self.saves(result):
             from .detector_study import save_detector
