@@ -32,7 +32,7 @@ r4r_teacher: {title: "The R4R planner's teacher, shortest route or nDTW, at an e
 r4r_calibration: {title: "The R4R planner's paper switch, its threshold chosen on R4R heldout", status: current,
                   command: "stratxplore pipeline pipelines/r4r.yaml", note: "its calibrate stage"}
 r4r_switch: {title: "The R4R planner's learned switch against the paper's, on R4R heldout; the detector",
-             status: current, command: "stratxplore pipeline pipelines/r4r.yaml", note: "its switch stage"}
+             status: current, command: "stratxplore pipeline pipelines/r4r.yaml", note: "its switch stage; the progress detector (r4r_progress_detector) beat it and replaced it in use"}
 kidnap: {title: "Kidnapping: Visited, Guiding, 3-hop, Close (Table III)", status: current,
          command: "stratxplore study kidnap --checkpoint results/checkpoints/default.weights.pt --split val_unseen --seeds 0 1 2"}
 progress_detector: {title: "A progress detector (the chance of being lost) fit on the planner's train rollouts, as a detector and as the switch; chosen on heldout",
@@ -40,9 +40,9 @@ progress_detector: {title: "A progress detector (the chance of being lost) fit o
                     command: "stratxplore study detector --checkpoint results/checkpoints/default.weights.pt",
                     note: "19 min; its best switch (46.75 / 37.29 on heldout) loses to the paper's switch in use (47.88 / 36.41), so nothing is saved"}
 r4r_progress_detector: {title: "The progress detector on the R4R planner, as a detector and as the switch; chosen on R4R heldout's fixed 1,000 episodes",
-                        status: not adopted,
-                        command: "stratxplore study detector --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --out results/r4r_progress_detector",
-                        note: "26 min; its switch (above 0.7, at most 1 exploration) beats the learned switch in use on heldout (27.20 / 10.76 against 26.40 / 9.90) and scores 25.80 on val_unseen against the planner's 24.10, but the study saves nothing, so R4R still runs the switch in use"}
+                        status: current,
+                        command: "stratxplore study detector --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --caps 1 2 --out results/r4r_progress_detector",
+                        note: "39 min; the detector stage of pipelines/r4r.yaml runs the same; its switch (above 0.7, at most 1 exploration) beats the learned switch before on heldout (27.20 / 10.76 against 26.40 / 9.90), is saved beside the checkpoint as the switch in use, and scores 25.80 on val_unseen against the planner's 24.10"}
 learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
                  status: superseded,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",

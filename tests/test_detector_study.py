@@ -92,7 +92,7 @@ def test_the_detector_study_runs_against_a_learned_switch_in_use(source, graphs,
     assert "| heldout | the progress detector above 0.9, at most 2 explorations |" in table
     for judged in result["detector"].values():
         assert set(judged) >= {"confidence", "progress", "in_use"}
-    assert "| the switch in use (learned, gain above 0.06, at most 1 exploration" in table
+    assert "| the switch in use (learned, gain above 0.7, at most 1 exploration" in table
 
 
 def test_the_detector_is_saved_as_the_switch_in_use(source, graphs, tmp_path):
