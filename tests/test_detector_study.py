@@ -85,11 +85,12 @@ def test_the_detector_study_runs_against_a_learned_switch_in_use(source, graphs,
 
     study = DetectorStudy(agents=AgentOptions(checkpoint="results/checkpoints/r4r.weights.pt"), dataset="r4r",
                           selection="heldout", train_episodes=10, episodes=4, thresholds=(0.9,), caps=(1, 2),
-                          max_steps=10)
+                          stop_thresholds=(0.05,), max_steps=10)
     result, table = run_study(study, source, graphs, tmp_path / "out", progress=False)
     assert result["in_use"]["switch"] == "learned" and result["in_use_run"]["episodes"] == 4
-    assert [(r["gain_threshold"], r["max_explorations"]) for r in result["grid"]["grid"]] == [(0.9, 1), (0.9, 2)]
-    assert "| heldout | the progress detector above 0.9, at most 2 explorations |" in table
+    assert [(r["gain_threshold"], r["max_explorations"], r["stop_threshold"]) for r in result["grid"]["grid"]] == [
+        (0.9, 1, None), (0.9, 1, 0.05), (0.9, 2, None), (0.9, 2, 0.05)]  # the rule in use (off) first
+    assert "| heldout | the progress detector above 0.9, at most 2 explorations, stop 0.05 |" in table
     for judged in result["detector"].values():
         assert set(judged) >= {"confidence", "progress", "in_use"}
     assert "| the switch in use (learned, gain above 0.7, at most 1 exploration" in table
@@ -97,8 +98,8 @@ def test_the_detector_study_runs_against_a_learned_switch_in_use(source, graphs,
 
 def test_the_detector_is_saved_as_the_switch_in_use(source, graphs, tmp_path):
     """What ``study detector`` saves where the detector beats the switch in use: its model beside the checkpoint,
-    run as switch=learned above the threshold and at the cap chosen, the rest as the switch in use; and only for a
-    run on the whole selection split that beat it."""
+    run as switch=learned above the threshold, at the cap and with the stop rule chosen, the rest as the switch in
+    use; and only for a run on the whole selection split that beat it."""
     from stratxplore.experiments.detector_study import fit_detector, save_detector
     from stratxplore.experiments.studies import DetectorStudy
     from stratxplore.recovery.switch_features import FEATURES
@@ -112,15 +113,16 @@ def test_the_detector_is_saved_as_the_switch_in_use(source, graphs, tmp_path):
     rng = np.random.default_rng(0)
     x = rng.normal(size=(600, len(FEATURES)))
     model = fit_detector({"features": x, "lost": x[:, 0] > 0})
-    result = {"grid": {"grid": [{"gain_threshold": 0.6, "max_explorations": 1},
-                                {"gain_threshold": 0.8, "max_explorations": 2}], "chosen": 1, "by": "SR"},
+    result = {"grid": {"grid": [{"gain_threshold": 0.6, "max_explorations": 1, "stop_threshold": None},
+                                {"gain_threshold": 0.8, "max_explorations": 2, "stop_threshold": 0.05}],
+                       "chosen": 1, "by": "SR"},
               "fit_on": {"steps": 600, "episodes": 40}}
     save_detector(checkpoint, model, result, in_use, "heldout")
 
     after = AgentFactory(source, graphs, AgentOptions(checkpoint=checkpoint))
     config = after.recovery_config("neural")
     assert config.switch == "learned" and config.gain_threshold == 0.8 and config.max_explorations == 2
-    assert config.stop_threshold == in_use.stop_threshold and config.frontier_choice == in_use.frontier_choice
+    assert config.stop_threshold == 0.05 and config.frontier_choice == in_use.frontier_choice
     np.testing.assert_allclose(after.learned_switch().gain(x), model.gain(x))
 
     whole = DetectorStudy(agents=AgentOptions(checkpoint=checkpoint), dataset="r4r")

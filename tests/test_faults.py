@@ -374,6 +374,8 @@ CASES = [  # (argv, words the line must hold); {tmp} is a fresh folder, {file} a
      "--thresholds: must each be in"),
     (["study", "detector", "--checkpoint", "{root}/results/checkpoints/default.weights.pt", "--caps", "0"],
      "--caps: must each be >= 1"),
+    (["study", "detector", "--checkpoint", "{root}/results/checkpoints/default.weights.pt", "--stop-thresholds",
+      "1.5"], "--stop-thresholds: must each be in"),
     (["study", "confidence", "--checkpoint", "{tmp}", "--split", "val_seen"], "is a folder"),
     ([*TRAIN, "--set", "optim.epochs=-1"], "optim.epochs must be >= 1"),
     ([*TRAIN, "--set", "optim.lr=abc"], "optim.lr must be a number"),

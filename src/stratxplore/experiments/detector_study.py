@@ -71,19 +71,22 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
                        graphs: Mapping[str, NavGraph], thresholds: Sequence[float], max_steps: int = 15,
                        perturb: float = 0.5, spl_tolerance: float | None = 1.0, seed: int = 0,
                        progress: bool = True, in_use_model: LearnedSwitch | None = None,
-                       caps: Sequence[int | None] | None = None) -> dict:
+                       caps: Sequence[int | None] | None = None, stops: Sequence[float] = ()) -> dict:
     """The study (see the module's docstring); ``in_use``: the switch the checkpoint runs with (``in_use_model``:
     its model, where it is a learned one); ``caps``: the exploration caps crossed with ``thresholds`` (default: the
-    switch in use's). The result holds the fitted detector under "model" (for ``save_detector``; not a table's
+    switch in use's); ``stops``: stop probabilities of the stop rule crossed with them beside the in-use switch's
+    rule. The result holds the fitted detector under "model" (for ``save_detector``; not a table's
     field)."""
     rollouts = step_records(policy, observations, train, graphs, ForkConfig(perturb=perturb, seed=seed,
                                                                              max_steps=max_steps), progress)
     model = fit_detector(rollouts, seed)
     caps = (in_use.max_explorations,) if caps is None else caps
-    labels = [{"gain_threshold": t, "max_explorations": c} for t in sorted(thresholds) for c in caps]
+    rules = (in_use.stop_threshold, *(p for p in stops if p != in_use.stop_threshold))
+    labels = [{"gain_threshold": t, "max_explorations": c, "stop_threshold": p}
+              for t in sorted(thresholds) for c in caps for p in rules]
     rows = [(label, chosen_switch(in_use, label)) for label in labels]
     grid = calibrate_switch(policy, observations, rows, selection, graphs, max_steps, progress, spl_tolerance,
-                            ties="the lower threshold, then the earlier cap", learned=model)
+                            ties="the lower threshold, then the earlier cap, then the stop rule in use", learned=model)
     chosen = grid["grid"][grid["chosen"]]
     switch = chosen_switch(in_use, chosen)
     in_use_run = wrapped_run(policy, observations, in_use, selection, graphs, max_steps, progress, in_use_model)
@@ -111,14 +114,14 @@ def run_detector_study(policy: Policy, observations: ObjectObservations, in_use:
 def chosen_switch(in_use: RecoveryConfig, row: Mapping) -> RecoveryConfig:
     """The progress detector's switch at a row of the study's grid: everything else as the switch in use."""
     return replace(in_use, switch="learned", gain_threshold=row["gain_threshold"],
-                   max_explorations=row["max_explorations"])
+                   max_explorations=row["max_explorations"], stop_threshold=row["stop_threshold"])
 
 
 def save_detector(checkpoint: str | os.PathLike, model: LearnedSwitch, result: Mapping, in_use: RecoveryConfig,
                   chosen_on: str) -> Path:
     """Save the progress detector beside ``checkpoint`` as its learned switch in use: firing above the threshold
-    chosen in ``result`` (``run_detector_study``'s), at most as often as the cap chosen, everything else as
-    ``in_use``. The file it wrote."""
+    chosen in ``result`` (``run_detector_study``'s), at most as often as the cap chosen, with the stop rule chosen,
+    everything else as ``in_use``. The file it wrote."""
     switch = chosen_switch(in_use, result["grid"]["grid"][result["grid"]["chosen"]])
     fit = result["fit_on"]
     return keep_learned_switch(checkpoint, model, switch, True, chosen_on, f"{result['grid']['by']}; against the "
@@ -139,7 +142,7 @@ def detector_study_markdown(result: Mapping, selection: str) -> str:
         paper = f"the switch in use ({test}, {stop})"
     lines = [f"Fit on {fit['steps']} steps of {fit['episodes']} train episodes' own rollouts "
              f"({100 * fit['perturb']:g}% of them given one random move; {100 * fit['lost_share']:.1f}% of the steps "
-             f"lost). Threshold and cap chosen on {selection} by {grid['by']}: {_detector(chosen)}"
+             f"lost). Threshold, cap and stop rule chosen on {selection} by {grid['by']}: {_detector(chosen)}"
              + (" (off: the planner alone is better)" if grid["off"] else "") + ".", "",
              "### As a detector of being lost (no move from here on course)", "",
              "| split | detector | ROC AUC | fires (steps) | precision | recall | steps late | ROC AUC for off "
@@ -180,4 +183,4 @@ def _cap(cap: int | None) -> str:
 
 
 def _detector(row: Mapping) -> str:
-    return f"above {row['gain_threshold']:g}, {_cap(row['max_explorations'])}"
+    return f"above {row['gain_threshold']:g}, {_cap(row['max_explorations'])}, stop {stop_cell(row['stop_threshold'])}"

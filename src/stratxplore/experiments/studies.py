@@ -703,6 +703,9 @@ class DetectorStudy(Study):
                                                                 "switch fires, tried", distinct=True)
     caps: tuple[int, ...] | None = option(None, "the exploration caps crossed with the thresholds (default: the "
                                                 "switch in use's)", distinct=True)
+    stop_thresholds: tuple[float, ...] = option((), "cross the grid with the stop rule (stop_threshold=P) at each P "
+                                                    "given, beside the switch in use's rule", metavar="P",
+                                                distinct=True)
     spl_tolerance: float | None = option(1.0, "choose only among runs whose selection SPL is at most X below the "
                                               "planner alone's (none: by SR alone)", metavar="X|none")
     episodes: int | None = option(None, "a fixed random sample of N episodes of the selection split and of "
@@ -722,6 +725,9 @@ class DetectorStudy(Study):
             raise ValueError(f"thresholds must each be in [0, 1], got {bad[0]!r}")
         if any(c < 1 for c in self.caps or ()):
             raise ValueError(f"caps must each be >= 1, got {min(self.caps)!r}")
+        bad = [p for p in self.stop_thresholds if not 0 <= p <= 1]
+        if bad:
+            raise ValueError(f"stop_thresholds must each be in [0, 1], got {bad[0]!r}")
 
     def run(self, context: Context) -> dict:
         from .detector_study import run_detector_study
@@ -734,7 +740,7 @@ class DetectorStudy(Study):
         model = context.factory.learned_switch() if in_use.switch == "learned" else None
         result = run_detector_study(policy, policy.observations, in_use, train, selection, unseen, graphs,
                                     self.thresholds, _steps(self), self.perturb, self.spl_tolerance, self.seed,
-                                    context.progress, model, self.caps)
+                                    context.progress, model, self.caps, self.stop_thresholds)
         detector = result.pop("model")
         if self.saves(result):
             from .detector_study import save_detector
