@@ -43,6 +43,10 @@ r4r_progress_detector: {title: "The progress detector on the R4R planner, as a d
                         status: current,
                         command: "stratxplore study detector --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --caps 1 2 --out results/r4r_progress_detector",
                         note: "39 min; the detector stage of pipelines/r4r.yaml runs the same; its switch (above 0.7, at most 1 exploration) beats the learned switch before on heldout (27.20 / 10.76 against 26.40 / 9.90), is saved beside the checkpoint as the switch in use, and scores 25.80 on val_unseen against the planner's 24.10"}
+r4r_progress_detector_stop: {title: "The R4R switch in use (the progress detector) with the stop rule, on R4R heldout's fixed 1,000 episodes",
+                             status: not adopted,
+                             command: "stratxplore study detector --dataset r4r --checkpoint results/checkpoints/r4r.weights.pt --thresholds 0.7 --caps 1 --stop-thresholds 0.02 0.05 0.1 --out results/r4r_progress_detector_stop",
+                             note: "30 min; the stop rule at 0.02, 0.05 and 0.1 gains SPL (up to 11.16 against 10.76) and loses 0.9 to 5.0 SR, so the rule stays off"}
 learned_switch: {title: "The previous checkpoint's learned switch, chosen on val_seen, the detector",
                  status: superseded,
                  command: "stratxplore study switch --selection val_seen --checkpoint results/checkpoints/default.weights.pt",
