@@ -8,7 +8,8 @@ planner's own confidence (as the paper's test reads it) and a learned switch in 
 (``switch="learned"``: it fires where the predicted chance of being lost is above a threshold; everything else as
 the switch in use) on the selection split, against the switch in use; the threshold chosen there is run on
 val_unseen. Where it beats the switch in use on the whole selection split it is saved beside the checkpoint as the
-learned switch in use (``save_detector``), at the threshold chosen and the in-use switch's other settings.
+learned switch in use (``save_detector``), at the threshold, cap and stop rule chosen and the in-use switch's other
+settings.
 """
 
 import os

@@ -741,14 +741,13 @@ class DetectorStudy(Study):
         result = run_detector_study(policy, policy.observations, in_use, train, selection, unseen, graphs,
                                     self.thresholds, _steps(self), self.perturb, self.spl_tolerance, self.seed,
                                     context.progress, model, self.caps, self.stop_thresholds)
-        detector = result.pop("model")
-        if self.saves(result):
+        detector, saves = result.pop("model"), self.saves(result)
+        if saves:
             from .detector_study import save_detector
 
             saved = save_detector(self.agents.checkpoint, detector, result, in_use, self.selection)
             print(f"saved the progress detector to {saved}, and switch=learned beside the checkpoint")
-        return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection,
-                "saved": self.saves(result)}
+        return {**result, "checkpoint": str(self.agents.checkpoint), "chosen_on": self.selection, "saved": saves}
 
     def saves(self, result: dict) -> bool:
         """Whether the detector is saved as the switch in use: it beat the switch in use on the whole selection
